@@ -1,0 +1,40 @@
+//! Point clouds and triangle meshes, the 3D results of a scan.
+//!
+//! Coordinates are in the camera frame (x right, y down, z forward) in
+//! millimetres unless a writer is told otherwise.
+
+/// A point cloud with one intensity per point and the camera pixel it came from.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointCloud {
+    /// Points, mm, camera frame.
+    pub points: Vec<[f32; 3]>,
+    /// Intensity per point in 0..=1 (white frame, black removed), same length as `points`.
+    pub intensity: Vec<f32>,
+    /// Camera pixel `(x, y)` of each point, same length as `points`.
+    pub pixel: Vec<[u32; 2]>,
+}
+
+impl PointCloud {
+    /// Number of points.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when the cloud has no point.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+/// A triangle mesh with per-vertex intensity.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mesh {
+    /// Vertices, mm, camera frame.
+    pub vertices: Vec<[f32; 3]>,
+    /// Intensity per vertex in 0..=1, same length as `vertices`.
+    pub intensity: Vec<f32>,
+    /// Triangles as indices into `vertices`, counter-clockwise seen from the camera.
+    pub faces: Vec<[u32; 3]>,
+}

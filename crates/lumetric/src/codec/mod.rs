@@ -1,0 +1,176 @@
+//! Structured-light codecs: what each projected frame is, and how a capture of
+//! them decodes into a [`Correspondence`] between camera and projector pixels.
+//!
+//! Everything after decoding (triangulation, clouds, heights) is codec-independent.
+
+pub mod gray;
+
+use serde::{Deserialize, Serialize};
+
+use crate::frames::FrameStack;
+use crate::image::Image;
+
+/// Which projector coordinate a pattern codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    /// Projector column x: vertical stripes.
+    X,
+    /// Projector row y: horizontal stripes.
+    Y,
+}
+
+/// What one projected frame is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum FrameKind {
+    /// Every projector pixel at full level.
+    White,
+    /// Projector dark (or off): ambient light only.
+    Black,
+    /// Bit `bit` (0 = least significant) of the reflected-binary Gray code of `axis`.
+    Gray {
+        /// Coded axis.
+        axis: Axis,
+        /// Bit index, 0 = LSB.
+        bit: u32,
+        /// True for the inverted pattern.
+        #[serde(default)]
+        inverse: bool,
+    },
+}
+
+/// Per-pixel decoding outcome. Stored as `u8` in [`Correspondence::status`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Status {
+    /// Decoded and trusted.
+    Valid = 0,
+    /// White − black below the shadow threshold: the projector does not light it.
+    Shadow = 1,
+    /// Some bit's |positive − inverse| below the contrast threshold.
+    LowContrast = 2,
+    /// A sample at the sensor's maximum in a frame that decides the pixel.
+    Saturated = 3,
+    /// The decoded code lies outside the projector.
+    OutOfRange = 4,
+    /// Global illumination dominates the direct light (inter-reflection, subsurface, specular).
+    Global = 5,
+}
+
+impl Status {
+    /// Every status, in code order.
+    pub const ALL: [Status; 6] =
+        [Status::Valid, Status::Shadow, Status::LowContrast, Status::Saturated, Status::OutOfRange, Status::Global];
+
+    /// From the stored code.
+    #[must_use]
+    pub fn from_code(c: u8) -> Option<Status> {
+        Self::ALL.get(usize::from(c)).copied()
+    }
+
+    /// A short name for reports.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Valid => "valid",
+            Status::Shadow => "shadow",
+            Status::LowContrast => "low_contrast",
+            Status::Saturated => "saturated",
+            Status::OutOfRange => "out_of_range",
+            Status::Global => "global",
+        }
+    }
+}
+
+/// Camera pixel → projector coordinates, the output of every codec.
+///
+/// Projector coordinates have pixel centres at integers: a Gray-decoded column
+/// `c` is reported as `c`. Invalid pixels hold NaN in `proj_x`/`proj_y` and
+/// their reason in `status`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Correspondence {
+    /// Projector x per camera pixel (NaN where invalid), when columns were coded.
+    pub proj_x: Option<Image<f32>>,
+    /// Projector y per camera pixel (NaN where invalid), when rows were coded.
+    pub proj_y: Option<Image<f32>>,
+    /// [`Status`] code per camera pixel.
+    pub status: Image<u8>,
+    /// Decoding margin per pixel in grey levels: the smallest |positive − inverse| over all bits.
+    pub quality: Image<f32>,
+    /// White − black per pixel in grey levels: the texture of the scene under projector light.
+    pub texture: Image<f32>,
+    /// Projector `(width, height)` in pixels.
+    pub projector_size: (u32, u32),
+}
+
+impl Correspondence {
+    /// Camera `(width, height)`.
+    #[must_use]
+    pub fn size(&self) -> (usize, usize) {
+        self.status.size()
+    }
+
+    /// Number of pixels with [`Status::Valid`].
+    #[must_use]
+    pub fn valid_count(&self) -> usize {
+        self.status.as_slice().iter().filter(|&&s| s == Status::Valid as u8).count()
+    }
+
+    /// Count of pixels per status, in [`Status::ALL`] order.
+    #[must_use]
+    pub fn status_counts(&self) -> [usize; 6] {
+        let mut c = [0usize; 6];
+        for &s in self.status.as_slice() {
+            if let Some(slot) = c.get_mut(usize::from(s)) {
+                *slot += 1;
+            }
+        }
+        c
+    }
+}
+
+/// An error decoding a capture (bad input, never a bad pixel).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// The capture has the wrong number of frames for the codec.
+    #[error("the capture has {got} frames, the codec expects {want}")]
+    FrameCount {
+        /// Frames supplied.
+        got: usize,
+        /// Frames the codec needs.
+        want: usize,
+    },
+    /// A frame that the codec needs is missing.
+    #[error("the capture has no {what} frame")]
+    MissingFrame {
+        /// Which frame, e.g. "black" or "gray x bit 3 inverse".
+        what: String,
+    },
+    /// A codec parameter is out of range.
+    #[error("invalid codec parameter {name}: {why}")]
+    Parameter {
+        /// Parameter name.
+        name: &'static str,
+        /// What is wrong and what was expected.
+        why: String,
+    },
+}
+
+/// A structured-light code: the frames to project and how to decode them.
+pub trait Codec: Send + Sync {
+    /// Short name, e.g. `"gray"`.
+    fn name(&self) -> &'static str;
+    /// Projector `(width, height)` the patterns are made for.
+    fn projector_size(&self) -> (u32, u32);
+    /// What each frame is, in projection order.
+    fn frames(&self) -> Vec<FrameKind>;
+    /// The 8-bit projector image for one frame kind.
+    fn pattern(&self, kind: &FrameKind) -> Image<u8>;
+    /// All patterns in projection order.
+    fn patterns(&self) -> Vec<Image<u8>> {
+        self.frames().iter().map(|k| self.pattern(k)).collect()
+    }
+    /// Decodes a capture whose `i`-th frame is of kind `kinds[i]`.
+    fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError>;
+}

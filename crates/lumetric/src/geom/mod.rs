@@ -1,0 +1,7 @@
+//! Geometry: device models, the calibrated rig, triangulation.
+
+pub mod camera;
+pub mod rig;
+pub mod triangulate;
+
+pub use camera::{CameraModel, Distortion, Pose, Projection, Ray};

@@ -1,0 +1,1 @@
+//! Triangulation of correspondences into 3D points.

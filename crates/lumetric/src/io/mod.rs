@@ -1,0 +1,3 @@
+//! Reading and writing images, captures, maps, clouds and meshes.
+
+pub mod manifest;
