@@ -99,9 +99,13 @@ impl FrameStack {
             }
         }
         Ok(if want == 8 {
-            FrameStack::U8(frames.into_iter().filter_map(|f| if let Frame::U8(i) = f { Some(i) } else { None }).collect())
+            FrameStack::U8(
+                frames.into_iter().filter_map(|f| if let Frame::U8(i) = f { Some(i) } else { None }).collect(),
+            )
         } else {
-            FrameStack::U16(frames.into_iter().filter_map(|f| if let Frame::U16(i) = f { Some(i) } else { None }).collect())
+            FrameStack::U16(
+                frames.into_iter().filter_map(|f| if let Frame::U16(i) = f { Some(i) } else { None }).collect(),
+            )
         })
     }
 

@@ -291,7 +291,10 @@ impl Pose {
     /// `self ∘ other`: first `other`, then `self` (`c_from_a = c_from_b.then(b_from_a)`).
     #[must_use]
     pub fn compose(&self, other: &Pose) -> Pose {
-        Pose { rotation: self.rotation * other.rotation, translation: self.rotation * other.translation + self.translation }
+        Pose {
+            rotation: self.rotation * other.rotation,
+            translation: self.rotation * other.translation + self.translation,
+        }
     }
 
     /// The position of the `from` frame's origin seen in the `to` frame, i.e. the translation.
