@@ -1,1 +1,632 @@
-//! Gray code.
+//! Reflected-binary Gray code with inverse patterns, white and black frames.
+//!
+//! A projector of width `W` needs `n = ⌈log2 W⌉` column patterns; column `x`
+//! is white in pattern `b` when bit `b` of `g = x ^ (x >> 1)` is 1. Each
+//! pattern is followed by its inverse; rows are coded the same way.
+//!
+//! # Decoding
+//!
+//! For each camera pixel and bit, the bit is 1 when the positive frame is
+//! brighter than its inverse (`pos > inv`): the comparison cancels ambient
+//! light, albedo and the projector's black level. When a layout has no
+//! inverse for a bit, the positive frame is compared with the midpoint
+//! `(white + black) / 2` instead, and the margin `|2·pos − white − black|`
+//! stands in for `|pos − inv|`.
+//!
+//! A pixel is [`Status::Valid`] when
+//! - `white − black > shadow_threshold` (default 40 grey levels, OpenCV's
+//!   `blackThreshold`): the projector lights it; otherwise [`Status::Shadow`];
+//! - every bit's margin `|pos − inv| ≥ contrast_threshold` (default 5 grey
+//!   levels, OpenCV's `whiteThreshold`): no bit was decided by noise;
+//!   otherwise [`Status::LowContrast`], or [`Status::Saturated`] when the
+//!   white frame is at the sensor's maximum;
+//! - optionally, the global light `L_g = 2·(min(pos, inv) − black)` of the
+//!   finest column pattern is at most `global_ratio · L_d` with
+//!   `L_d = |pos − inv|` (Nayar et al. 2006); otherwise [`Status::Global`];
+//! - the decoded code lies inside the projector; otherwise [`Status::OutOfRange`].
+//!
+//! The thresholds are in grey levels of the frames as stored (for 16-bit
+//! frames, set them to the sensor's scale).
+
+use rayon::prelude::*;
+
+use super::{Axis, Codec, Correspondence, DecodeError, FrameKind, Status};
+use crate::frames::FrameStack;
+use crate::image::Image;
+
+/// Gray code of `v`.
+#[must_use]
+#[inline]
+pub fn gray_encode(v: u32) -> u32 {
+    v ^ (v >> 1)
+}
+
+/// Inverse of [`gray_encode`]: prefix XOR from the most significant bit down.
+#[must_use]
+#[inline]
+pub fn gray_decode(g: u32) -> u32 {
+    let mut b = g;
+    b ^= b >> 1;
+    b ^= b >> 2;
+    b ^= b >> 4;
+    b ^= b >> 8;
+    b ^= b >> 16;
+    b
+}
+
+/// Number of Gray bits for `size` stripes: `⌈log2 size⌉` (at least 1).
+#[must_use]
+pub fn bits_for(size: u32) -> u32 {
+    if size <= 2 {
+        1
+    } else {
+        32 - (size - 1).leading_zeros()
+    }
+}
+
+/// Decoding thresholds, in grey levels. See the module docs for their meaning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GrayThresholds {
+    /// Minimum `white − black` for a lit pixel (exclusive). Default 40.
+    pub shadow: f32,
+    /// Minimum `|pos − inv|` for every bit (inclusive). Default 5.
+    pub contrast: f32,
+    /// Maximum `L_g / L_d` on the finest column pattern; `None` (default) disables the test.
+    pub global_ratio: Option<f32>,
+}
+
+impl Default for GrayThresholds {
+    fn default() -> Self {
+        Self { shadow: 40.0, contrast: 5.0, global_ratio: None }
+    }
+}
+
+/// The Gray codec for a projector of a given size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GrayCode {
+    width: u32,
+    height: u32,
+    columns: bool,
+    rows: bool,
+    /// Decoding thresholds.
+    pub thresholds: GrayThresholds,
+}
+
+impl GrayCode {
+    /// Columns and rows of a `width` × `height` projector.
+    pub fn new(width: u32, height: u32) -> Result<Self, DecodeError> {
+        Self::with_axes(width, height, true, true)
+    }
+
+    /// Chooses which axes to code; at least one.
+    pub fn with_axes(width: u32, height: u32, columns: bool, rows: bool) -> Result<Self, DecodeError> {
+        if width == 0 || height == 0 || width > 1 << 16 || height > 1 << 16 {
+            return Err(DecodeError::Parameter {
+                name: "projector size",
+                why: format!("{width}x{height}, expected 1..=65536 in each direction"),
+            });
+        }
+        if !columns && !rows {
+            return Err(DecodeError::Parameter { name: "axes", why: "neither columns nor rows, expected at least one".into() });
+        }
+        Ok(Self { width, height, columns, rows, thresholds: GrayThresholds::default() })
+    }
+
+    /// Number of bits for an axis.
+    #[must_use]
+    pub fn bits(&self, axis: Axis) -> u32 {
+        bits_for(match axis {
+            Axis::X => self.width,
+            Axis::Y => self.height,
+        })
+    }
+
+    fn axes(&self) -> impl Iterator<Item = Axis> {
+        [(Axis::X, self.columns), (Axis::Y, self.rows)].into_iter().filter(|a| a.1).map(|a| a.0)
+    }
+
+    /// The OpenCV `GrayCodePattern` order: columns then rows, each bit MSB first
+    /// as (positive, inverse), then white, then black.
+    #[must_use]
+    pub fn opencv_layout(width: u32, height: u32) -> Vec<FrameKind> {
+        let mut kinds = Vec::new();
+        for axis in [Axis::X, Axis::Y] {
+            let n = bits_for(if axis == Axis::X { width } else { height });
+            for bit in (0..n).rev() {
+                kinds.push(FrameKind::Gray { axis, bit, inverse: false });
+                kinds.push(FrameKind::Gray { axis, bit, inverse: true });
+            }
+        }
+        kinds.push(FrameKind::White);
+        kinds.push(FrameKind::Black);
+        kinds
+    }
+}
+
+impl Codec for GrayCode {
+    fn name(&self) -> &'static str {
+        "gray"
+    }
+
+    fn projector_size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// lumetric's own order: white, black, then for each coded axis every bit
+    /// MSB first as (positive, inverse).
+    fn frames(&self) -> Vec<FrameKind> {
+        let mut kinds = vec![FrameKind::White, FrameKind::Black];
+        for axis in self.axes() {
+            for bit in (0..self.bits(axis)).rev() {
+                kinds.push(FrameKind::Gray { axis, bit, inverse: false });
+                kinds.push(FrameKind::Gray { axis, bit, inverse: true });
+            }
+        }
+        kinds
+    }
+
+    fn pattern(&self, kind: &FrameKind) -> Image<u8> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        match *kind {
+            FrameKind::White => Image::new(w, h, 255),
+            FrameKind::Black => Image::new(w, h, 0),
+            FrameKind::Gray { axis, bit, inverse } => {
+                let on = |v: usize| {
+                    let b = (gray_encode(v as u32) >> bit) & 1 == 1;
+                    if b != inverse {
+                        255
+                    } else {
+                        0
+                    }
+                };
+                match axis {
+                    Axis::X => {
+                        let row: Vec<u8> = (0..w).map(on).collect();
+                        let mut img = Image::new(w, h, 0u8);
+                        for y in 0..h {
+                            img.row_mut(y).copy_from_slice(&row);
+                        }
+                        img
+                    }
+                    Axis::Y => Image::from_fn(w, h, |_, y| on(y)),
+                }
+            }
+        }
+    }
+
+    fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError> {
+        let plan = Plan::new(self, kinds, frames.len())?;
+        Ok(match frames {
+            FrameStack::U8(f) => decode_stack(self, &plan, f, 255),
+            FrameStack::U16(f) => decode_stack(self, &plan, f, 65535),
+        })
+    }
+}
+
+/// Where each bit's frames are in the stack.
+#[derive(Debug, Clone)]
+struct Plan {
+    white: usize,
+    black: usize,
+    /// Per coded axis, per bit from MSB to LSB: (positive frame, inverse frame).
+    x: Option<Vec<(usize, Option<usize>)>>,
+    y: Option<Vec<(usize, Option<usize>)>>,
+}
+
+impl Plan {
+    fn new(codec: &GrayCode, kinds: &[FrameKind], n_frames: usize) -> Result<Plan, DecodeError> {
+        if kinds.len() != n_frames {
+            return Err(DecodeError::FrameCount { got: n_frames, want: kinds.len() });
+        }
+        let find = |k: FrameKind| kinds.iter().position(|&q| q == k);
+        let white = find(FrameKind::White).ok_or(DecodeError::MissingFrame { what: "white".into() })?;
+        let black = find(FrameKind::Black).ok_or(DecodeError::MissingFrame { what: "black".into() })?;
+        let axis_plan = |axis: Axis| -> Result<Vec<(usize, Option<usize>)>, DecodeError> {
+            (0..codec.bits(axis))
+                .rev()
+                .map(|bit| {
+                    let pos = find(FrameKind::Gray { axis, bit, inverse: false }).ok_or_else(|| {
+                        DecodeError::MissingFrame { what: format!("gray {} bit {bit}", axis_name(axis)) }
+                    })?;
+                    Ok((pos, find(FrameKind::Gray { axis, bit, inverse: true })))
+                })
+                .collect()
+        };
+        let x = if codec.columns { Some(axis_plan(Axis::X)?) } else { None };
+        let y = if codec.rows { Some(axis_plan(Axis::Y)?) } else { None };
+        Ok(Plan { white, black, x, y })
+    }
+}
+
+fn axis_name(a: Axis) -> &'static str {
+    match a {
+        Axis::X => "x",
+        Axis::Y => "y",
+    }
+}
+
+/// A sample type the decoder reads: `u8` or `u16`.
+pub trait Sample: Copy + Send + Sync + Into<i32> + 'static {}
+impl Sample for u8 {}
+impl Sample for u16 {}
+
+/// Rows per parallel task: large enough to amortise scheduling, small enough
+/// to balance two cores and keep a band's frames in cache.
+const BAND_ROWS: usize = 8;
+
+/// Accumulates one bit into a row's running Gray code and smallest margin.
+///
+/// This is the hot loop: it auto-vectorises (no branches).
+#[inline]
+fn accumulate_bit<T: Sample>(pos: &[T], inv: &[T], code: &mut [u16], margin: &mut [i32]) {
+    for (((&p, &n), c), m) in pos.iter().zip(inv).zip(code.iter_mut()).zip(margin.iter_mut()) {
+        let d = p.into() - n.into();
+        *c = (*c << 1) | u16::from(d > 0);
+        *m = (*m).min(d.abs());
+    }
+}
+
+/// As [`accumulate_bit`] without an inverse frame: compares `2·pos` with `white + black`.
+#[inline]
+fn accumulate_bit_midpoint<T: Sample>(pos: &[T], white: &[T], black: &[T], code: &mut [u16], margin: &mut [i32]) {
+    for ((((&p, &w), &b), c), m) in pos.iter().zip(white).zip(black).zip(code.iter_mut()).zip(margin.iter_mut()) {
+        let d = 2 * p.into() - w.into() - b.into();
+        *c = (*c << 1) | u16::from(d > 0);
+        *m = (*m).min(d.abs());
+    }
+}
+
+/// Decodes one pixel from scratch: the plain oracle the fast path is tested against.
+#[allow(clippy::too_many_arguments)]
+fn decode_pixel_oracle(
+    samples: &[i32],
+    plan: &Plan,
+    t: &GrayThresholds,
+    max_value: i32,
+    size: (u32, u32),
+) -> (Status, Option<u32>, Option<u32>, f32, f32) {
+    let white = samples[plan.white];
+    let black = samples[plan.black];
+    let texture = (white - black) as f32;
+    let mut margin = i32::MAX;
+    let mut decode_axis = |bits: &Option<Vec<(usize, Option<usize>)>>| {
+        bits.as_ref().map(|bits| {
+            let mut g = 0u32;
+            for &(p, i) in bits {
+                let d = match i {
+                    Some(i) => samples[p] - samples[i],
+                    None => 2 * samples[p] - white - black,
+                };
+                g = (g << 1) | u32::from(d > 0);
+                margin = margin.min(d.abs());
+            }
+            gray_decode(g)
+        })
+    };
+    let x = decode_axis(&plan.x);
+    let y = decode_axis(&plan.y);
+    let mut status = Status::Valid;
+    if texture <= t.shadow {
+        status = Status::Shadow;
+    } else if (margin as f32) < t.contrast {
+        status = if white >= max_value { Status::Saturated } else { Status::LowContrast };
+    } else if let (Some(r), Some(bits)) = (t.global_ratio, plan.x.as_ref().or(plan.y.as_ref())) {
+        if let Some(&(p, Some(i))) = bits.last() {
+            let ld = (samples[p] - samples[i]).abs() as f32;
+            let lg = 2.0 * (samples[p].min(samples[i]) - black).max(0) as f32;
+            if lg > r * ld {
+                status = Status::Global;
+            }
+        }
+    }
+    if status == Status::Valid && (x.is_some_and(|x| x >= size.0) || y.is_some_and(|y| y >= size.1)) {
+        status = Status::OutOfRange;
+    }
+    (status, x, y, margin as f32, texture)
+}
+
+fn decode_stack<T: Sample>(codec: &GrayCode, plan: &Plan, frames: &[Image<T>], max_value: i32) -> Correspondence {
+    let (w, h) = frames[0].size();
+    let n = w * h;
+    let mut proj_x = plan.x.as_ref().map(|_| vec![f32::NAN; n]);
+    let mut proj_y = plan.y.as_ref().map(|_| vec![f32::NAN; n]);
+    let mut status = vec![0u8; n];
+    let mut quality = vec![0f32; n];
+    let mut texture = vec![0f32; n];
+    let band = BAND_ROWS * w.max(1);
+    let t = codec.thresholds;
+    let size = (codec.width, codec.height);
+
+    // Split every output into bands of rows; an axis that is not coded gets an
+    // empty band so the zip stays uniform.
+    let bx = split_bands(&mut proj_x, band, n);
+    let by = split_bands(&mut proj_y, band, n);
+    bx.into_par_iter()
+        .zip(by)
+        .zip(status.par_chunks_mut(band))
+        .zip(quality.par_chunks_mut(band).zip(texture.par_chunks_mut(band)))
+        .enumerate()
+        .for_each(|(bi, (((mut ox, mut oy), os), (oq, ot)))| {
+            let mut code_x = vec![0u16; w];
+            let mut code_y = vec![0u16; w];
+            let mut margin = vec![0i32; w];
+            for r in 0..os.len() / w.max(1) {
+                let y = bi * BAND_ROWS + r;
+                let row = |i: usize| frames[i].row(y);
+                let white = row(plan.white);
+                let black = row(plan.black);
+                margin.fill(i32::MAX);
+                for (bits, code) in [(&plan.x, &mut code_x), (&plan.y, &mut code_y)] {
+                    if let Some(bits) = bits {
+                        code.fill(0);
+                        for &(p, i) in bits {
+                            match i {
+                                Some(i) => accumulate_bit(row(p), row(i), code, &mut margin),
+                                None => accumulate_bit_midpoint(row(p), white, black, code, &mut margin),
+                            }
+                        }
+                    }
+                }
+                let range = r * w..(r + 1) * w;
+                let gx = ox.as_deref_mut().map(|o| &mut o[range.clone()]);
+                let gy = oy.as_deref_mut().map(|o| &mut o[range.clone()]);
+                finish_row(
+                    FinishRow {
+                        white,
+                        black,
+                        code_x: plan.x.as_ref().map(|_| &code_x[..]),
+                        code_y: plan.y.as_ref().map(|_| &code_y[..]),
+                        margin: &margin,
+                        finest: plan.x.as_ref().or(plan.y.as_ref()).and_then(|b| b.last()).and_then(|&(p, i)| {
+                            i.map(|i| (row(p), row(i)))
+                        }),
+                    },
+                    &t,
+                    max_value,
+                    size,
+                    RowOut {
+                        proj_x: gx,
+                        proj_y: gy,
+                        status: &mut os[range.clone()],
+                        quality: &mut oq[range.clone()],
+                        texture: &mut ot[range],
+                    },
+                );
+            }
+        });
+
+    let img = |v: Vec<f32>| Image::from_vec(w, h, v).expect("sizes match by construction");
+    Correspondence {
+        proj_x: proj_x.map(img),
+        proj_y: proj_y.map(img),
+        status: Image::from_vec(w, h, status).expect("sizes match by construction"),
+        quality: img(quality),
+        texture: img(texture),
+        projector_size: size,
+    }
+}
+
+/// Bands of an optional output; `None` bands for an axis that is not coded.
+fn split_bands(v: &mut Option<Vec<f32>>, band: usize, n: usize) -> Vec<Option<&mut [f32]>> {
+    match v {
+        Some(v) => v.chunks_mut(band).map(Some).collect(),
+        None => (0..n.div_ceil(band)).map(|_| None).collect(),
+    }
+}
+
+struct FinishRow<'a, T> {
+    white: &'a [T],
+    black: &'a [T],
+    code_x: Option<&'a [u16]>,
+    code_y: Option<&'a [u16]>,
+    margin: &'a [i32],
+    finest: Option<(&'a [T], &'a [T])>,
+}
+
+struct RowOut<'a> {
+    proj_x: Option<&'a mut [f32]>,
+    proj_y: Option<&'a mut [f32]>,
+    status: &'a mut [u8],
+    quality: &'a mut [f32],
+    texture: &'a mut [f32],
+}
+
+/// Turns a row's Gray codes and margins into coordinates and status.
+#[inline]
+fn finish_row<T: Sample>(inp: FinishRow<'_, T>, t: &GrayThresholds, max_value: i32, size: (u32, u32), out: RowOut<'_>) {
+    let RowOut { mut proj_x, mut proj_y, status, quality, texture } = out;
+    for i in 0..status.len() {
+        let white: i32 = inp.white[i].into();
+        let black: i32 = inp.black[i].into();
+        let tex = (white - black) as f32;
+        let margin = inp.margin[i];
+        texture[i] = tex;
+        quality[i] = margin as f32;
+        let x = inp.code_x.map(|c| gray_decode(u32::from(c[i])));
+        let y = inp.code_y.map(|c| gray_decode(u32::from(c[i])));
+        let mut s = Status::Valid;
+        if tex <= t.shadow {
+            s = Status::Shadow;
+        } else if (margin as f32) < t.contrast {
+            s = if white >= max_value { Status::Saturated } else { Status::LowContrast };
+        } else if let (Some(r), Some((p, n))) = (t.global_ratio, inp.finest) {
+            let (p, n): (i32, i32) = (p[i].into(), n[i].into());
+            let ld = (p - n).abs() as f32;
+            let lg = 2.0 * (p.min(n) - black).max(0) as f32;
+            if lg > r * ld {
+                s = Status::Global;
+            }
+        }
+        if s == Status::Valid && (x.is_some_and(|x| x >= size.0) || y.is_some_and(|y| y >= size.1)) {
+            s = Status::OutOfRange;
+        }
+        status[i] = s as u8;
+        if s == Status::Valid {
+            if let (Some(o), Some(x)) = (proj_x.as_deref_mut(), x) {
+                o[i] = x as f32;
+            }
+            if let (Some(o), Some(y)) = (proj_y.as_deref_mut(), y) {
+                o[i] = y as f32;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Frames as a perfect camera that sees projector pixel (x, y) at (x, y) would take them.
+    fn ideal_capture(codec: &GrayCode, kinds: &[FrameKind]) -> FrameStack {
+        FrameStack::U8(kinds.iter().map(|k| codec.pattern(k)).collect())
+    }
+
+    fn check_identity(w: u32, h: u32) {
+        let codec = GrayCode::new(w, h).unwrap();
+        let kinds = codec.frames();
+        let corr = codec.decode(&ideal_capture(&codec, &kinds), &kinds).unwrap();
+        let (px, py) = (corr.proj_x.as_ref().unwrap(), corr.proj_y.as_ref().unwrap());
+        for y in 0..h as usize {
+            for x in 0..w as usize {
+                assert_eq!(corr.status[(x, y)], Status::Valid as u8, "status at {x},{y} of {w}x{h}");
+                assert_eq!(px[(x, y)], x as f32, "column at {x},{y} of {w}x{h}");
+                assert_eq!(py[(x, y)], y as f32, "row at {x},{y} of {w}x{h}");
+            }
+        }
+    }
+
+    #[test]
+    fn encode_decode_is_identity_for_every_column_and_row_of_1024x768() {
+        check_identity(1024, 768);
+    }
+
+    #[test]
+    fn encode_decode_is_identity_for_sizes_that_are_not_powers_of_two() {
+        for (w, h) in [(1000, 700), (1920, 1080), (3, 5), (1, 1), (257, 129)] {
+            check_identity(w, h);
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn gray_decode_inverts_encode(v in any::<u32>()) {
+            prop_assert_eq!(gray_decode(gray_encode(v)), v);
+        }
+
+        #[test]
+        fn neighbours_differ_in_one_bit(v in 0u32..u32::MAX) {
+            prop_assert_eq!((gray_encode(v) ^ gray_encode(v + 1)).count_ones(), 1);
+        }
+    }
+
+    #[test]
+    fn bit_counts_match_opencv() {
+        assert_eq!(bits_for(1024), 10);
+        assert_eq!(bits_for(768), 10);
+        assert_eq!(bits_for(1025), 11);
+        assert_eq!(bits_for(1920), 11);
+        assert_eq!(bits_for(2), 1);
+        assert_eq!(GrayCode::opencv_layout(1024, 768).len(), 42);
+    }
+
+    #[test]
+    fn opencv_layout_first_frame_is_msb_white_right_half() {
+        let codec = GrayCode::new(1024, 768).unwrap();
+        let kinds = GrayCode::opencv_layout(1024, 768);
+        let p0 = codec.pattern(&kinds[0]);
+        assert_eq!(p0[(511, 0)], 0);
+        assert_eq!(p0[(512, 0)], 255);
+        let p1 = codec.pattern(&kinds[1]);
+        assert_eq!(p1[(512, 0)], 0);
+        assert_eq!(kinds[40], FrameKind::White);
+        assert_eq!(kinds[41], FrameKind::Black);
+    }
+
+    /// Random frames around realistic levels: the fast path must agree with the oracle everywhere.
+    #[test]
+    fn fast_path_matches_oracle_on_noisy_frames() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (columns, rows, with_inverse, global) in
+            [(true, true, true, None), (true, false, false, Some(1.0)), (false, true, true, Some(0.5))]
+        {
+            let mut codec = GrayCode::with_axes(37, 23, columns, rows).unwrap();
+            codec.thresholds.global_ratio = global;
+            let kinds: Vec<FrameKind> = codec
+                .frames()
+                .into_iter()
+                .filter(|k| with_inverse || !matches!(k, FrameKind::Gray { inverse: true, .. }))
+                .collect();
+            let (w, h) = (29, 19);
+            let frames: Vec<Image<u8>> = kinds
+                .iter()
+                .map(|k| {
+                    Image::from_fn(w, h, |_, _| match k {
+                        FrameKind::White => rng.gen_range(20..=255),
+                        FrameKind::Black => rng.gen_range(0..30),
+                        _ => rng.gen_range(0..=255),
+                    })
+                })
+                .collect();
+            let corr = codec.decode(&FrameStack::U8(frames.clone()), &kinds).unwrap();
+            let plan = Plan::new(&codec, &kinds, kinds.len()).unwrap();
+            for y in 0..h {
+                for x in 0..w {
+                    let samples: Vec<i32> = frames.iter().map(|f| i32::from(f[(x, y)])).collect();
+                    let (s, ox, oy, q, t) = decode_pixel_oracle(&samples, &plan, &codec.thresholds, 255, (37, 23));
+                    assert_eq!(corr.status[(x, y)], s as u8, "status at {x},{y}");
+                    assert_eq!(corr.quality[(x, y)], q);
+                    assert_eq!(corr.texture[(x, y)], t);
+                    let valid = s == Status::Valid;
+                    if let Some(px) = &corr.proj_x {
+                        let want = if valid { ox.unwrap() as f32 } else { f32::NAN };
+                        assert!(px[(x, y)] == want || (want.is_nan() && px[(x, y)].is_nan()));
+                    }
+                    if let Some(py) = &corr.proj_y {
+                        let want = if valid { oy.unwrap() as f32 } else { f32::NAN };
+                        assert!(py[(x, y)] == want || (want.is_nan() && py[(x, y)].is_nan()));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn sixteen_bit_frames_decode() {
+        let codec = GrayCode::new(64, 8).unwrap();
+        let kinds = codec.frames();
+        let frames: Vec<Image<u16>> = kinds.iter().map(|k| codec.pattern(k).map(|&v| u16::from(v) * 16)).collect();
+        let corr = codec.decode(&FrameStack::U16(frames), &kinds).unwrap();
+        assert_eq!(corr.valid_count(), 64 * 8);
+        assert_eq!(corr.proj_x.unwrap()[(33, 2)], 33.0);
+    }
+
+    #[test]
+    fn shadow_low_contrast_and_missing_frames_are_reported() {
+        let codec = GrayCode::new(16, 4).unwrap();
+        let kinds = codec.frames();
+        // A dark scene: white == black + 10 everywhere -> shadow.
+        let frames: Vec<Image<u8>> = kinds
+            .iter()
+            .map(|k| Image::new(16, 4, if matches!(k, FrameKind::White) { 20 } else { 10 }))
+            .collect();
+        let corr = codec.decode(&FrameStack::U8(frames.clone()), &kinds).unwrap();
+        assert_eq!(corr.status_counts()[Status::Shadow as usize], 64);
+        // Bright white, but pos == inv -> low contrast.
+        let frames2: Vec<Image<u8>> = kinds
+            .iter()
+            .map(|k| Image::new(16, 4, if matches!(k, FrameKind::White) { 200 } else { 10 }))
+            .collect();
+        let corr = codec.decode(&FrameStack::U8(frames2), &kinds).unwrap();
+        assert_eq!(corr.status_counts()[Status::LowContrast as usize], 64);
+        assert!(corr.proj_x.unwrap().as_slice().iter().all(|v| v.is_nan()));
+        // Frame count and missing frames.
+        let e = codec.decode(&FrameStack::U8(frames[..3].to_vec()), &kinds).unwrap_err();
+        assert_eq!(e, DecodeError::FrameCount { got: 3, want: kinds.len() });
+        let no_black: Vec<FrameKind> =
+            kinds.iter().map(|k| if *k == FrameKind::Black { FrameKind::White } else { *k }).collect();
+        let e = codec.decode(&FrameStack::U8(frames), &no_black).unwrap_err();
+        assert_eq!(e.to_string(), "the capture has no black frame");
+    }
+}
