@@ -41,7 +41,9 @@ fn bench(c: &mut Criterion) {
     let frames = synthetic_capture(&codec, &kinds);
     let mut group = c.benchmark_group("gray_decode");
     group.throughput(Throughput::Elements(1280 * 1024));
-    group.bench_function("synthetic_1280x1024_42_frames", |b| b.iter(|| codec.decode(&frames, &kinds).expect("decodes")));
+    group.bench_function("synthetic_1280x1024_42_frames", |b| {
+        b.iter(|| codec.decode(&frames, &kinds).expect("decodes"))
+    });
     group.finish();
 }
 

@@ -107,7 +107,10 @@ impl GrayCode {
             });
         }
         if !columns && !rows {
-            return Err(DecodeError::Parameter { name: "axes", why: "neither columns nor rows, expected at least one".into() });
+            return Err(DecodeError::Parameter {
+                name: "axes",
+                why: "neither columns nor rows, expected at least one".into(),
+            });
         }
         Ok(Self { width, height, columns, rows, thresholds: GrayThresholds::default() })
     }
@@ -246,37 +249,54 @@ fn axis_name(a: Axis) -> &'static str {
 }
 
 /// A sample type the decoder reads: `u8` or `u16`.
-pub trait Sample: Copy + Send + Sync + Into<i32> + 'static {}
-impl Sample for u8 {}
-impl Sample for u16 {}
+///
+/// Each type has its own bit kernels so that the compiler vectorises them at
+/// the type's width (16 lanes of `u8` per SSE2 register).
+pub trait Sample: Copy + Send + Sync + Into<i32> + 'static {
+    /// Appends one bit to `code` (`pos > inv`) and lowers `margin` to `|pos − inv|`.
+    fn accumulate_bit(pos: &[Self], inv: &[Self], code: &mut [u16], margin: &mut [u16]);
+    /// As [`Sample::accumulate_bit`] against the midpoint: `2·pos` vs `white + black`.
+    fn accumulate_bit_midpoint(pos: &[Self], white: &[Self], black: &[Self], code: &mut [u16], margin: &mut [u16]);
+}
+
+macro_rules! sample_kernels {
+    ($t:ty, $wide:ty) => {
+        impl Sample for $t {
+            #[inline]
+            fn accumulate_bit(pos: &[$t], inv: &[$t], code: &mut [u16], margin: &mut [u16]) {
+                let n = code.len();
+                let (pos, inv, margin) = (&pos[..n], &inv[..n], &mut margin[..n]);
+                for i in 0..n {
+                    let (p, q) = (pos[i], inv[i]);
+                    code[i] = (code[i] << 1) | u16::from(p > q);
+                    margin[i] = margin[i].min(u16::from(p.abs_diff(q)));
+                }
+            }
+
+            #[inline]
+            fn accumulate_bit_midpoint(pos: &[$t], white: &[$t], black: &[$t], code: &mut [u16], margin: &mut [u16]) {
+                let n = code.len();
+                let (pos, white, black, margin) = (&pos[..n], &white[..n], &black[..n], &mut margin[..n]);
+                for i in 0..n {
+                    let p2 = 2 * <$wide>::from(pos[i]);
+                    let m = <$wide>::from(white[i]) + <$wide>::from(black[i]);
+                    code[i] = (code[i] << 1) | u16::from(p2 > m);
+                    // |2p − w − b| ≤ 2·max, saturated into u16 (only compared with a threshold).
+                    margin[i] = margin[i].min(u16::try_from(p2.abs_diff(m)).unwrap_or(u16::MAX));
+                }
+            }
+        }
+    };
+}
+sample_kernels!(u8, u16);
+sample_kernels!(u16, u32);
 
 /// Rows per parallel task: large enough to amortise scheduling, small enough
 /// to balance two cores and keep a band's frames in cache.
 const BAND_ROWS: usize = 8;
 
-/// Accumulates one bit into a row's running Gray code and smallest margin.
-///
-/// This is the hot loop: it auto-vectorises (no branches).
-#[inline]
-fn accumulate_bit<T: Sample>(pos: &[T], inv: &[T], code: &mut [u16], margin: &mut [i32]) {
-    for (((&p, &n), c), m) in pos.iter().zip(inv).zip(code.iter_mut()).zip(margin.iter_mut()) {
-        let d = p.into() - n.into();
-        *c = (*c << 1) | u16::from(d > 0);
-        *m = (*m).min(d.abs());
-    }
-}
-
-/// As [`accumulate_bit`] without an inverse frame: compares `2·pos` with `white + black`.
-#[inline]
-fn accumulate_bit_midpoint<T: Sample>(pos: &[T], white: &[T], black: &[T], code: &mut [u16], margin: &mut [i32]) {
-    for ((((&p, &w), &b), c), m) in pos.iter().zip(white).zip(black).zip(code.iter_mut()).zip(margin.iter_mut()) {
-        let d = 2 * p.into() - w.into() - b.into();
-        *c = (*c << 1) | u16::from(d > 0);
-        *m = (*m).min(d.abs());
-    }
-}
-
 /// Decodes one pixel from scratch: the plain oracle the fast path is tested against.
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 fn decode_pixel_oracle(
     samples: &[i32],
@@ -298,7 +318,7 @@ fn decode_pixel_oracle(
                     None => 2 * samples[p] - white - black,
                 };
                 g = (g << 1) | u32::from(d > 0);
-                margin = margin.min(d.abs());
+                margin = margin.min(d.abs().min(i32::from(u16::MAX)));
             }
             gray_decode(g)
         })
@@ -347,52 +367,44 @@ fn decode_stack<T: Sample>(codec: &GrayCode, plan: &Plan, frames: &[Image<T>], m
         .zip(quality.par_chunks_mut(band).zip(texture.par_chunks_mut(band)))
         .enumerate()
         .for_each(|(bi, (((mut ox, mut oy), os), (oq, ot)))| {
-            let mut code_x = vec![0u16; w];
-            let mut code_y = vec![0u16; w];
-            let mut margin = vec![0i32; w];
-            for r in 0..os.len() / w.max(1) {
-                let y = bi * BAND_ROWS + r;
-                let row = |i: usize| frames[i].row(y);
-                let white = row(plan.white);
-                let black = row(plan.black);
-                margin.fill(i32::MAX);
-                for (bits, code) in [(&plan.x, &mut code_x), (&plan.y, &mut code_y)] {
-                    if let Some(bits) = bits {
-                        code.fill(0);
-                        for &(p, i) in bits {
-                            match i {
-                                Some(i) => accumulate_bit(row(p), row(i), code, &mut margin),
-                                None => accumulate_bit_midpoint(row(p), white, black, code, &mut margin),
-                            }
+            // The frames have no row padding, so a band of rows is one contiguous
+            // run of every frame: one long stream per frame and bit.
+            let start = bi * band;
+            let len = os.len();
+            let run = |i: usize| &frames[i].as_slice()[start..start + len];
+            let (white, black) = (run(plan.white), run(plan.black));
+            let mut code_x = vec![0u16; len];
+            let mut code_y = vec![0u16; len];
+            let mut margin = vec![u16::MAX; len];
+            for (bits, code) in [(&plan.x, &mut code_x), (&plan.y, &mut code_y)] {
+                if let Some(bits) = bits {
+                    for &(p, i) in bits {
+                        match i {
+                            Some(i) => T::accumulate_bit(run(p), run(i), code, &mut margin),
+                            None => T::accumulate_bit_midpoint(run(p), white, black, code, &mut margin),
                         }
                     }
                 }
-                let range = r * w..(r + 1) * w;
-                let gx = ox.as_deref_mut().map(|o| &mut o[range.clone()]);
-                let gy = oy.as_deref_mut().map(|o| &mut o[range.clone()]);
-                finish_row(
-                    FinishRow {
-                        white,
-                        black,
-                        code_x: plan.x.as_ref().map(|_| &code_x[..]),
-                        code_y: plan.y.as_ref().map(|_| &code_y[..]),
-                        margin: &margin,
-                        finest: plan.x.as_ref().or(plan.y.as_ref()).and_then(|b| b.last()).and_then(|&(p, i)| {
-                            i.map(|i| (row(p), row(i)))
-                        }),
-                    },
-                    &t,
-                    max_value,
-                    size,
-                    RowOut {
-                        proj_x: gx,
-                        proj_y: gy,
-                        status: &mut os[range.clone()],
-                        quality: &mut oq[range.clone()],
-                        texture: &mut ot[range],
-                    },
-                );
             }
+            finish_row(
+                FinishRow {
+                    white,
+                    black,
+                    code_x: plan.x.as_ref().map(|_| &code_x[..]),
+                    code_y: plan.y.as_ref().map(|_| &code_y[..]),
+                    margin: &margin,
+                    finest: plan
+                        .x
+                        .as_ref()
+                        .or(plan.y.as_ref())
+                        .and_then(|b| b.last())
+                        .and_then(|&(p, i)| i.map(|i| (run(p), run(i)))),
+                },
+                &t,
+                max_value,
+                size,
+                RowOut { proj_x: ox.as_deref_mut(), proj_y: oy.as_deref_mut(), status: os, quality: oq, texture: ot },
+            );
         });
 
     let img = |v: Vec<f32>| Image::from_vec(w, h, v).expect("sizes match by construction");
@@ -419,7 +431,7 @@ struct FinishRow<'a, T> {
     black: &'a [T],
     code_x: Option<&'a [u16]>,
     code_y: Option<&'a [u16]>,
-    margin: &'a [i32],
+    margin: &'a [u16],
     finest: Option<(&'a [T], &'a [T])>,
 }
 
@@ -431,42 +443,68 @@ struct RowOut<'a> {
     texture: &'a mut [f32],
 }
 
-/// Turns a row's Gray codes and margins into coordinates and status.
+/// [`gray_decode`] on 16 bits, in a form that vectorises.
+#[inline]
+fn gray_decode16(g: u16) -> u16 {
+    let mut b = g;
+    b ^= b >> 1;
+    b ^= b >> 2;
+    b ^= b >> 4;
+    b ^= b >> 8;
+    b
+}
+
+/// Turns a band's Gray codes and margins into coordinates and status.
+///
+/// Each pass is a branch-free loop over the band so that it vectorises; the
+/// per-pixel rules are those of [`decode_pixel_oracle`], which a test checks.
 #[inline]
 fn finish_row<T: Sample>(inp: FinishRow<'_, T>, t: &GrayThresholds, max_value: i32, size: (u32, u32), out: RowOut<'_>) {
-    let RowOut { mut proj_x, mut proj_y, status, quality, texture } = out;
-    for i in 0..status.len() {
-        let white: i32 = inp.white[i].into();
-        let black: i32 = inp.black[i].into();
-        let tex = (white - black) as f32;
-        let margin = inp.margin[i];
-        texture[i] = tex;
-        quality[i] = margin as f32;
-        let x = inp.code_x.map(|c| gray_decode(u32::from(c[i])));
-        let y = inp.code_y.map(|c| gray_decode(u32::from(c[i])));
-        let mut s = Status::Valid;
-        if tex <= t.shadow {
-            s = Status::Shadow;
-        } else if (margin as f32) < t.contrast {
-            s = if white >= max_value { Status::Saturated } else { Status::LowContrast };
-        } else if let (Some(r), Some((p, n))) = (t.global_ratio, inp.finest) {
-            let (p, n): (i32, i32) = (p[i].into(), n[i].into());
-            let ld = (p - n).abs() as f32;
-            let lg = 2.0 * (p.min(n) - black).max(0) as f32;
-            if lg > r * ld {
-                s = Status::Global;
+    let RowOut { proj_x, proj_y, status, quality, texture } = out;
+    let n = status.len();
+    let (white, black, margin) = (&inp.white[..n], &inp.black[..n], &inp.margin[..n]);
+    let (quality, texture) = (&mut quality[..n], &mut texture[..n]);
+    // Integer forms of the thresholds: `d > shadow` and `m >= contrast` for integer d, m.
+    let shadow_i = t.shadow.floor() as i32;
+    let contrast_i = t.contrast.ceil() as i32;
+    for i in 0..n {
+        let (w, b): (i32, i32) = (white[i].into(), black[i].into());
+        let d = w - b;
+        let m = i32::from(margin[i]);
+        texture[i] = d as f32;
+        quality[i] = m as f32;
+        let low = if w >= max_value { Status::Saturated as u8 } else { Status::LowContrast as u8 };
+        let s = if m >= contrast_i { Status::Valid as u8 } else { low };
+        status[i] = if d > shadow_i { s } else { Status::Shadow as u8 };
+    }
+    if let (Some(r), Some((p, q))) = (t.global_ratio, inp.finest) {
+        for i in 0..n {
+            let (p, q, b): (i32, i32, i32) = (p[i].into(), q[i].into(), black[i].into());
+            let ld = (p - q).abs() as f32;
+            let lg = 2.0 * (p.min(q) - b).max(0) as f32;
+            if status[i] == Status::Valid as u8 && lg > r * ld {
+                status[i] = Status::Global as u8;
             }
         }
-        if s == Status::Valid && (x.is_some_and(|x| x >= size.0) || y.is_some_and(|y| y >= size.1)) {
-            s = Status::OutOfRange;
-        }
-        status[i] = s as u8;
-        if s == Status::Valid {
-            if let (Some(o), Some(x)) = (proj_x.as_deref_mut(), x) {
-                o[i] = x as f32;
+    }
+    for (code, limit) in [(inp.code_x, size.0), (inp.code_y, size.1)] {
+        if let Some(code) = code {
+            let code = &code[..n];
+            // A 65536-wide axis uses every 16-bit code: nothing is out of range.
+            let Ok(limit) = u16::try_from(limit) else { continue };
+            for i in 0..n {
+                let out = gray_decode16(code[i]) >= limit;
+                let st = status[i];
+                status[i] = if st == Status::Valid as u8 && out { Status::OutOfRange as u8 } else { st };
             }
-            if let (Some(o), Some(y)) = (proj_y.as_deref_mut(), y) {
-                o[i] = y as f32;
+        }
+    }
+    for (code, o) in [(inp.code_x, proj_x), (inp.code_y, proj_y)] {
+        if let (Some(code), Some(o)) = (code, o) {
+            let (code, o) = (&code[..n], &mut o[..n]);
+            for i in 0..n {
+                let v = f32::from(gray_decode16(code[i]));
+                o[i] = if status[i] == Status::Valid as u8 { v } else { f32::NAN };
             }
         }
     }
@@ -607,17 +645,13 @@ mod tests {
         let codec = GrayCode::new(16, 4).unwrap();
         let kinds = codec.frames();
         // A dark scene: white == black + 10 everywhere -> shadow.
-        let frames: Vec<Image<u8>> = kinds
-            .iter()
-            .map(|k| Image::new(16, 4, if matches!(k, FrameKind::White) { 20 } else { 10 }))
-            .collect();
+        let frames: Vec<Image<u8>> =
+            kinds.iter().map(|k| Image::new(16, 4, if matches!(k, FrameKind::White) { 20 } else { 10 })).collect();
         let corr = codec.decode(&FrameStack::U8(frames.clone()), &kinds).unwrap();
         assert_eq!(corr.status_counts()[Status::Shadow as usize], 64);
         // Bright white, but pos == inv -> low contrast.
-        let frames2: Vec<Image<u8>> = kinds
-            .iter()
-            .map(|k| Image::new(16, 4, if matches!(k, FrameKind::White) { 200 } else { 10 }))
-            .collect();
+        let frames2: Vec<Image<u8>> =
+            kinds.iter().map(|k| Image::new(16, 4, if matches!(k, FrameKind::White) { 200 } else { 10 })).collect();
         let corr = codec.decode(&FrameStack::U8(frames2), &kinds).unwrap();
         assert_eq!(corr.status_counts()[Status::LowContrast as usize], 64);
         assert!(corr.proj_x.unwrap().as_slice().iter().all(|v| v.is_nan()));
