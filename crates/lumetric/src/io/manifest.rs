@@ -1,1 +1,396 @@
-//! The capture manifest.
+//! The capture manifest, `capture.toml`: what each frame of a capture is.
+//!
+//! ```toml
+//! version = 1
+//!
+//! [codec]
+//! name = "gray"
+//! projector = [1024, 768]     # width, height in projector pixels
+//! columns = true              # code projector x
+//! rows = true                 # code projector y
+//!
+//! [camera]                    # optional: checked against the frames
+//! size = [1280, 1024]
+//!
+//! [decode]                    # optional: thresholds in grey levels
+//! shadow = 40.0
+//! contrast = 5.0
+//!
+//! [[frame]]
+//! file = "frame_00.png"       # the camera frame, relative to the manifest
+//! pattern = "pattern_00.png"  # the projected pattern (optional)
+//! kind = "white"              # white | black | gray
+//!
+//! [[frame]]
+//! file = "frame_02.png"
+//! kind = "gray"
+//! axis = "x"                  # x (columns) | y (rows)
+//! bit = 9                     # 0 = least significant
+//! inverse = false
+//! ```
+//!
+//! `lumetric patterns` writes this file beside the patterns; a user who
+//! captured with their own hardware saves each camera frame under the `file`
+//! name it lists. A folder without a manifest can be read with a [`Layout`],
+//! e.g. [`Layout::OpenCvGrayCode`] for sets made with OpenCV's `GrayCodePattern`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::codec::gray::{GrayCode, GrayThresholds};
+use crate::codec::{Axis, FrameKind};
+
+/// The manifest format version this library reads and writes.
+pub const MANIFEST_VERSION: u32 = 1;
+
+/// An error in a manifest: the message names the field and what was expected.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ManifestError {
+    /// TOML syntax, an unknown key, or a value of the wrong type.
+    #[error("{0}")]
+    Toml(String),
+    /// A field holds a value outside what is allowed.
+    #[error("{field}: {why}")]
+    Field {
+        /// The field, e.g. `frame[3].bit`.
+        field: String,
+        /// What is wrong and what was expected.
+        why: String,
+    },
+}
+
+/// `[codec]`: which code was projected, for which projector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CodecSection {
+    /// Codec name: `"gray"`.
+    pub name: String,
+    /// Projector `[width, height]` in pixels.
+    pub projector: [u32; 2],
+    /// Whether projector columns (x) are coded.
+    #[serde(default = "yes")]
+    pub columns: bool,
+    /// Whether projector rows (y) are coded.
+    #[serde(default = "yes")]
+    pub rows: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// `[camera]`: the camera, to check the frames against.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSection {
+    /// Camera `[width, height]` in pixels.
+    pub size: [u32; 2],
+}
+
+/// `[decode]`: decoding thresholds in grey levels (see [`GrayThresholds`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DecodeSection {
+    /// Minimum white − black for a lit pixel.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shadow: Option<f32>,
+    /// Minimum |positive − inverse| per bit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contrast: Option<f32>,
+    /// Maximum global/direct ratio on the finest pattern.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub global_ratio: Option<f32>,
+}
+
+/// One `[[frame]]` entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameEntry {
+    /// Camera frame file, relative to the manifest's folder.
+    pub file: String,
+    /// Projected pattern file, relative to the manifest's folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pattern: Option<String>,
+    /// `white`, `black` or `gray`.
+    pub kind: String,
+    /// For `gray`: `x` or `y`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<Axis>,
+    /// For `gray`: the bit, 0 = least significant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bit: Option<u32>,
+    /// For `gray`: whether this is the inverted pattern.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inverse: Option<bool>,
+}
+
+impl FrameEntry {
+    /// An entry for a frame kind.
+    #[must_use]
+    pub fn new(file: String, pattern: Option<String>, kind: &FrameKind) -> Self {
+        let mut e = FrameEntry { file, pattern, kind: String::new(), axis: None, bit: None, inverse: None };
+        match *kind {
+            FrameKind::White => e.kind = "white".into(),
+            FrameKind::Black => e.kind = "black".into(),
+            FrameKind::Gray { axis, bit, inverse } => {
+                e.kind = "gray".into();
+                e.axis = Some(axis);
+                e.bit = Some(bit);
+                e.inverse = Some(inverse);
+            }
+        }
+        e
+    }
+
+    /// The frame kind; `index` names the entry in errors.
+    pub fn frame_kind(&self, index: usize) -> Result<FrameKind, ManifestError> {
+        let field = |f: &str| format!("frame[{index}].{f}");
+        let no = |f: &str, what: &str| -> Result<(), ManifestError> {
+            Err(ManifestError::Field { field: field(f), why: format!("not allowed for kind = \"{what}\"") })
+        };
+        match self.kind.as_str() {
+            k @ ("white" | "black") => {
+                if self.axis.is_some() {
+                    no("axis", k)?;
+                }
+                if self.bit.is_some() {
+                    no("bit", k)?;
+                }
+                if self.inverse.is_some() {
+                    no("inverse", k)?;
+                }
+                Ok(if k == "white" { FrameKind::White } else { FrameKind::Black })
+            }
+            "gray" => {
+                let axis = self.axis.ok_or_else(|| ManifestError::Field {
+                    field: field("axis"),
+                    why: "missing, expected \"x\" or \"y\" for a gray frame".into(),
+                })?;
+                let bit = self.bit.ok_or_else(|| ManifestError::Field {
+                    field: field("bit"),
+                    why: "missing, expected the bit number (0 = least significant)".into(),
+                })?;
+                Ok(FrameKind::Gray { axis, bit, inverse: self.inverse.unwrap_or(false) })
+            }
+            other => Err(ManifestError::Field {
+                field: field("kind"),
+                why: format!("\"{other}\" is not a frame kind, expected \"white\", \"black\" or \"gray\""),
+            }),
+        }
+    }
+}
+
+/// A parsed `capture.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Format version, [`MANIFEST_VERSION`].
+    pub version: u32,
+    /// The code that was projected.
+    pub codec: CodecSection,
+    /// The camera, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraSection>,
+    /// Decoding thresholds, when not the defaults.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decode: Option<DecodeSection>,
+    /// The frames in capture order.
+    #[serde(rename = "frame", default)]
+    pub frames: Vec<FrameEntry>,
+}
+
+/// A known frame order for folders without a manifest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// OpenCV `structured_light::GrayCodePattern`: column bits then row bits,
+    /// each MSB first as (positive, inverse), then white, then black; files in
+    /// natural name order. Needs the projector size.
+    OpenCvGrayCode {
+        /// Projector width.
+        width: u32,
+        /// Projector height.
+        height: u32,
+    },
+}
+
+impl Layout {
+    /// Frame kinds in order.
+    #[must_use]
+    pub fn kinds(&self) -> Vec<FrameKind> {
+        match *self {
+            Layout::OpenCvGrayCode { width, height } => GrayCode::opencv_layout(width, height),
+        }
+    }
+
+    /// A manifest for `files` (already in capture order).
+    pub fn manifest(&self, files: &[String]) -> Result<Manifest, ManifestError> {
+        let kinds = self.kinds();
+        if files.len() != kinds.len() {
+            return Err(ManifestError::Field {
+                field: "layout".into(),
+                why: format!("opencv-graycode for this projector needs {} frames, the folder has {}", kinds.len(), files.len()),
+            });
+        }
+        let Layout::OpenCvGrayCode { width, height } = *self;
+        Ok(Manifest {
+            version: MANIFEST_VERSION,
+            codec: CodecSection { name: "gray".into(), projector: [width, height], columns: true, rows: true },
+            camera: None,
+            decode: None,
+            frames: files.iter().zip(&kinds).map(|(f, k)| FrameEntry::new(f.clone(), None, k)).collect(),
+        })
+    }
+}
+
+impl Manifest {
+    /// A manifest for a codec's frames named `frame_NN.png`, with patterns `pattern_NN.png`.
+    #[must_use]
+    pub fn for_gray(codec: &GrayCode, kinds: &[FrameKind], with_patterns: bool) -> Self {
+        let digits = kinds.len().saturating_sub(1).to_string().len().max(2);
+        let (w, h) = crate::codec::Codec::projector_size(codec);
+        let has_axis = |a: Axis| kinds.iter().any(|k| matches!(k, FrameKind::Gray { axis, .. } if *axis == a));
+        Manifest {
+            version: MANIFEST_VERSION,
+            codec: CodecSection { name: "gray".into(), projector: [w, h], columns: has_axis(Axis::X), rows: has_axis(Axis::Y) },
+            camera: None,
+            decode: None,
+            frames: kinds
+                .iter()
+                .enumerate()
+                .map(|(i, k)| {
+                    FrameEntry::new(
+                        format!("frame_{i:0digits$}.png"),
+                        with_patterns.then(|| format!("pattern_{i:0digits$}.png")),
+                        k,
+                    )
+                })
+                .collect(),
+        }
+    }
+
+    /// Parses and validates a manifest; `name` (the file) prefixes every error.
+    pub fn parse(text: &str, name: &str) -> Result<Self, ManifestError> {
+        let m: Manifest = toml::from_str(text).map_err(|e| {
+            // toml's message spans several lines with a source excerpt; keep the first.
+            let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
+            let at = e.span().map(|s| line_of(text, s.start)).map(|l| format!(" (line {l})")).unwrap_or_default();
+            ManifestError::Toml(format!("{name}: {msg}{at}"))
+        })?;
+        m.validate().map_err(|e| match e {
+            ManifestError::Field { field, why } => ManifestError::Field { field: format!("{name}: {field}"), why },
+            other => other,
+        })?;
+        Ok(m)
+    }
+
+    /// Checks values that the TOML types cannot.
+    pub fn validate(&self) -> Result<(), ManifestError> {
+        let bad = |field: &str, why: String| Err(ManifestError::Field { field: field.into(), why });
+        if self.version != MANIFEST_VERSION {
+            return bad("version", format!("{} is not supported, expected {MANIFEST_VERSION}", self.version));
+        }
+        if self.codec.name != "gray" {
+            return bad("codec.name", format!("\"{}\" is not a known codec, expected \"gray\"", self.codec.name));
+        }
+        let [w, h] = self.codec.projector;
+        if w == 0 || h == 0 || w > 65536 || h > 65536 {
+            return bad("codec.projector", format!("{w}x{h}, expected 1..=65536 in each direction"));
+        }
+        if self.frames.is_empty() {
+            return bad("frame", "no [[frame]] entry, expected one per captured frame".into());
+        }
+        let mut seen = std::collections::HashMap::new();
+        for (i, f) in self.frames.iter().enumerate() {
+            let kind = f.frame_kind(i)?;
+            if let FrameKind::Gray { axis, bit, .. } = kind {
+                let size = if axis == Axis::X { w } else { h };
+                let n = crate::codec::gray::bits_for(size);
+                if bit >= n {
+                    return bad(&format!("frame[{i}].bit"), format!("{bit}, expected 0..{n} for a projector {size} px along {axis:?}"));
+                }
+            }
+            if f.file.is_empty() {
+                return bad(&format!("frame[{i}].file"), "empty, expected a file name".into());
+            }
+            if let Some(j) = seen.insert(f.file.clone(), i) {
+                return bad(&format!("frame[{i}].file"), format!("\"{}\" is also frame[{j}]", f.file));
+            }
+        }
+        Ok(())
+    }
+
+    /// Frame kinds in capture order (the manifest must be valid).
+    pub fn kinds(&self) -> Result<Vec<FrameKind>, ManifestError> {
+        self.frames.iter().enumerate().map(|(i, f)| f.frame_kind(i)).collect()
+    }
+
+    /// The Gray codec this manifest describes, with its thresholds.
+    pub fn gray_codec(&self) -> Result<GrayCode, ManifestError> {
+        let [w, h] = self.codec.projector;
+        let mut codec = GrayCode::with_axes(w, h, self.codec.columns, self.codec.rows)
+            .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
+        let mut t = GrayThresholds::default();
+        if let Some(d) = self.decode {
+            t.shadow = d.shadow.unwrap_or(t.shadow);
+            t.contrast = d.contrast.unwrap_or(t.contrast);
+            t.global_ratio = d.global_ratio.or(t.global_ratio);
+        }
+        codec.thresholds = t;
+        Ok(codec)
+    }
+
+    /// The manifest as TOML.
+    #[must_use]
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::codec::Codec;
+
+    #[test]
+    fn round_trips_through_toml() {
+        let codec = GrayCode::new(1024, 768).unwrap();
+        let m = Manifest::for_gray(&codec, &codec.frames(), true);
+        let text = m.to_toml_string();
+        let back = Manifest::parse(&text, "capture.toml").unwrap();
+        assert_eq!(back, m);
+        assert_eq!(back.kinds().unwrap(), codec.frames());
+        assert_eq!(back.frames[0].file, "frame_00.png");
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let text = "version = 1\nfoo = 3\n[codec]\nname = \"gray\"\nprojector = [8, 8]\n";
+        let e = Manifest::parse(text, "capture.toml").unwrap_err().to_string();
+        assert!(e.starts_with("capture.toml: unknown field `foo`"), "{e}");
+        assert!(!e.contains('\n'));
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let base = "version = 1\n[codec]\nname = \"gray\"\nprojector = [8, 8]\n";
+        let e = Manifest::parse(&format!("{base}[[frame]]\nfile = \"a.png\"\nkind = \"gray\"\naxis = \"x\"\nbit = 3\n"), "c.toml");
+        assert_eq!(e.unwrap_err().to_string(), "c.toml: frame[0].bit: 3, expected 0..3 for a projector 8 px along X");
+        let e = Manifest::parse(&format!("{base}[[frame]]\nfile = \"a.png\"\nkind = \"grey\"\n"), "c.toml");
+        assert!(e.unwrap_err().to_string().contains("frame[0].kind: \"grey\" is not a frame kind"));
+        let e = Manifest::parse(base, "c.toml").unwrap_err().to_string();
+        assert!(e.contains("no [[frame]] entry"), "{e}");
+    }
+
+    #[test]
+    fn opencv_layout_needs_the_right_count() {
+        let l = Layout::OpenCvGrayCode { width: 1024, height: 768 };
+        let files: Vec<String> = (0..42).map(|i| format!("graycode_{i:02}.png")).collect();
+        let m = l.manifest(&files).unwrap();
+        assert_eq!(m.kinds().unwrap()[0], FrameKind::Gray { axis: Axis::X, bit: 9, inverse: false });
+        assert_eq!(m.kinds().unwrap()[41], FrameKind::Black);
+        assert!(l.manifest(&files[..41]).unwrap_err().to_string().contains("needs 42 frames, the folder has 41"));
+    }
+}
