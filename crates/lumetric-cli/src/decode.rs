@@ -1,0 +1,162 @@
+//! `lumetric decode`: a capture folder → correspondence maps.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Args;
+use lumetric::codec::{Codec, Correspondence, Status};
+use lumetric::io::capture::load_capture;
+use lumetric::io::manifest::Layout;
+use lumetric::io::preview::{write_label_png, write_preview, Colormap, PreviewOptions, STATUS_PALETTE};
+use lumetric::io::{write_tiff_f32, ColorPolicy};
+use serde_json::json;
+
+use crate::util::{parse_size, prepare_out_dir, write_json};
+
+/// Frame orders for folders without a capture.toml.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LayoutArg {
+    /// OpenCV structured_light GrayCodePattern: column bits then row bits, each MSB
+    /// first as (positive, inverse), then white, then black; files in natural order.
+    OpencvGraycode,
+}
+
+/// Options of `lumetric decode`.
+#[derive(Debug, Args)]
+pub struct DecodeArgs {
+    /// Folder with the camera frames and their capture.toml.
+    pub capture: PathBuf,
+    /// Output folder for the maps.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Read a folder without capture.toml in this frame order (needs --projector).
+    #[arg(long, value_enum)]
+    pub layout: Option<LayoutArg>,
+    /// Projector size WxH, for --layout.
+    #[arg(long, value_parser = parse_size)]
+    pub projector: Option<(u32, u32)>,
+    /// Minimum white − black for a lit pixel, grey levels (default 40, or capture.toml's).
+    #[arg(long)]
+    pub shadow: Option<f32>,
+    /// Minimum |positive − inverse| for every bit, grey levels (default 5, or capture.toml's).
+    #[arg(long)]
+    pub contrast: Option<f32>,
+    /// Flag pixels whose global light on the finest pattern exceeds RATIO × direct light.
+    #[arg(long, value_name = "RATIO")]
+    pub global_ratio: Option<f32>,
+    /// Convert colour frames to grey instead of refusing them.
+    #[arg(long)]
+    pub grey: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Resolves `--layout` and `--projector` into a [`Layout`].
+pub fn layout_from_args(layout: Option<LayoutArg>, projector: Option<(u32, u32)>) -> Result<Option<Layout>> {
+    match layout {
+        None => Ok(None),
+        Some(LayoutArg::OpencvGraycode) => {
+            let (width, height) = projector.context(
+                "--layout opencv-graycode needs --projector WxH, the size of the projected patterns (e.g. 1024x768)",
+            )?;
+            Ok(Some(Layout::OpenCvGrayCode { width, height }))
+        }
+    }
+}
+
+/// Loads and decodes a capture folder.
+pub fn decode_folder(
+    dir: &Path,
+    layout: Option<Layout>,
+    grey: bool,
+    thresholds: (Option<f32>, Option<f32>, Option<f32>),
+) -> Result<(Correspondence, lumetric::io::capture::Capture)> {
+    let policy = if grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
+    let capture = load_capture(dir, layout, policy)?;
+    let mut codec = capture.manifest.gray_codec()?;
+    let (shadow, contrast, global) = thresholds;
+    if let Some(s) = shadow {
+        codec.thresholds.shadow = s;
+    }
+    if let Some(c) = contrast {
+        codec.thresholds.contrast = c;
+    }
+    if global.is_some() {
+        codec.thresholds.global_ratio = global;
+    }
+    let corr = codec.decode(&capture.frames, &capture.kinds).with_context(|| format!("{}", dir.display()))?;
+    Ok((corr, capture))
+}
+
+/// Writes the maps of a correspondence into `out` and returns a JSON summary.
+pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_json::Value> {
+    let (pw, ph) = corr.projector_size;
+    for (name, map, size) in [("proj_x", &corr.proj_x, pw), ("proj_y", &corr.proj_y, ph)] {
+        if let Some(map) = map {
+            write_tiff_f32(&out.join(format!("{name}.tiff")), map)?;
+            let opts = PreviewOptions {
+                range: Some((0.0, size as f32 - 1.0)),
+                colormap: Colormap::Turbo,
+                unit: "px".into(),
+                title: Some(format!("projector {}", &name[5..])),
+            };
+            write_preview(&out.join(format!("{name}.png")), map, &opts)?;
+        }
+    }
+    write_tiff_f32(&out.join("quality.tiff"), &corr.quality)?;
+    write_tiff_f32(&out.join("texture.tiff"), &corr.texture)?;
+    lumetric::io::write_png_u8(&out.join("status.png"), &corr.status)?;
+    write_label_png(&out.join("status_preview.png"), &corr.status, &STATUS_PALETTE)?;
+    let (w, h) = corr.size();
+    let counts = corr.status_counts();
+    let mut by_status = serde_json::Map::new();
+    for s in Status::ALL {
+        by_status.insert(s.name().into(), json!(counts[s as usize]));
+    }
+    Ok(json!({
+        "camera_size": [w, h],
+        "projector_size": [pw, ph],
+        "pixels": w * h,
+        "valid_pixels": corr.valid_count(),
+        "valid_fraction": corr.valid_count() as f64 / (w * h).max(1) as f64,
+        "status_counts": by_status,
+        "files": {
+            "proj_x": corr.proj_x.as_ref().map(|_| "proj_x.tiff"),
+            "proj_y": corr.proj_y.as_ref().map(|_| "proj_y.tiff"),
+            "status": "status.png",
+            "quality": "quality.tiff",
+            "texture": "texture.tiff",
+        },
+    }))
+}
+
+/// Runs `lumetric decode`.
+pub fn run(args: &DecodeArgs) -> Result<()> {
+    let layout = layout_from_args(args.layout, args.projector)?;
+    let t0 = std::time::Instant::now();
+    let (corr, capture) = decode_folder(&args.capture, layout, args.grey, (args.shadow, args.contrast, args.global_ratio))?;
+    let out = prepare_out_dir(&args.out, &[&args.capture])?;
+    let mut summary = write_correspondence(&out, &corr)?;
+    summary["capture"] = json!(args.capture.display().to_string());
+    summary["frames"] = json!(capture.files.len());
+    summary["elapsed_s"] = json!(t0.elapsed().as_secs_f64());
+    // The manifest travels with the maps so `reconstruct` knows what was coded.
+    let manifest = capture.manifest.to_toml_string();
+    lumetric::io::write_atomic(&out.join("capture.toml"), |w| std::io::Write::write_all(w, manifest.as_bytes()))?;
+    write_json(&out.join("decode.json"), &summary)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        let (w, h) = corr.size();
+        println!(
+            "decoded {} frames of {w}x{h}: {} of {} pixels valid ({:.1} %); maps in {}",
+            capture.files.len(),
+            corr.valid_count(),
+            w * h,
+            100.0 * corr.valid_count() as f64 / (w * h).max(1) as f64,
+            out.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,53 @@
+//! Helpers shared by the subcommands: output folders, sizes, progress.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// Parses `WxH` (e.g. `1024x768`).
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("\"{s}\": expected WIDTHxHEIGHT, e.g. 1024x768"))?;
+    let w: u32 = w.trim().parse().map_err(|_| format!("\"{s}\": width is not a whole number"))?;
+    let h: u32 = h.trim().parse().map_err(|_| format!("\"{s}\": height is not a whole number"))?;
+    if w == 0 || h == 0 {
+        return Err(format!("\"{s}\": width and height must be positive"));
+    }
+    Ok((w, h))
+}
+
+/// Creates the output folder and refuses one that is (or holds) an input folder,
+/// so that no input is ever overwritten.
+pub fn prepare_out_dir(out: &Path, inputs: &[&Path]) -> Result<PathBuf> {
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    let out_c = out.canonicalize().with_context(|| format!("{}: cannot resolve", out.display()))?;
+    for input in inputs {
+        let Ok(in_c) = input.canonicalize() else { continue };
+        let in_dir = if in_c.is_file() { in_c.parent().map(Path::to_path_buf).unwrap_or_default() } else { in_c };
+        if in_dir == out_c {
+            bail!("{}: the output folder is the input folder {}; choose another --out so no input is overwritten", out.display(), input.display());
+        }
+    }
+    Ok(out.to_path_buf())
+}
+
+/// A spinner for a long step: drawn on a terminal, silent in a pipe.
+pub fn step(msg: &str) -> ProgressBar {
+    let pb = ProgressBar::new_spinner();
+    if std::io::stderr().is_terminal() {
+        pb.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap_or_else(|_| ProgressStyle::default_spinner()));
+        pb.enable_steady_tick(std::time::Duration::from_millis(100));
+    } else {
+        pb.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    pb.set_message(msg.to_string());
+    pb
+}
+
+/// Writes JSON to `path` through a temporary file.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    lumetric::io::write_atomic(path, |w| std::io::Write::write_all(w, format!("{text}\n").as_bytes()))?;
+    Ok(())
+}

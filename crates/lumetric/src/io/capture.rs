@@ -1,0 +1,207 @@
+//! Loading a capture from a folder: the manifest (or a [`Layout`]) and its frames.
+
+use std::path::{Path, PathBuf};
+
+use super::image_io::{read_frames, ColorPolicy};
+use super::manifest::{Layout, Manifest, ManifestError};
+use super::IoError;
+use crate::codec::FrameKind;
+use crate::frames::FrameStack;
+
+/// The manifest file name inside a capture folder.
+pub const MANIFEST_FILE: &str = "capture.toml";
+
+/// Why a capture folder cannot be loaded. Every message names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    /// The folder does not exist or is not a folder.
+    #[error("{0}: not a folder")]
+    NotADir(PathBuf),
+    /// No manifest and no layout given.
+    #[error("{0}: no capture.toml, expected one beside the frames (or pass a layout such as --layout opencv-graycode)")]
+    NoManifest(PathBuf),
+    /// A layout was given but the folder holds no image.
+    #[error("{0}: no image files, expected .png, .bmp or .tif frames")]
+    Empty(PathBuf),
+    /// The manifest is invalid.
+    #[error(transparent)]
+    Manifest(#[from] ManifestError),
+    /// A frame the manifest lists is not there.
+    #[error("{path}: missing, {manifest} lists it as the {what} frame")]
+    MissingFrame {
+        /// The missing file.
+        path: PathBuf,
+        /// The manifest (or layout) that lists it.
+        manifest: String,
+        /// What the frame is.
+        what: String,
+    },
+    /// The frames disagree with the camera size in the manifest.
+    #[error("{path} is {got_w}x{got_h}, capture.toml [camera] size is {want_w}x{want_h}")]
+    CameraSize {
+        /// The first frame.
+        path: PathBuf,
+        /// Its width.
+        got_w: usize,
+        /// Its height.
+        got_h: usize,
+        /// The manifest's width.
+        want_w: u32,
+        /// The manifest's height.
+        want_h: u32,
+    },
+    /// Reading a file failed.
+    #[error(transparent)]
+    Io(#[from] IoError),
+}
+
+/// A loaded capture.
+#[derive(Debug, Clone)]
+pub struct Capture {
+    /// The folder.
+    pub dir: PathBuf,
+    /// The manifest (read, or made from the layout).
+    pub manifest: Manifest,
+    /// What each frame is.
+    pub kinds: Vec<FrameKind>,
+    /// The frames' files, in capture order.
+    pub files: Vec<PathBuf>,
+    /// The frames.
+    pub frames: FrameStack,
+}
+
+/// Describes a frame kind for messages: `white`, `gray x bit 3 inverse`.
+#[must_use]
+pub fn describe(kind: &FrameKind) -> String {
+    match kind {
+        FrameKind::White => "white".into(),
+        FrameKind::Black => "black".into(),
+        FrameKind::Gray { axis, bit, inverse } => {
+            let a = if *axis == crate::codec::Axis::X { "x" } else { "y" };
+            format!("gray {a} bit {bit}{}", if *inverse { " inverse" } else { "" })
+        }
+    }
+}
+
+/// True for file names lumetric reads as frames.
+#[must_use]
+pub fn is_image_file(p: &Path) -> bool {
+    matches!(
+        p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(),
+        Some("png" | "bmp" | "tif" | "tiff")
+    )
+}
+
+/// Orders names with their digit runs compared as numbers: `2.bmp` before `10.bmp`.
+#[must_use]
+pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+    fn chunks(s: &str) -> Vec<(bool, &str)> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        let bytes = s.as_bytes();
+        for i in 1..=bytes.len() {
+            if i == bytes.len() || bytes[i].is_ascii_digit() != bytes[start].is_ascii_digit() {
+                out.push((bytes[start].is_ascii_digit(), &s[start..i]));
+                start = i;
+            }
+        }
+        out
+    }
+    let (ca, cb) = (chunks(a), chunks(b));
+    for ((da, sa), (db, sb)) in ca.iter().zip(&cb) {
+        let ord = if *da && *db {
+            let (ta, tb) = (sa.trim_start_matches('0'), sb.trim_start_matches('0'));
+            ta.len().cmp(&tb.len()).then(ta.cmp(tb)).then(sa.len().cmp(&sb.len()))
+        } else {
+            sa.cmp(sb)
+        };
+        if ord.is_ne() {
+            return ord;
+        }
+    }
+    ca.len().cmp(&cb.len())
+}
+
+/// Image files of a folder in natural order.
+pub fn list_images(dir: &Path) -> Result<Vec<String>, CaptureError> {
+    let rd = std::fs::read_dir(dir).map_err(|_| CaptureError::NotADir(dir.to_path_buf()))?;
+    let mut names: Vec<String> = rd
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| is_image_file(Path::new(n)))
+        .collect();
+    names.sort_by(|a, b| natural_cmp(a, b));
+    Ok(names)
+}
+
+/// Loads a capture folder: `capture.toml` when there, else the `layout` over the
+/// folder's images in natural order. With both, the layout wins (the manifest
+/// may describe the patterns of another set).
+pub fn load_capture(dir: &Path, layout: Option<Layout>, policy: ColorPolicy) -> Result<Capture, CaptureError> {
+    if !dir.is_dir() {
+        return Err(CaptureError::NotADir(dir.to_path_buf()));
+    }
+    let manifest_path = dir.join(MANIFEST_FILE);
+    let (manifest, source) = match layout {
+        Some(layout) => {
+            let names = list_images(dir)?;
+            if names.is_empty() {
+                return Err(CaptureError::Empty(dir.to_path_buf()));
+            }
+            let m = layout.manifest(&names).map_err(|e| match e {
+                ManifestError::Field { field, why } => {
+                    ManifestError::Field { field: format!("{}: {field}", dir.display()), why }
+                }
+                other => other,
+            })?;
+            (m, "the layout".to_string())
+        }
+        None => {
+            if !manifest_path.is_file() {
+                return Err(if list_images(dir)?.is_empty() {
+                    CaptureError::Empty(dir.to_path_buf())
+                } else {
+                    CaptureError::NoManifest(dir.to_path_buf())
+                });
+            }
+            let text = std::fs::read_to_string(&manifest_path)
+                .map_err(|e| IoError::Read { path: manifest_path.clone(), source: e })?;
+            let name = manifest_path.display().to_string();
+            (Manifest::parse(&text, &name)?, name)
+        }
+    };
+    let kinds = manifest.kinds()?;
+    let files: Vec<PathBuf> = manifest.frames.iter().map(|f| dir.join(&f.file)).collect();
+    for (path, kind) in files.iter().zip(&kinds) {
+        if !path.is_file() {
+            return Err(CaptureError::MissingFrame { path: path.clone(), manifest: source, what: describe(kind) });
+        }
+    }
+    let frames = read_frames(&files, policy)?;
+    if let Some(cam) = &manifest.camera {
+        let (w, h) = frames.size();
+        if (w, h) != (cam.size[0] as usize, cam.size[1] as usize) {
+            return Err(CaptureError::CameraSize {
+                path: files[0].clone(),
+                got_w: w,
+                got_h: h,
+                want_w: cam.size[0],
+                want_h: cam.size[1],
+            });
+        }
+    }
+    Ok(Capture { dir: dir.to_path_buf(), manifest, kinds, files, frames })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn natural_order_compares_numbers() {
+        let mut v = vec!["10.bmp", "2.bmp", "1.bmp", "graycode_03.png", "graycode_12.png", "a.png"];
+        v.sort_by(|a, b| natural_cmp(a, b));
+        assert_eq!(v, ["1.bmp", "2.bmp", "10.bmp", "a.png", "graycode_03.png", "graycode_12.png"]);
+    }
+}
