@@ -453,6 +453,8 @@ def main():
         "numpy_decode_s": t_np, "numpy_decode_mpx_per_s": mpx / t_np,
         "numpy_decode_fast_s": t_npf, "numpy_decode_fast_mpx_per_s": mpx / t_npf,
         "cv2_png_load_42_frames_s": t_load,
+        "load_average_1min_after": os.getloadavg()[0],
+        "cpu_count": os.cpu_count(),
     }
     if use_lumetric:
         timing["lumetric_cli_s"] = results["poses"].get(f"capture_{args.timing_pose}", {}).get(
@@ -505,7 +507,9 @@ def markdown(r, args):
     L.append(row)
     L.append("")
     t = r["timing"]
-    L.append(f"Timing, {t['pose']}, frames in memory, best of {t['runs']} ({t['camera_mpx']:.2f} Mpx per camera):")
+    L.append(f"Timing, {t['pose']}, frames in memory, single thread, best of {t['runs']} "
+             f"({t['camera_mpx']:.2f} Mpx per camera; 1-min load average {t['load_average_1min_after']:.1f} "
+             f"on {t['cpu_count']} CPUs):")
     L.append("")
     L.append("| decoder | seconds | camera Mpx/s |")
     L.append("|---|---:|---:|")
