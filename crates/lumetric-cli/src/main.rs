@@ -1,7 +1,10 @@
 //! `lumetric`: structured light and multi-view imaging to trusted 3D measurements.
 
 mod decode;
+mod demo;
 mod patterns;
+mod reconstruct;
+mod simulate;
 mod util;
 
 use std::process::ExitCode;
@@ -18,10 +21,16 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the built-in Gray-code scan on the virtual rig and score it against ground truth.
+    Demo(demo::DemoArgs),
     /// Write Gray-code projector patterns and the capture.toml that describes them.
     Patterns(patterns::PatternsArgs),
     /// Decode a capture folder into projector-coordinate maps (float TIFF + previews).
     Decode(decode::DecodeArgs),
+    /// Triangulate decoded maps with a calibrated rig into a point cloud, mesh and depth map.
+    Reconstruct(reconstruct::ReconstructArgs),
+    /// Simulate a Gray-code capture of a built-in scene (frames, capture.toml, rig.toml, truth).
+    Simulate(simulate::SimulateArgs),
 }
 
 fn run() -> anyhow::Result<()> {
@@ -29,6 +38,9 @@ fn run() -> anyhow::Result<()> {
     match &cli.command {
         Command::Patterns(a) => patterns::run(a),
         Command::Decode(a) => decode::run(a),
+        Command::Demo(a) => demo::run(a),
+        Command::Reconstruct(a) => reconstruct::run(a),
+        Command::Simulate(a) => simulate::run(a),
     }
 }
 

@@ -1,0 +1,137 @@
+//! `lumetric demo`: the whole Gray-code scan on the virtual rig, scored against truth.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+use lumetric::codec::gray::GrayCode;
+use lumetric::geom::triangulate::{depth_image, Method, TriangulateOptions};
+use lumetric::image::Image;
+use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
+use lumetric::io::preview::{write_preview, Colormap, PreviewOptions};
+use lumetric_sim::eval::{run_gray_scan, GrayScan};
+use serde_json::json;
+
+use crate::util::{prepare_out_dir, step, write_json};
+
+/// Options of `lumetric demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "lumetric-demo")]
+    pub out: PathBuf,
+    /// Noise seed of the virtual rig.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write ASCII PLY instead of binary.
+    #[arg(long)]
+    pub ascii: bool,
+    /// Also write the mesh as OBJ.
+    #[arg(long)]
+    pub obj: bool,
+    /// Print report.json to standard output instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `lumetric demo`.
+pub fn run(args: &DemoArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let out = prepare_out_dir(&args.out, &[])?;
+    let pb = step("ray casting the demo scene (1280x1024 camera, 1024x768 projector)");
+    let mut opts = lumetric_sim::SimOptions { seed: args.seed, ..lumetric_sim::SimOptions::default() };
+    opts.validate()?;
+    let mut rig = lumetric_sim::scenes::demo_rig_with(opts)?;
+    let setup_s = t0.elapsed().as_secs_f64();
+    pb.set_message("capturing, decoding and triangulating 42 Gray-code frames");
+    let (pw, ph) = lumetric::hw::ProCam::projector_size(&rig);
+    let codec = GrayCode::new(pw, ph)?;
+    let tri = TriangulateOptions { method: Method::Column, ..TriangulateOptions::default() };
+    let scan = run_gray_scan(&mut rig, &codec, &tri, setup_s)?;
+    pb.set_message("writing cloud, mesh and previews");
+    let files = write_outputs(&out, &scan, rig.ground_truth(), args)?;
+    pb.finish_and_clear();
+    let elapsed_s = t0.elapsed().as_secs_f64();
+
+    let r = &scan.report;
+    let mut report = serde_json::to_value(r)?;
+    report["elapsed_s"] = json!(elapsed_s);
+    report["stage_times_s"] = serde_json::to_value(&scan.times)?;
+    report["camera_size"] = json!([rig.camera().width, rig.camera().height]);
+    report["projector_size"] = json!([pw, ph]);
+    report["frames"] = json!(scan.frames.len());
+    report["seed"] = json!(args.seed);
+    report["sim_options"] = json!(format!("{:?}", rig.options()));
+    report["files"] = json!(files);
+    write_json(&out.join("report.json"), &report)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("lumetric demo: Gray-code scan of a plane with a box, a step and a sphere (virtual rig)");
+        println!(
+            "  {} frames of {}x{}; {} lit pixels, {} valid ({:.1} % of lit)",
+            scan.frames.len(),
+            rig.camera().width,
+            rig.camera().height,
+            r.lit_pixels,
+            r.valid_pixels,
+            100.0 * r.completeness
+        );
+        println!(
+            "  decoded column exact on {:.3} % of valid lit pixels; {:.4} % of shadowed pixels reported valid",
+            100.0 * r.exact_column_fraction,
+            100.0 * r.false_valid_fraction
+        );
+        println!(
+            "  point error: RMS {:.4} mm, p99 {:.4} mm; column quantisation alone: RMS {:.4} mm (ratio {:.3})",
+            r.rms_error_mm, r.p99_error_mm, r.quantization_rms_mm, r.error_to_quantization_ratio
+        );
+        println!(
+            "  {} points, {} triangles; {:.2} s in all (decode {:.1} ms); outputs in {}",
+            scan.cloud.len(),
+            scan.mesh.faces.len(),
+            elapsed_s,
+            scan.times.decode_s * 1e3,
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+fn write_outputs(out: &Path, scan: &GrayScan, truth: &lumetric_sim::GroundTruth, args: &DemoArgs) -> Result<Vec<String>> {
+    let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
+    let mut files = vec!["cloud.ply".to_string(), "mesh.ply".into(), "depth.tiff".into(), "depth.png".into()];
+    write_cloud_ply(&out.join("cloud.ply"), &scan.cloud, format)?;
+    write_mesh_ply(&out.join("mesh.ply"), &scan.mesh, format)?;
+    if args.obj {
+        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &scan.mesh)?;
+        files.push("mesh.obj".into());
+    }
+    let depth = depth_image(&scan.points);
+    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let preview = PreviewOptions { unit: "mm".into(), title: Some("depth z".into()), ..PreviewOptions::default() };
+    write_preview(&out.join("depth.png"), &depth, &preview)?;
+    // Per-pixel distance to the true surface point: where the scan is wrong.
+    let (w, h) = depth.size();
+    let err = Image::from_fn(w, h, |x, y| {
+        let p = scan.points.points[(x, y)];
+        let t = truth.points[(x, y)];
+        if p[0].is_finite() && truth.lit[(x, y)] {
+            (0..3).map(|k| (p[k] - t[k]).powi(2)).sum::<f32>().sqrt()
+        } else {
+            f32::NAN
+        }
+    });
+    let err_opts = PreviewOptions {
+        range: Some((0.0, 3.0 * scan.report.quantization_rms_mm as f32)),
+        colormap: Colormap::Viridis,
+        unit: "mm".into(),
+        title: Some("error vs truth".into()),
+    };
+    write_preview(&out.join("error.png"), &err, &err_opts)?;
+    files.push("error.png".into());
+    crate::decode::write_correspondence(out, &scan.correspondence)?;
+    files.extend(["proj_x.tiff", "proj_y.tiff", "proj_x.png", "proj_y.png", "status.png", "status_preview.png"].map(String::from));
+    Ok(files)
+}

@@ -1,0 +1,156 @@
+//! `lumetric reconstruct`: correspondence maps + a calibrated rig → cloud, mesh, depth.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use lumetric::codec::{Correspondence, Status};
+use lumetric::frames::Frame;
+use lumetric::geom::rig::Rig;
+use lumetric::geom::triangulate::{self, depth_image, Method, MeshOptions, TriangulateOptions};
+use lumetric::image::Image;
+use lumetric::io::manifest::Manifest;
+use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
+use lumetric::io::preview::{write_preview, PreviewOptions};
+use serde_json::json;
+
+use crate::util::{parse_size, prepare_out_dir, write_json};
+
+/// Triangulation method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodArg {
+    /// Midpoint of the two rays when rows and columns were decoded, else column plane.
+    Auto,
+    /// Camera ray ∩ projector column plane.
+    Column,
+    /// Midpoint of the camera and projector rays.
+    Midpoint,
+}
+
+/// Options of `lumetric reconstruct`.
+#[derive(Debug, Args)]
+pub struct ReconstructArgs {
+    /// Folder written by `lumetric decode` (proj_x.tiff, proj_y.tiff, status.png, texture.tiff, capture.toml).
+    pub decoded: PathBuf,
+    /// Calibrated rig: lumetric TOML, or OpenCV FileStorage YAML/XML (SLMaster or stereoCalibrate keys).
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Triangulation method.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub method: MethodArg,
+    /// Projector size WxH, when the rig file does not hold it.
+    #[arg(long, value_parser = parse_size)]
+    pub projector_size: Option<(u32, u32)>,
+    /// Midpoint: largest gap between the two rays, mm.
+    #[arg(long, default_value_t = 1.0)]
+    pub max_ray_gap_mm: f64,
+    /// Nearest and farthest accepted depth, mm, as MIN,MAX.
+    #[arg(long, value_delimiter = ',', num_args = 2)]
+    pub z_range_mm: Option<Vec<f64>>,
+    /// Mesh: drop triangles with an edge longer than this many pixel footprints.
+    #[arg(long, default_value_t = 4.0)]
+    pub max_edge_ratio: f64,
+    /// Write ASCII PLY instead of binary.
+    #[arg(long)]
+    pub ascii: bool,
+    /// Also write the mesh as OBJ.
+    #[arg(long)]
+    pub obj: bool,
+}
+
+fn read_optional_map(dir: &Path, name: &str) -> Result<Option<Image<f32>>> {
+    let p = dir.join(name);
+    if p.is_file() {
+        Ok(Some(lumetric::io::read_tiff_f32(&p)?))
+    } else {
+        Ok(None)
+    }
+}
+
+/// Reads the maps `lumetric decode` wrote back into a correspondence.
+pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
+    let manifest_path = dir.join("capture.toml");
+    let text = std::fs::read_to_string(&manifest_path)
+        .with_context(|| format!("{}: cannot read (expected the folder `lumetric decode` wrote)", manifest_path.display()))?;
+    let manifest = Manifest::parse(&text, &manifest_path.display().to_string())?;
+    let proj_x = read_optional_map(dir, "proj_x.tiff")?;
+    let proj_y = read_optional_map(dir, "proj_y.tiff")?;
+    if proj_x.is_none() && proj_y.is_none() {
+        bail!("{}: neither proj_x.tiff nor proj_y.tiff, expected the maps `lumetric decode` writes", dir.display());
+    }
+    let status_path = dir.join("status.png");
+    let status = match lumetric::io::read_frame(&status_path)? {
+        Frame::U8(s) => s,
+        Frame::U16(_) => bail!("{}: 16-bit, expected the 8-bit status codes `lumetric decode` writes", status_path.display()),
+    };
+    let size = status.size();
+    let texture = read_optional_map(dir, "texture.tiff")?.unwrap_or_else(|| Image::new(size.0, size.1, 1.0));
+    let quality = read_optional_map(dir, "quality.tiff")?.unwrap_or_else(|| Image::new(size.0, size.1, 0.0));
+    for (name, m) in [("proj_x.tiff", &proj_x), ("proj_y.tiff", &proj_y), ("texture.tiff", &Some(texture.clone()))] {
+        if let Some(m) = m {
+            if m.size() != size {
+                bail!("{}: {}x{}, status.png is {}x{}", dir.join(name).display(), m.width(), m.height(), size.0, size.1);
+            }
+        }
+    }
+    if let Some(bad) = status.as_slice().iter().find(|&&s| Status::from_code(s).is_none()) {
+        bail!("{}: status code {bad} is not one lumetric writes (0..=5)", status_path.display());
+    }
+    let [pw, ph] = manifest.codec.projector;
+    Ok(Correspondence { proj_x, proj_y, status, quality, texture, projector_size: (pw, ph) })
+}
+
+/// Runs `lumetric reconstruct`.
+pub fn run(args: &ReconstructArgs) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let corr = read_correspondence(&args.decoded)?;
+    let rig = Rig::load_with(&args.rig, args.projector_size.or(Some(corr.projector_size)))?;
+    let out = prepare_out_dir(&args.out, &[&args.decoded, &args.rig])?;
+    let method = match args.method {
+        MethodArg::Auto => Method::Auto,
+        MethodArg::Column => Method::Column,
+        MethodArg::Midpoint => Method::Midpoint,
+    };
+    let z_range_mm = match args.z_range_mm.as_deref() {
+        Some([a, b]) if a < b => (*a, *b),
+        Some(v) => bail!("--z-range-mm {v:?}: expected MIN,MAX with MIN < MAX"),
+        None => (0.0, f64::INFINITY),
+    };
+    let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap_mm, z_range_mm };
+    let points = triangulate::triangulate(&corr, &rig, &opts)?;
+    let cloud = triangulate::point_cloud(&points, &corr);
+    let mesh = triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
+    let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
+    write_cloud_ply(&out.join("cloud.ply"), &cloud, format)?;
+    write_mesh_ply(&out.join("mesh.ply"), &mesh, format)?;
+    if args.obj {
+        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &mesh)?;
+    }
+    let depth = depth_image(&points);
+    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let preview = PreviewOptions { unit: "mm".into(), title: Some("depth z".into()), ..PreviewOptions::default() };
+    write_preview(&out.join("depth.png"), &depth, &preview)?;
+    let z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
+    let (zmin, zmax) = z.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let summary = json!({
+        "decoded": args.decoded.display().to_string(),
+        "rig": args.rig.display().to_string(),
+        "valid_pixels": corr.valid_count(),
+        "points": cloud.len(),
+        "triangles": mesh.faces.len(),
+        "z_min_mm": zmin, "z_max_mm": zmax,
+        "baseline_mm": rig.baseline_mm(),
+        "elapsed_s": t0.elapsed().as_secs_f64(),
+    });
+    write_json(&out.join("reconstruct.json"), &summary)?;
+    println!(
+        "{} points, {} triangles, depth {zmin:.1}..{zmax:.1} mm; cloud.ply, mesh.ply, depth.png in {}",
+        cloud.len(),
+        mesh.faces.len(),
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,81 @@
+//! `lumetric simulate`: a Gray-code capture of a built-in scene on the virtual rig,
+//! written as a capture folder with its true rig and ground truth.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+use lumetric::codec::gray::GrayCode;
+use lumetric::codec::Codec;
+use lumetric::frames::FrameStack;
+use lumetric::io::manifest::{CameraSection, Manifest};
+
+use crate::util::{prepare_out_dir, step};
+
+/// Built-in scenes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SceneArg {
+    /// Plane with a box, a step and a sphere; 1280x1024 camera, 1024x768 projector.
+    Demo,
+    /// The same scene at 320x256 camera pixels (fast).
+    Small,
+}
+
+/// Options of `lumetric simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Output capture folder: frame_NN.png, capture.toml, rig.toml, truth_*.tiff.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Scene and rig.
+    #[arg(long, value_enum, default_value = "demo")]
+    pub scene: SceneArg,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Render without noise.
+    #[arg(long)]
+    pub noiseless: bool,
+}
+
+/// Runs `lumetric simulate`.
+pub fn run(args: &SimulateArgs) -> Result<()> {
+    let out = prepare_out_dir(&args.out, &[])?;
+    let pb = step("simulating a Gray-code capture");
+    let base = if args.noiseless { lumetric_sim::SimOptions::noiseless() } else { lumetric_sim::SimOptions::default() };
+    let opts = lumetric_sim::SimOptions { seed: args.seed, ..base };
+    let mut rig = match args.scene {
+        SceneArg::Demo => lumetric_sim::scenes::demo_rig_with(opts)?,
+        SceneArg::Small => lumetric_sim::scenes::small_demo_rig_with(opts)?,
+    };
+    let (pw, ph) = lumetric::hw::ProCam::projector_size(&rig);
+    let codec = GrayCode::new(pw, ph)?;
+    let kinds = codec.frames();
+    let frames = lumetric::hw::scan(&mut rig, &codec.patterns())?;
+    let mut manifest = Manifest::for_gray(&codec, &kinds, false);
+    let (cw, ch) = frames.size();
+    manifest.camera = Some(CameraSection { size: [cw as u32, ch as u32] });
+    for (i, entry) in manifest.frames.iter().enumerate() {
+        let path = out.join(&entry.file);
+        match &frames {
+            FrameStack::U8(f) => lumetric::io::write_png_u8(&path, &f[i])?,
+            FrameStack::U16(f) => lumetric::io::write_png_u16(&path, &f[i])?,
+        }
+    }
+    let text = format!("# Simulated by `lumetric simulate` (seed {}).\n{}", args.seed, manifest.to_toml_string());
+    lumetric::io::write_atomic(&out.join("capture.toml"), |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    lumetric_sim::eval::true_rig(&rig).save_toml(&out.join("rig.toml"))?;
+    let truth = rig.ground_truth();
+    lumetric::io::write_tiff_f32(&out.join("truth_proj_x.tiff"), &truth.proj_x)?;
+    lumetric::io::write_tiff_f32(&out.join("truth_proj_y.tiff"), &truth.proj_y)?;
+    lumetric::io::write_tiff_f32(&out.join("truth_depth.tiff"), &truth.depth)?;
+    lumetric::io::write_png_u8(&out.join("truth_lit.png"), &truth.lit.map(|&l| if l { 255 } else { 0 }))?;
+    pb.finish_and_clear();
+    println!(
+        "wrote {} frames ({cw}x{ch}), capture.toml, rig.toml and truth_*.tiff to {}; next: lumetric decode {} --out DECODED",
+        frames.len(),
+        out.display(),
+        out.display()
+    );
+    Ok(())
+}
