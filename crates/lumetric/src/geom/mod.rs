@@ -1,6 +1,7 @@
 //! Geometry: device models, the calibrated rig, triangulation.
 
 pub mod camera;
+pub mod opencv;
 pub mod rig;
 pub mod triangulate;
 

@@ -1,1 +1,796 @@
-//! The calibrated camera–projector rig.
+//! The calibrated camera–projector rig, and its files.
+//!
+//! The camera frame is the world frame. A rig is stored in lumetric's own TOML
+//! format, or read from (and written to) OpenCV `FileStorage` YAML/XML as
+//! calibration tools write it (see [`super::opencv`] and [`OpenCvKeys`]).
+//!
+//! The TOML format (lengths in mm, rotation row-major):
+//!
+//! ```toml
+//! units = "mm"          # optional; only "mm" is accepted
+//! rms_px = 0.12         # optional: reprojection RMS of the calibration
+//! comment = "bench rig" # optional
+//!
+//! [camera]
+//! width = 1280
+//! height = 1024
+//! fx = 1754.1
+//! fy = 1752.9
+//! cx = 645.4
+//! cy = 529.5
+//! projection = "pinhole"   # or "telecentric" (fx, fy in px/mm); optional
+//!
+//! [camera.distortion]      # optional; each coefficient optional (0)
+//! k1 = -0.071
+//! k2 = -0.185
+//! p1 = 0.00023
+//! p2 = 0.00055
+//! k3 = 1.84
+//!
+//! [projector]              # same keys as [camera]
+//! width = 1920
+//! # ...
+//!
+//! [projector_from_camera]  # X_projector = rotation · X_camera + translation
+//! rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+//! translation = [-108.2, -5.2, -15.7]
+//! ```
+//!
+//! Unknown keys are errors that name the key.
+
+use std::path::Path;
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::camera::{CameraModel, Distortion, Pose, Projection};
+use super::opencv::{FileStorage, FsMatrix, FsNode};
+
+/// Tolerance on `RᵀR = I` and `det R = 1` when a rig is validated.
+pub const ROTATION_TOLERANCE: f64 = 1e-6;
+
+/// An error reading, writing or validating a rig.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed, has an unknown key or a value of the wrong type.
+    #[error("{source_name}: {message}")]
+    Toml {
+        /// File name or `"<string>"`.
+        source_name: String,
+        /// The TOML parser's message (names the key and line).
+        message: String,
+    },
+    /// An OpenCV FileStorage file is malformed.
+    #[error("{source_name}, line {line}: {message}")]
+    Parse {
+        /// File name.
+        source_name: String,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A key the reader needs is absent.
+    #[error("{source_name}: key {key} is missing")]
+    MissingKey {
+        /// File name.
+        source_name: String,
+        /// The key.
+        key: String,
+    },
+    /// A key holds a value of the wrong shape or kind.
+    #[error("{source_name}: key {key} is {got}, expected {want}")]
+    KeyShape {
+        /// File name.
+        source_name: String,
+        /// The key.
+        key: String,
+        /// What it holds, e.g. `3x1`.
+        got: String,
+        /// What was expected, e.g. `3x3`.
+        want: String,
+    },
+    /// A field has an invalid value.
+    #[error("{source_name}: {field} {message}")]
+    Invalid {
+        /// File name or `"rig"`.
+        source_name: String,
+        /// The field, e.g. `projector.fx`.
+        field: String,
+        /// What is wrong and what was expected.
+        message: String,
+    },
+    /// The projector size is neither in the file nor given by the caller.
+    #[error("projector size: not in {source_name}, pass --projector-size WxH")]
+    ProjectorSizeMissing {
+        /// File name.
+        source_name: String,
+    },
+    /// The caller's projector size contradicts the file's.
+    #[error("projector size: {source_name} holds {file_w}x{file_h}, the caller passed {given_w}x{given_h}")]
+    ProjectorSizeConflict {
+        /// File name.
+        source_name: String,
+        /// Width in the file.
+        file_w: u32,
+        /// Height in the file.
+        file_h: u32,
+        /// Width passed.
+        given_w: u32,
+        /// Height passed.
+        given_h: u32,
+    },
+    /// An OpenCV file matches no known key set.
+    #[error("{source_name}: no known calibration keys (found {found}); expected SLMaster keys (M1, D1, S, M4, D4, Rlp, Tlp) or stereo keys (cam_int, cam_dist, proj_int, proj_dist, R, T)")]
+    UnknownKeys {
+        /// File name.
+        source_name: String,
+        /// The keys found, comma-separated.
+        found: String,
+    },
+    /// The rig cannot be written in the asked format.
+    #[error("{device}: {message}")]
+    Unsupported {
+        /// `camera` or `projector`.
+        device: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// A calibrated camera and projector. The camera frame is the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rig {
+    /// The camera.
+    pub camera: CameraModel,
+    /// The projector, modelled as an inverse camera.
+    pub projector: CameraModel,
+    /// Maps camera-frame points into the projector frame (mm).
+    pub projector_from_camera: Pose,
+}
+
+/// Optional descriptive fields of a rig TOML file.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RigMetadata {
+    /// Reprojection RMS of the calibration, px.
+    pub rms_px: Option<f64>,
+    /// Free text.
+    pub comment: Option<String>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RigToml {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    units: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rms_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    comment: Option<String>,
+    camera: CameraModel,
+    projector: CameraModel,
+    projector_from_camera: PoseToml,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PoseToml {
+    rotation: [[f64; 3]; 3],
+    translation: [f64; 3],
+}
+
+/// How a device's image size is stored in an OpenCV file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SizeKey {
+    /// One key holding `(width, height)` as a 2×1 / 1×2 matrix or a sequence.
+    Pair(String),
+    /// Two scalar keys.
+    Scalars {
+        /// Key of the width.
+        width: String,
+        /// Key of the height.
+        height: String,
+    },
+}
+
+/// The key names of a calibration in an OpenCV FileStorage file.
+///
+/// [`OpenCvKeys::default`] is the SLMaster set ([`OpenCvKeys::slmaster`]);
+/// [`OpenCvKeys::stereo`] a `stereoCalibrate`-like set. Intrinsic matrices are
+/// 3×3 `K`; distortion vectors 1×N or N×1 with N in {4, 5, 8, 12, 14} (terms after
+/// `k3` must be zero); the rotation is 3×3 (or a 3×1 Rodrigues vector) and with the
+/// translation (mm) maps camera points into the projector: `X_p = R·X_c + T`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OpenCvKeys {
+    /// Camera K.
+    pub camera_k: String,
+    /// Camera distortion.
+    pub camera_dist: String,
+    /// Camera image size.
+    pub camera_size: SizeKey,
+    /// Projector K.
+    pub projector_k: String,
+    /// Projector distortion.
+    pub projector_dist: String,
+    /// Projector size, when the format stores it.
+    pub projector_size: SizeKey,
+    /// Rotation camera → projector.
+    pub rotation: String,
+    /// Translation camera → projector, mm.
+    pub translation: String,
+}
+
+impl Default for OpenCvKeys {
+    fn default() -> Self {
+        Self::slmaster()
+    }
+}
+
+impl OpenCvKeys {
+    /// SLMaster's `caliInfo.yml`: `M1`, `D1`, `S` (2×1: w, h), `M4`, `D4`, `Rlp`, `Tlp`.
+    /// SLMaster does not store the projector size; lumetric writes it as `S4` (2×1).
+    #[must_use]
+    pub fn slmaster() -> Self {
+        Self {
+            camera_k: "M1".into(),
+            camera_dist: "D1".into(),
+            camera_size: SizeKey::Pair("S".into()),
+            projector_k: "M4".into(),
+            projector_dist: "D4".into(),
+            projector_size: SizeKey::Pair("S4".into()),
+            rotation: "Rlp".into(),
+            translation: "Tlp".into(),
+        }
+    }
+
+    /// A `stereoCalibrate`-like set: `cam_int`, `cam_dist`, `cam_width`, `cam_height`,
+    /// `proj_int`, `proj_dist`, `proj_width`, `proj_height`, `R`, `T`.
+    #[must_use]
+    pub fn stereo() -> Self {
+        Self {
+            camera_k: "cam_int".into(),
+            camera_dist: "cam_dist".into(),
+            camera_size: SizeKey::Scalars { width: "cam_width".into(), height: "cam_height".into() },
+            projector_k: "proj_int".into(),
+            projector_dist: "proj_dist".into(),
+            projector_size: SizeKey::Scalars { width: "proj_width".into(), height: "proj_height".into() },
+            rotation: "R".into(),
+            translation: "T".into(),
+        }
+    }
+
+    /// The known key set whose camera K is in `fs`: SLMaster first, then stereo.
+    #[must_use]
+    pub fn detect(fs: &FileStorage) -> Option<Self> {
+        [Self::slmaster(), Self::stereo()].into_iter().find(|k| fs.get(&k.camera_k).is_some())
+    }
+}
+
+impl Rig {
+    /// Parses lumetric's TOML rig format and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self, RigError> {
+        Ok(Self::parse_toml(text, "<string>")?.0)
+    }
+
+    /// Parses lumetric's TOML rig format with its optional metadata.
+    pub fn from_toml_str_with_metadata(text: &str) -> Result<(Self, RigMetadata), RigError> {
+        Self::parse_toml(text, "<string>")
+    }
+
+    fn parse_toml(text: &str, source: &str) -> Result<(Self, RigMetadata), RigError> {
+        let file: RigToml = toml::from_str(text).map_err(|e| RigError::Toml {
+            source_name: source.to_string(),
+            message: e.to_string().trim().to_string(),
+        })?;
+        if let Some(units) = &file.units {
+            if units != "mm" {
+                return Err(RigError::Invalid {
+                    source_name: source.to_string(),
+                    field: "units".into(),
+                    message: format!("is \"{units}\", expected \"mm\""),
+                });
+            }
+        }
+        let r = file.projector_from_camera.rotation;
+        let rotation = Matrix3::from_fn(|i, j| r[i][j]);
+        let rig = Rig {
+            camera: file.camera,
+            projector: file.projector,
+            projector_from_camera: Pose::new(rotation, Vector3::from(file.projector_from_camera.translation)),
+        };
+        rig.validate_as(source)?;
+        Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment }))
+    }
+
+    /// Writes lumetric's TOML rig format.
+    #[must_use]
+    pub fn to_toml_string(&self) -> String {
+        self.to_toml_string_with(&RigMetadata::default())
+    }
+
+    /// Writes lumetric's TOML rig format with metadata.
+    #[must_use]
+    pub fn to_toml_string_with(&self, meta: &RigMetadata) -> String {
+        let p = &self.projector_from_camera;
+        let file = RigToml {
+            units: Some("mm".into()),
+            rms_px: meta.rms_px,
+            comment: meta.comment.clone(),
+            camera: self.camera,
+            projector: self.projector,
+            projector_from_camera: PoseToml {
+                rotation: std::array::from_fn(|i| std::array::from_fn(|j| p.rotation[(i, j)])),
+                translation: [p.translation.x, p.translation.y, p.translation.z],
+            },
+        };
+        // Serialising plain numbers, strings and tables cannot fail.
+        toml::to_string(&file).unwrap_or_default()
+    }
+
+    /// Writes the TOML format to `path` through a temporary file and a rename, so a
+    /// crash never leaves a half-written rig.
+    pub fn save_toml(&self, path: &Path) -> Result<(), RigError> {
+        write_atomic(path, &self.to_toml_string())
+    }
+
+    /// Reads a rig file: TOML, or OpenCV YAML/XML with a detected key set
+    /// ([`OpenCvKeys::detect`]); chosen by extension (`.toml`, `.yml`, `.yaml`,
+    /// `.xml`), else by content. An OpenCV file without the projector size fails;
+    /// use [`Rig::load_with`].
+    pub fn load(path: &Path) -> Result<Self, RigError> {
+        Self::load_with(path, None)
+    }
+
+    /// [`Rig::load`] with the projector `(width, height)` for OpenCV files that lack it.
+    pub fn load_with(path: &Path, projector_size: Option<(u32, u32)>) -> Result<Self, RigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| RigError::Io { path: path.display().to_string(), source })?;
+        let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+        let opencv = match ext.as_deref() {
+            Some("toml") => false,
+            Some("yml" | "yaml" | "xml") => true,
+            _ => {
+                let t = text.trim_start_matches('\u{feff}').trim_start();
+                t.starts_with("%YAML") || t.starts_with('<')
+            }
+        };
+        if !opencv {
+            return Ok(Self::parse_toml(&text, &name)?.0);
+        }
+        let fs = FileStorage::parse(&text, &name)?;
+        let keys = OpenCvKeys::detect(&fs).ok_or_else(|| RigError::UnknownKeys {
+            source_name: name.clone(),
+            found: fs.entries.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", "),
+        })?;
+        Self::from_opencv(&fs, &keys, projector_size)
+    }
+
+    /// Builds a rig from an OpenCV calibration file. `projector_size` is used when the
+    /// file does not hold it (SLMaster's does not); when both do, they must agree.
+    pub fn from_opencv(
+        fs: &FileStorage,
+        keys: &OpenCvKeys,
+        projector_size: Option<(u32, u32)>,
+    ) -> Result<Self, RigError> {
+        let src = fs.source.as_str();
+        let camera_size = read_size(fs, &keys.camera_size)?.ok_or_else(|| RigError::MissingKey {
+            source_name: src.to_string(),
+            key: size_key_name(&keys.camera_size),
+        })?;
+        let file_proj = read_size(fs, &keys.projector_size)?;
+        let proj_size = match (file_proj, projector_size) {
+            (Some(f), Some(g)) if f != g => {
+                return Err(RigError::ProjectorSizeConflict {
+                    source_name: src.to_string(),
+                    file_w: f.0,
+                    file_h: f.1,
+                    given_w: g.0,
+                    given_h: g.1,
+                })
+            }
+            (Some(s), _) | (None, Some(s)) => s,
+            (None, None) => return Err(RigError::ProjectorSizeMissing { source_name: src.to_string() }),
+        };
+        let camera = device(fs, &keys.camera_k, &keys.camera_dist, camera_size)?;
+        let projector = device(fs, &keys.projector_k, &keys.projector_dist, proj_size)?;
+        let rotation = match fs.get(&keys.rotation) {
+            Some(FsNode::Matrix(m)) if m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
+                Pose::from_rotation_vector(Vector3::new(m.data[0], m.data[1], m.data[2]), Vector3::zeros()).rotation
+            }
+            _ => {
+                let m = fs.matrix(&keys.rotation, 3, 3)?;
+                Matrix3::from_row_slice(&m.data)
+            }
+        };
+        let translation = vector3(fs, &keys.translation)?;
+        let rig = Rig { camera, projector, projector_from_camera: Pose::new(rotation, translation) };
+        rig.validate_as(src)?;
+        Ok(rig)
+    }
+
+    /// The rig as OpenCV FileStorage entries under `keys`. Fails for telecentric
+    /// devices, which OpenCV files do not describe.
+    pub fn to_file_storage(&self, keys: &OpenCvKeys) -> Result<FileStorage, RigError> {
+        let mut fs = FileStorage::new("rig");
+        for (name, dev) in [("camera", &self.camera), ("projector", &self.projector)] {
+            if dev.projection != Projection::Pinhole {
+                return Err(RigError::Unsupported {
+                    device: name.into(),
+                    message: "is telecentric; OpenCV calibration files hold pinhole models only".into(),
+                });
+            }
+        }
+        let k = |c: &CameraModel| FsNode::Matrix(FsMatrix::new(3, 3, c.k_matrix().transpose().as_slice().to_vec()));
+        let d = |c: &CameraModel| FsNode::Matrix(FsMatrix::new(1, 5, c.distortion.to_array().to_vec()));
+        let put_size = |fs: &mut FileStorage, key: &SizeKey, c: &CameraModel| match key {
+            SizeKey::Pair(name) => fs.insert(
+                name.clone(),
+                FsNode::Matrix(FsMatrix::new(2, 1, vec![f64::from(c.width), f64::from(c.height)])),
+            ),
+            SizeKey::Scalars { width, height } => {
+                fs.insert(width.clone(), FsNode::Int(i64::from(c.width)));
+                fs.insert(height.clone(), FsNode::Int(i64::from(c.height)));
+            }
+        };
+        fs.insert(keys.camera_k.clone(), k(&self.camera));
+        fs.insert(keys.camera_dist.clone(), d(&self.camera));
+        put_size(&mut fs, &keys.camera_size, &self.camera);
+        fs.insert(keys.projector_k.clone(), k(&self.projector));
+        fs.insert(keys.projector_dist.clone(), d(&self.projector));
+        put_size(&mut fs, &keys.projector_size, &self.projector);
+        let p = &self.projector_from_camera;
+        fs.insert(
+            keys.rotation.clone(),
+            FsNode::Matrix(FsMatrix::new(3, 3, p.rotation.transpose().as_slice().to_vec())),
+        );
+        fs.insert(keys.translation.clone(), FsNode::Matrix(FsMatrix::new(3, 1, p.translation.as_slice().to_vec())));
+        Ok(fs)
+    }
+
+    /// OpenCV YAML with the SLMaster keys (plus `S4`, the projector size).
+    pub fn to_opencv_yaml(&self) -> Result<String, RigError> {
+        Ok(self.to_file_storage(&OpenCvKeys::slmaster())?.to_yaml_string())
+    }
+
+    /// OpenCV XML with the SLMaster keys (plus `S4`, the projector size).
+    pub fn to_opencv_xml(&self) -> Result<String, RigError> {
+        Ok(self.to_file_storage(&OpenCvKeys::slmaster())?.to_xml_string())
+    }
+
+    /// Checks sizes, focal lengths, finiteness and that the rotation is a rotation.
+    pub fn validate(&self) -> Result<(), RigError> {
+        self.validate_as("rig")
+    }
+
+    fn validate_as(&self, source: &str) -> Result<(), RigError> {
+        let invalid = |field: &str, message: String| RigError::Invalid {
+            source_name: source.to_string(),
+            field: field.to_string(),
+            message,
+        };
+        for (name, c) in [("camera", &self.camera), ("projector", &self.projector)] {
+            if c.width == 0 || c.height == 0 {
+                return Err(invalid(
+                    &format!("{name}.width/height"),
+                    format!("is {}x{}, expected nonzero", c.width, c.height),
+                ));
+            }
+            for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(invalid(&format!("{name}.{field}"), format!("is {v}, expected > 0")));
+                }
+            }
+            for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
+                if !v.is_finite() {
+                    return Err(invalid(&format!("{name}.{field}"), format!("is {v}, expected a finite number")));
+                }
+            }
+            if c.distortion.to_array().iter().any(|v| !v.is_finite()) {
+                return Err(invalid(&format!("{name}.distortion"), "has a non-finite coefficient".into()));
+            }
+        }
+        let p = &self.projector_from_camera;
+        let ortho = (p.rotation.transpose() * p.rotation - Matrix3::identity()).abs().max();
+        let det = p.rotation.determinant();
+        if !(ortho <= ROTATION_TOLERANCE) || !((det - 1.0).abs() <= ROTATION_TOLERANCE) {
+            return Err(invalid(
+                "projector_from_camera.rotation",
+                format!(
+                    "is not a rotation: max |RᵀR − I| = {ortho:.3e}, det = {det:.9}, expected orthonormal with det +1 within {ROTATION_TOLERANCE:e}"
+                ),
+            ));
+        }
+        if p.translation.iter().any(|v| !v.is_finite()) {
+            return Err(invalid("projector_from_camera.translation", "has a non-finite element".into()));
+        }
+        Ok(())
+    }
+
+    /// Distance between the camera and projector centres, mm.
+    #[must_use]
+    pub fn baseline_mm(&self) -> f64 {
+        self.projector_from_camera.translation.norm()
+    }
+}
+
+fn size_key_name(k: &SizeKey) -> String {
+    match k {
+        SizeKey::Pair(n) => n.clone(),
+        SizeKey::Scalars { width, height } => format!("{width}/{height}"),
+    }
+}
+
+fn pixel_count(src: &str, key: &str, v: f64) -> Result<u32, RigError> {
+    if v.fract() == 0.0 && v >= 1.0 && v <= f64::from(u32::MAX) {
+        Ok(v as u32)
+    } else {
+        Err(RigError::KeyShape {
+            source_name: src.to_string(),
+            key: key.to_string(),
+            got: v.to_string(),
+            want: "a positive whole number of pixels".into(),
+        })
+    }
+}
+
+/// Reads a size; `None` when its keys are absent.
+fn read_size(fs: &FileStorage, key: &SizeKey) -> Result<Option<(u32, u32)>, RigError> {
+    let src = fs.source.as_str();
+    match key {
+        SizeKey::Pair(name) => match fs.numbers(name)? {
+            None => Ok(None),
+            Some(v) if v.len() == 2 => Ok(Some((pixel_count(src, name, v[0])?, pixel_count(src, name, v[1])?))),
+            Some(v) => Err(RigError::KeyShape {
+                source_name: src.to_string(),
+                key: name.clone(),
+                got: format!("{} values", v.len()),
+                want: "2 (width, height)".into(),
+            }),
+        },
+        SizeKey::Scalars { width, height } => {
+            let one = |k: &str| -> Result<Option<u32>, RigError> {
+                match fs.numbers(k)? {
+                    None => Ok(None),
+                    Some(v) if v.len() == 1 => Ok(Some(pixel_count(src, k, v[0])?)),
+                    Some(v) => Err(RigError::KeyShape {
+                        source_name: src.to_string(),
+                        key: k.to_string(),
+                        got: format!("{} values", v.len()),
+                        want: "a scalar".into(),
+                    }),
+                }
+            };
+            match (one(width)?, one(height)?) {
+                (Some(w), Some(h)) => Ok(Some((w, h))),
+                (None, None) => Ok(None),
+                (None, Some(_)) => Err(RigError::MissingKey { source_name: src.to_string(), key: width.clone() }),
+                (Some(_), None) => Err(RigError::MissingKey { source_name: src.to_string(), key: height.clone() }),
+            }
+        }
+    }
+}
+
+fn device(fs: &FileStorage, k_key: &str, d_key: &str, (width, height): (u32, u32)) -> Result<CameraModel, RigError> {
+    let src = fs.source.as_str();
+    let k = fs.matrix(k_key, 3, 3)?;
+    let kk = |r: usize, c: usize| k.data[r * 3 + c];
+    let shape_err = |what: String| RigError::KeyShape {
+        source_name: src.to_string(),
+        key: k_key.to_string(),
+        got: what,
+        want: "[fx 0 cx; 0 fy cy; 0 0 1]".into(),
+    };
+    if kk(0, 1).abs() > 1e-9 * kk(0, 0).abs() {
+        return Err(shape_err(format!("a K with skew {}", kk(0, 1))));
+    }
+    if kk(1, 0) != 0.0 || kk(2, 0) != 0.0 || kk(2, 1) != 0.0 || (kk(2, 2) - 1.0).abs() > 1e-12 {
+        return Err(shape_err(format!("a K with last row [{} {} {}]", kk(2, 0), kk(2, 1), kk(2, 2))));
+    }
+    let d = match fs.get(d_key) {
+        None => return Err(RigError::MissingKey { source_name: src.to_string(), key: d_key.to_string() }),
+        Some(FsNode::Matrix(m)) if m.rows == 1 || m.cols == 1 => m.data.clone(),
+        Some(other) => {
+            return Err(RigError::KeyShape {
+                source_name: src.to_string(),
+                key: d_key.to_string(),
+                got: other.kind(),
+                want: "a 1xN or Nx1 matrix".into(),
+            })
+        }
+    };
+    if ![4, 5, 8, 12, 14].contains(&d.len()) || d.iter().skip(5).any(|&v| v != 0.0) {
+        return Err(RigError::KeyShape {
+            source_name: src.to_string(),
+            key: d_key.to_string(),
+            got: format!("{} coefficients", d.len()),
+            want: "4 or 5 (k1 k2 p1 p2 [k3]; longer vectors only with zero rational/prism terms)".into(),
+        });
+    }
+    let mut c5 = [0.0; 5];
+    for (slot, v) in c5.iter_mut().zip(&d) {
+        *slot = *v;
+    }
+    Ok(CameraModel {
+        width,
+        height,
+        fx: kk(0, 0),
+        fy: kk(1, 1),
+        cx: kk(0, 2),
+        cy: kk(1, 2),
+        distortion: Distortion::from_array(c5),
+        projection: Projection::Pinhole,
+    })
+}
+
+fn vector3(fs: &FileStorage, key: &str) -> Result<Vector3<f64>, RigError> {
+    match fs.get(key) {
+        Some(FsNode::Matrix(m)) if m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
+            Ok(Vector3::new(m.data[0], m.data[1], m.data[2]))
+        }
+        _ => fs.matrix(key, 3, 1).map(|m| Vector3::new(m.data[0], m.data[1], m.data[2])),
+    }
+}
+
+/// Writes `text` to a temporary file beside `path`, then renames it over `path`.
+fn write_atomic(path: &Path, text: &str) -> Result<(), RigError> {
+    let io_err = |source| RigError::Io { path: path.display().to_string(), source };
+    let name = path.file_name().map_or_else(|| "rig".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
+    std::fs::write(&tmp, text).map_err(io_err)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io_err(e)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SLMASTER: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/slmaster-mono-sinus-cgc/data/monocularCamera/caliInfo.yml"
+    );
+
+    fn sample_rig() -> Rig {
+        let mut camera = CameraModel::pinhole(1280, 1024, 1754.1123627841946);
+        camera.fy = 1752.9027557721547;
+        camera.distortion = Distortion { k1: -0.0711, k2: -0.185, p1: 2.3e-4, p2: 5.5e-4, k3: 1.84 };
+        let mut projector = CameraModel::pinhole(1920, 1080, 2496.6);
+        projector.cy = 547.00959472428224;
+        projector.distortion.k1 = -0.0425;
+        Rig {
+            camera,
+            projector,
+            projector_from_camera: Pose::from_rotation_vector(
+                Vector3::new(0.004, 0.0898, 0.0098),
+                Vector3::new(-108.18012009065924, -5.1567, -15.73),
+            ),
+        }
+    }
+
+    #[test]
+    fn toml_round_trip_is_exact() {
+        let rig = sample_rig();
+        let meta = RigMetadata { rms_px: Some(0.125), comment: Some("bench".into()) };
+        let text = rig.to_toml_string_with(&meta);
+        assert!(text.contains("[camera.distortion]") && text.contains("units = \"mm\""), "{text}");
+        let (back, back_meta) = Rig::from_toml_str_with_metadata(&text).unwrap();
+        assert_eq!(back, rig);
+        assert_eq!(back_meta, meta);
+    }
+
+    #[test]
+    fn toml_unknown_key_is_named() {
+        let text = sample_rig().to_toml_string().replace("fx =", "focal = 1.0\nfx =");
+        let e = Rig::from_toml_str(&text).unwrap_err().to_string();
+        assert!(e.contains("focal"), "{e}");
+        let text = format!("colour = 1\n{}", sample_rig().to_toml_string());
+        assert!(Rig::from_toml_str(&text).unwrap_err().to_string().contains("colour"));
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let mut rig = sample_rig();
+        rig.projector.fx = -3.0;
+        let e = Rig::from_toml_str(&rig.to_toml_string()).unwrap_err().to_string();
+        assert!(e.contains("projector.fx") && e.contains("-3"), "{e}");
+        let mut rig = sample_rig();
+        rig.camera.width = 0;
+        assert!(rig.validate().unwrap_err().to_string().contains("camera.width"));
+        let mut rig = sample_rig();
+        rig.projector_from_camera.rotation[(0, 0)] += 1e-4;
+        assert!(rig.validate().unwrap_err().to_string().contains("projector_from_camera.rotation"));
+        let mut rig = sample_rig();
+        rig.projector_from_camera.rotation = -rig.projector_from_camera.rotation; // det −1
+        assert!(rig.validate().unwrap_err().to_string().contains("det"));
+        let text = sample_rig().to_toml_string().replace("units = \"mm\"", "units = \"m\"");
+        assert!(Rig::from_toml_str(&text).unwrap_err().to_string().contains("units"));
+    }
+
+    #[test]
+    fn save_and_load_toml() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rig.toml");
+        let rig = sample_rig();
+        rig.save_toml(&path).unwrap();
+        assert_eq!(Rig::load(&path).unwrap(), rig);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "temporary file left behind");
+    }
+
+    fn assert_close(a: &Rig, b: &Rig) {
+        assert_eq!(a.camera, b.camera);
+        assert_eq!(a.projector, b.projector);
+        assert!((a.projector_from_camera.rotation - b.projector_from_camera.rotation).norm() < 1e-15);
+        assert_eq!(a.projector_from_camera.translation, b.projector_from_camera.translation);
+    }
+
+    #[test]
+    fn opencv_yaml_and_xml_round_trip() {
+        let rig = sample_rig();
+        let yaml = rig.to_opencv_yaml().unwrap();
+        assert!(yaml.starts_with("%YAML:1.0\n---\nM1: !!opencv-matrix\n"), "{yaml}");
+        let fs = FileStorage::parse(&yaml, "rig.yml").unwrap();
+        assert_close(&Rig::from_opencv(&fs, &OpenCvKeys::default(), None).unwrap(), &rig);
+        let xml = rig.to_opencv_xml().unwrap();
+        let fs = FileStorage::parse(&xml, "rig.xml").unwrap();
+        assert_close(&Rig::from_opencv(&fs, &OpenCvKeys::slmaster(), None).unwrap(), &rig);
+        let stereo = rig.to_file_storage(&OpenCvKeys::stereo()).unwrap().to_yaml_string();
+        assert!(stereo.contains("cam_width: 1280"), "{stereo}");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("calib.yml");
+        std::fs::write(&path, stereo).unwrap();
+        assert_close(&Rig::load(&path).unwrap(), &rig);
+    }
+
+    #[test]
+    fn opencv_rejects_telecentric_and_conflicts() {
+        let mut rig = sample_rig();
+        rig.projector.projection = Projection::Telecentric;
+        assert!(rig.to_opencv_yaml().unwrap_err().to_string().contains("projector"));
+        let fs = FileStorage::parse(&sample_rig().to_opencv_yaml().unwrap(), "a.yml").unwrap();
+        let e = Rig::from_opencv(&fs, &OpenCvKeys::slmaster(), Some((800, 600))).unwrap_err().to_string();
+        assert!(e.contains("1920x1080") && e.contains("800x600"), "{e}");
+    }
+
+    #[test]
+    fn opencv_shape_errors_name_the_key() {
+        let yaml = sample_rig().to_opencv_yaml().unwrap();
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("M4", FsNode::Matrix(FsMatrix::new(3, 1, vec![1.0, 2.0, 3.0])));
+        let e = Rig::from_opencv(&fs, &OpenCvKeys::slmaster(), None).unwrap_err().to_string();
+        assert_eq!(e, "caliInfo.yml: key M4 is 3x1, expected 3x3");
+        let e = Rig::load(Path::new("/nonexistent/rig.toml")).unwrap_err().to_string();
+        assert!(e.contains("/nonexistent/rig.toml"), "{e}");
+    }
+
+    #[test]
+    fn slmaster_caliinfo_real_data() {
+        let path = Path::new(SLMASTER);
+        if !path.exists() {
+            println!("skipping: {SLMASTER} not present");
+            return;
+        }
+        let e = Rig::load(path).unwrap_err().to_string();
+        assert_eq!(e, "projector size: not in caliInfo.yml, pass --projector-size WxH");
+        let rig = Rig::load_with(path, Some((1920, 1080))).unwrap();
+        assert!((rig.camera.fx - 1754.11).abs() < 0.01, "fx {}", rig.camera.fx);
+        assert_eq!((rig.camera.width, rig.camera.height), (1280, 1024));
+        assert!((rig.baseline_mm() - 109.0).abs() < 1.0, "baseline {}", rig.baseline_mm());
+        let r = rig.projector_from_camera.rotation;
+        assert!((r.transpose() * r - Matrix3::identity()).abs().max() < 1e-6);
+        assert!((rig.projector.distortion.k3 - 3.4566274542907882).abs() < 1e-12);
+        // And back through our own writers.
+        let fs = FileStorage::parse(&rig.to_opencv_yaml().unwrap(), "x.yml").unwrap();
+        assert_close(&Rig::from_opencv(&fs, &OpenCvKeys::slmaster(), None).unwrap(), &rig);
+    }
+}
