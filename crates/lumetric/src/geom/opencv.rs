@@ -765,7 +765,7 @@ mod tests {
         let fs = FileStorage::parse_yaml(YAML, "t.yml").unwrap();
         let m = fs.matrix("M1", 3, 3).unwrap();
         assert_eq!(m.get(0, 0), Some(1754.1123627841946));
-        assert_eq!(m.get(1, 2), Some(529.49022809895587));
+        assert_eq!(m.get(1, 2), Some(529.490_228_098_955_9));
         assert_eq!(m.get(2, 2), Some(1.0));
         assert_eq!(fs.get("rms"), Some(&FsNode::Real(0.15)));
         assert_eq!(fs.get("flags"), Some(&FsNode::Int(14)));

@@ -501,7 +501,7 @@ impl Rig {
         let p = &self.projector_from_camera;
         let ortho = (p.rotation.transpose() * p.rotation - Matrix3::identity()).abs().max();
         let det = p.rotation.determinant();
-        if !(ortho <= ROTATION_TOLERANCE) || !((det - 1.0).abs() <= ROTATION_TOLERANCE) {
+        if ortho.is_nan() || det.is_nan() || ortho > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
             return Err(invalid(
                 "projector_from_camera.rotation",
                 format!(
@@ -666,7 +666,7 @@ mod tests {
         camera.fy = 1752.9027557721547;
         camera.distortion = Distortion { k1: -0.0711, k2: -0.185, p1: 2.3e-4, p2: 5.5e-4, k3: 1.84 };
         let mut projector = CameraModel::pinhole(1920, 1080, 2496.6);
-        projector.cy = 547.00959472428224;
+        projector.cy = 547.009_594_724_282_2;
         projector.distortion.k1 = -0.0425;
         Rig {
             camera,
@@ -788,7 +788,7 @@ mod tests {
         assert!((rig.baseline_mm() - 109.0).abs() < 1.0, "baseline {}", rig.baseline_mm());
         let r = rig.projector_from_camera.rotation;
         assert!((r.transpose() * r - Matrix3::identity()).abs().max() < 1e-6);
-        assert!((rig.projector.distortion.k3 - 3.4566274542907882).abs() < 1e-12);
+        assert!((rig.projector.distortion.k3 - 3.456_627_454_290_788).abs() < 1e-12);
         // And back through our own writers.
         let fs = FileStorage::parse(&rig.to_opencv_yaml().unwrap(), "x.yml").unwrap();
         assert_close(&Rig::from_opencv(&fs, &OpenCvKeys::slmaster(), None).unwrap(), &rig);
