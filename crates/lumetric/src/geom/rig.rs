@@ -177,10 +177,12 @@ struct RigToml {
     comment: Option<String>,
     camera: CameraModel,
     projector: CameraModel,
-    projector_from_camera: PoseToml,
+    // Written by hand (one rotation row per line); always present when read.
+    #[serde(skip_serializing)]
+    projector_from_camera: Option<PoseToml>,
 }
 
-#[derive(Serialize, Deserialize)]
+#[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PoseToml {
     rotation: [[f64; 3]; 3],
@@ -299,12 +301,15 @@ impl Rig {
                 });
             }
         }
-        let r = file.projector_from_camera.rotation;
-        let rotation = Matrix3::from_fn(|i, j| r[i][j]);
+        let pose = file.projector_from_camera.ok_or_else(|| RigError::Toml {
+            source_name: source.to_string(),
+            message: "missing table [projector_from_camera]".into(),
+        })?;
+        let rotation = Matrix3::from_fn(|i, j| pose.rotation[i][j]);
         let rig = Rig {
             camera: file.camera,
             projector: file.projector,
-            projector_from_camera: Pose::new(rotation, Vector3::from(file.projector_from_camera.translation)),
+            projector_from_camera: Pose::new(rotation, Vector3::from(pose.translation)),
         };
         rig.validate_as(source)?;
         Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment }))
@@ -319,20 +324,27 @@ impl Rig {
     /// Writes lumetric's TOML rig format with metadata.
     #[must_use]
     pub fn to_toml_string_with(&self, meta: &RigMetadata) -> String {
-        let p = &self.projector_from_camera;
         let file = RigToml {
             units: Some("mm".into()),
             rms_px: meta.rms_px,
             comment: meta.comment.clone(),
             camera: self.camera,
             projector: self.projector,
-            projector_from_camera: PoseToml {
-                rotation: std::array::from_fn(|i| std::array::from_fn(|j| p.rotation[(i, j)])),
-                translation: [p.translation.x, p.translation.y, p.translation.z],
-            },
+            projector_from_camera: None,
         };
         // Serialising plain numbers, strings and tables cannot fail.
-        toml::to_string(&file).unwrap_or_default()
+        let body = toml::to_string(&file).unwrap_or_default();
+        let p = &self.projector_from_camera;
+        let row = |i: usize| (0..3).map(|j| toml_float(p.rotation[(i, j)])).collect::<Vec<_>>().join(", ");
+        let t = p.translation.iter().map(|&v| toml_float(v)).collect::<Vec<_>>().join(", ");
+        format!(
+            "# lumetric camera-projector rig; the camera frame is the world frame, lengths in mm.\n{body}\n\
+             # X_projector = rotation * X_camera + translation (rotation row-major)\n\
+             [projector_from_camera]\nrotation = [\n    [{}],\n    [{}],\n    [{}],\n]\ntranslation = [{t}]\n",
+            row(0),
+            row(1),
+            row(2)
+        )
     }
 
     /// Writes the TOML format to `path` through a temporary file and a rename, so a
@@ -542,6 +554,17 @@ fn pixel_count(src: &str, key: &str, v: f64) -> Result<u32, RigError> {
     }
 }
 
+/// A float in TOML syntax, round-trip exact.
+fn toml_float(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        format!("{v:?}")
+    }
+}
+
 /// Reads a size; `None` when its keys are absent.
 fn read_size(fs: &FileStorage, key: &SizeKey) -> Result<Option<(u32, u32)>, RigError> {
     let src = fs.source.as_str();
@@ -684,6 +707,7 @@ mod tests {
         let meta = RigMetadata { rms_px: Some(0.125), comment: Some("bench".into()) };
         let text = rig.to_toml_string_with(&meta);
         assert!(text.contains("[camera.distortion]") && text.contains("units = \"mm\""), "{text}");
+        assert!(text.contains("[projector_from_camera]\nrotation = [\n    [0.99"), "{text}");
         let (back, back_meta) = Rig::from_toml_str_with_metadata(&text).unwrap();
         assert_eq!(back, rig);
         assert_eq!(back_meta, meta);
@@ -696,6 +720,9 @@ mod tests {
         assert!(e.contains("focal"), "{e}");
         let text = format!("colour = 1\n{}", sample_rig().to_toml_string());
         assert!(Rig::from_toml_str(&text).unwrap_err().to_string().contains("colour"));
+        let text = sample_rig().to_toml_string();
+        let cut = &text[..text.find("[projector_from_camera]").unwrap()];
+        assert!(Rig::from_toml_str(cut).unwrap_err().to_string().contains("[projector_from_camera]"));
     }
 
     #[test]
@@ -744,9 +771,12 @@ mod tests {
         let xml = rig.to_opencv_xml().unwrap();
         let fs = FileStorage::parse(&xml, "rig.xml").unwrap();
         assert_close(&Rig::from_opencv(&fs, &OpenCvKeys::slmaster(), None).unwrap(), &rig);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rig.xml");
+        std::fs::write(&path, &xml).unwrap();
+        assert_close(&Rig::load(&path).unwrap(), &rig);
         let stereo = rig.to_file_storage(&OpenCvKeys::stereo()).unwrap().to_yaml_string();
         assert!(stereo.contains("cam_width: 1280"), "{stereo}");
-        let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("calib.yml");
         std::fs::write(&path, stereo).unwrap();
         assert_close(&Rig::load(&path).unwrap(), &rig);
