@@ -140,6 +140,22 @@ fn refine_on_column(rig: &Rig, ray: &Ray, x0: Vector3<f64>, proj_x: f64) -> Opti
 /// exactly (to 1e-9 px), so the result is exact for distorted projectors too.
 /// `None` if a ray cannot be formed, is parallel to the plane, or the point lies
 /// behind the camera.
+///
+/// ```
+/// use lumetric::geom::{rig::Rig, triangulate::triangulate_column, CameraModel, Pose};
+/// use nalgebra::{Matrix3, Vector3};
+///
+/// let rig = Rig {
+///     camera: CameraModel::pinhole(640, 480, 800.0),
+///     projector: CameraModel::pinhole(800, 600, 1000.0),
+///     projector_from_camera: Pose::new(Matrix3::identity(), Vector3::new(-100.0, 0.0, 0.0)),
+/// };
+/// let p = Vector3::new(20.0, -10.0, 500.0);
+/// let cam = rig.camera.project(&p).unwrap();
+/// let proj = rig.projector.project(&rig.projector_from_camera.transform_point(&p)).unwrap();
+/// let back = triangulate_column(&rig, cam.x, cam.y, proj.x).unwrap();
+/// assert!((back - p).norm() < 1e-9);
+/// ```
 #[must_use]
 pub fn triangulate_column(rig: &Rig, cam_u: f64, cam_v: f64, proj_x: f64) -> Option<Vector3<f64>> {
     let ray = rig.camera.ray(cam_u, cam_v)?;
