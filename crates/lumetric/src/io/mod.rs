@@ -1,3 +1,27 @@
 //! Reading and writing images, captures, maps, clouds and meshes.
+//!
+//! - [`read_frame`], [`read_frames`]: grey camera frames from PNG/BMP/TIFF;
+//!   [`write_png_u8`], [`write_png_u16`], [`write_rgb_png`].
+//! - [`write_tiff_f32`], [`read_tiff_f32`], [`write_pfm`], [`read_pfm`]: float maps.
+//! - [`ply`], [`obj`]: point clouds and meshes.
+//! - [`preview`]: colour-mapped previews with a scale bar, label images.
+//!
+//! Every writer goes through [`write_atomic`]: a temporary file beside the
+//! target, renamed when complete. Every error is an [`IoError`] naming the file.
 
+pub mod atomic;
+mod error;
+pub mod float_map;
+mod font;
+pub mod image_io;
 pub mod manifest;
+pub mod obj;
+pub mod ply;
+pub mod preview;
+
+pub use atomic::write_atomic;
+pub use error::IoError;
+pub use float_map::{read_pfm, read_pfm_channels, read_tiff_f32, write_pfm, write_tiff_f32};
+pub use image_io::{
+    read_frame, read_frame_with, read_frames, write_frame_png, write_png_u16, write_png_u8, write_rgb_png, ColorPolicy,
+};

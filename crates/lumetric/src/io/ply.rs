@@ -1,0 +1,486 @@
+//! PLY point clouds and meshes (binary little-endian or ASCII).
+//!
+//! The header follows the PLY standard exactly, so MeshLab, CloudCompare and
+//! Open3D open the files:
+//!
+//! ```text
+//! ply
+//! format binary_little_endian 1.0
+//! comment lumetric: millimetres, camera frame (x right, y down, z forward)
+//! element vertex N
+//! property float x
+//! property float y
+//! property float z
+//! property uchar red
+//! property uchar green
+//! property uchar blue
+//! property float intensity
+//! element face M                            (meshes only)
+//! property list uchar int vertex_indices    (meshes only)
+//! end_header
+//! ```
+//!
+//! The colour is the intensity as grey (`round(255 * clamp(i, 0, 1))`). A
+//! non-finite intensity is written as 0; a non-finite coordinate is an error.
+//! [`read_ply`] reads back these files and most other vertex/face PLY files.
+
+use std::io::{self, Write};
+use std::path::Path;
+
+use super::{write_atomic, IoError};
+use crate::cloud::{Mesh, PointCloud};
+
+/// The encoding of the PLY body.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum PlyFormat {
+    /// `binary_little_endian 1.0`: compact and fast; the default.
+    #[default]
+    BinaryLittleEndian,
+    /// `ascii 1.0`: human-readable, about three times larger.
+    Ascii,
+}
+
+/// What [`read_ply`] found: vertices with optional colour and intensity, and triangles.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlyData {
+    /// Vertex positions `x, y, z`.
+    pub points: Vec<[f32; 3]>,
+    /// Vertex colours `red, green, blue`; empty if the file has none.
+    pub colours: Vec<[u8; 3]>,
+    /// Vertex `intensity`; empty if the file has none.
+    pub intensity: Vec<f32>,
+    /// Triangles (polygons are split into fans); empty for a point cloud.
+    pub faces: Vec<[u32; 3]>,
+}
+
+/// The grey level written for an intensity in 0..=1.
+#[inline]
+fn grey(i: f32) -> u8 {
+    if i.is_finite() {
+        (i.clamp(0.0, 1.0) * 255.0).round() as u8
+    } else {
+        0
+    }
+}
+
+fn check_vertices(path: &Path, points: &[[f32; 3]], intensity: &[f32]) -> Result<(), IoError> {
+    if intensity.len() != points.len() {
+        return Err(IoError::bad_data(
+            path,
+            format!("{} intensities for {} points, expected one per point", intensity.len(), points.len()),
+        ));
+    }
+    if let Some(i) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        return Err(IoError::bad_data(path, format!("point {i} is {:?}, expected finite coordinates", points[i])));
+    }
+    Ok(())
+}
+
+fn header(format: PlyFormat, n_vertices: usize, n_faces: Option<usize>) -> String {
+    let fmt = match format {
+        PlyFormat::BinaryLittleEndian => "binary_little_endian",
+        PlyFormat::Ascii => "ascii",
+    };
+    let mut h = format!(
+        "ply\nformat {fmt} 1.0\ncomment lumetric: millimetres, camera frame (x right, y down, z forward)\n\
+         element vertex {n_vertices}\nproperty float x\nproperty float y\nproperty float z\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\nproperty float intensity\n"
+    );
+    if let Some(m) = n_faces {
+        h.push_str(&format!("element face {m}\nproperty list uchar int vertex_indices\n"));
+    }
+    h.push_str("end_header\n");
+    h
+}
+
+fn write_vertices(w: &mut impl Write, format: PlyFormat, points: &[[f32; 3]], intensity: &[f32]) -> io::Result<()> {
+    for (p, &i) in points.iter().zip(intensity) {
+        let g = grey(i);
+        let i = if i.is_finite() { i } else { 0.0 };
+        match format {
+            PlyFormat::BinaryLittleEndian => {
+                let mut rec = [0u8; 19];
+                for (k, c) in p.iter().enumerate() {
+                    rec[4 * k..4 * k + 4].copy_from_slice(&c.to_le_bytes());
+                }
+                rec[12..15].copy_from_slice(&[g, g, g]);
+                rec[15..19].copy_from_slice(&i.to_le_bytes());
+                w.write_all(&rec)?;
+            }
+            // `{}` on f32 prints the shortest text that parses back to the same value.
+            PlyFormat::Ascii => writeln!(w, "{} {} {} {g} {g} {g} {i}", p[0], p[1], p[2])?,
+        }
+    }
+    Ok(())
+}
+
+/// Writes a point cloud as PLY (atomically). `pixel` is not written.
+pub fn write_cloud_ply(path: &Path, cloud: &PointCloud, format: PlyFormat) -> Result<(), IoError> {
+    check_vertices(path, &cloud.points, &cloud.intensity)?;
+    write_atomic(path, |w| {
+        w.write_all(header(format, cloud.points.len(), None).as_bytes())?;
+        write_vertices(w, format, &cloud.points, &cloud.intensity)
+    })
+}
+
+/// Writes a triangle mesh as PLY (atomically); face indices must be below the vertex count.
+pub fn write_mesh_ply(path: &Path, mesh: &Mesh, format: PlyFormat) -> Result<(), IoError> {
+    check_vertices(path, &mesh.vertices, &mesh.intensity)?;
+    check_faces(path, mesh)?;
+    write_atomic(path, |w| {
+        w.write_all(header(format, mesh.vertices.len(), Some(mesh.faces.len())).as_bytes())?;
+        write_vertices(w, format, &mesh.vertices, &mesh.intensity)?;
+        for f in &mesh.faces {
+            match format {
+                PlyFormat::BinaryLittleEndian => {
+                    let mut rec = [3u8; 13];
+                    for (k, &v) in f.iter().enumerate() {
+                        // checked above: v < vertex count <= i32::MAX
+                        rec[1 + 4 * k..5 + 4 * k].copy_from_slice(&(v as i32).to_le_bytes());
+                    }
+                    w.write_all(&rec)?;
+                }
+                PlyFormat::Ascii => writeln!(w, "3 {} {} {}", f[0], f[1], f[2])?,
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Checks face indices against the vertex count (shared with the OBJ writer).
+pub(crate) fn check_faces(path: &Path, mesh: &Mesh) -> Result<(), IoError> {
+    let n = mesh.vertices.len();
+    if n > i32::MAX as usize {
+        return Err(IoError::bad_data(path, format!("{n} vertices, at most {} fit a PLY int index", i32::MAX)));
+    }
+    if let Some((i, f)) = mesh.faces.iter().enumerate().find(|(_, f)| f.iter().any(|&v| v as usize >= n)) {
+        return Err(IoError::bad_data(path, format!("face {i} is {f:?}, expected indices below {n}")));
+    }
+    Ok(())
+}
+
+/// A PLY scalar type.
+#[derive(Debug, Clone, Copy)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "char" | "int8" => Scalar::I8,
+            "uchar" | "uint8" => Scalar::U8,
+            "short" | "int16" => Scalar::I16,
+            "ushort" | "uint16" => Scalar::U16,
+            "int" | "int32" => Scalar::I32,
+            "uint" | "uint32" => Scalar::U32,
+            "float" | "float32" => Scalar::F32,
+            "double" | "float64" => Scalar::F64,
+            _ => return None,
+        })
+    }
+
+    fn size(self) -> usize {
+        match self {
+            Scalar::I8 | Scalar::U8 => 1,
+            Scalar::I16 | Scalar::U16 => 2,
+            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
+            Scalar::F64 => 8,
+        }
+    }
+}
+
+#[derive(Debug)]
+enum Property {
+    Scalar(String, Scalar),
+    List(String, Scalar, Scalar),
+}
+
+#[derive(Debug)]
+struct Element {
+    name: String,
+    count: usize,
+    props: Vec<Property>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Body {
+    Ascii,
+    Binary { little: bool },
+}
+
+/// Reads the body value by value, in either encoding.
+struct BodyReader<'a> {
+    body: Body,
+    bytes: &'a [u8],
+    pos: usize,
+    tokens: std::str::SplitAsciiWhitespace<'a>,
+}
+
+impl BodyReader<'_> {
+    fn next(&mut self, t: Scalar) -> Result<f64, String> {
+        match self.body {
+            Body::Ascii => {
+                let tok = self.tokens.next().ok_or("body ends early")?;
+                tok.parse::<f64>().map_err(|_| format!("value '{tok}', expected a number"))
+            }
+            Body::Binary { little } => {
+                let n = t.size();
+                let b = self.bytes.get(self.pos..self.pos + n).ok_or("body ends early")?;
+                self.pos += n;
+                let mut a = [0u8; 8];
+                a[..n].copy_from_slice(b);
+                if !little {
+                    a[..n].reverse();
+                }
+                Ok(match t {
+                    Scalar::I8 => f64::from(a[0] as i8),
+                    Scalar::U8 => f64::from(a[0]),
+                    Scalar::I16 => f64::from(i16::from_le_bytes([a[0], a[1]])),
+                    Scalar::U16 => f64::from(u16::from_le_bytes([a[0], a[1]])),
+                    Scalar::I32 => f64::from(i32::from_le_bytes([a[0], a[1], a[2], a[3]])),
+                    Scalar::U32 => f64::from(u32::from_le_bytes([a[0], a[1], a[2], a[3]])),
+                    Scalar::F32 => f64::from(f32::from_le_bytes([a[0], a[1], a[2], a[3]])),
+                    Scalar::F64 => f64::from_le_bytes(a),
+                })
+            }
+        }
+    }
+}
+
+fn parse_header(text: &str) -> Result<(Body, Vec<Element>), String> {
+    let mut lines = text.lines().map(str::trim_end);
+    if lines.next() != Some("ply") {
+        return Err("first line is not 'ply'".into());
+    }
+    let mut body = None;
+    let mut elements: Vec<Element> = Vec::new();
+    for line in lines {
+        let words: Vec<&str> = line.split_ascii_whitespace().collect();
+        match words.as_slice() {
+            ["format", f, _] => {
+                body = Some(match *f {
+                    "ascii" => Body::Ascii,
+                    "binary_little_endian" => Body::Binary { little: true },
+                    "binary_big_endian" => Body::Binary { little: false },
+                    other => return Err(format!("format '{other}', expected ascii or binary_*_endian")),
+                })
+            }
+            ["comment", ..] | ["obj_info", ..] | [] => {}
+            ["element", name, count] => {
+                let count = count.parse().map_err(|_| format!("element {name} count '{count}'"))?;
+                elements.push(Element { name: (*name).into(), count, props: Vec::new() });
+            }
+            ["property", "list", ct, it, name] => {
+                let el = elements.last_mut().ok_or("property before any element")?;
+                let ct = Scalar::parse(ct).ok_or_else(|| format!("unknown type '{ct}'"))?;
+                let it = Scalar::parse(it).ok_or_else(|| format!("unknown type '{it}'"))?;
+                el.props.push(Property::List((*name).into(), ct, it));
+            }
+            ["property", t, name] => {
+                let el = elements.last_mut().ok_or("property before any element")?;
+                let t = Scalar::parse(t).ok_or_else(|| format!("unknown type '{t}'"))?;
+                el.props.push(Property::Scalar((*name).into(), t));
+            }
+            ["end_header"] => return Ok((body.ok_or("no 'format' line")?, elements)),
+            _ => return Err(format!("header line '{line}' is not PLY")),
+        }
+    }
+    Err("no 'end_header' line".into())
+}
+
+/// Reads a PLY file (ASCII or binary): vertex `x y z` (required), `red green blue` and
+/// `intensity` (optional), and `face` `vertex_indices`/`vertex_index` lists.
+pub fn read_ply(path: &Path) -> Result<PlyData, IoError> {
+    let bytes = std::fs::read(path).map_err(|e| IoError::read(path, e))?;
+    parse_ply(&bytes).map_err(|reason| IoError::corrupt(path, "PLY", reason))
+}
+
+fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
+    const END: &[u8] = b"end_header";
+    let end = bytes.windows(END.len()).position(|w| w == END).ok_or("no 'end_header' line")?;
+    let nl = bytes[end..].iter().position(|&b| b == b'\n').ok_or("no newline after 'end_header'")? + end + 1;
+    let head = std::str::from_utf8(&bytes[..nl]).map_err(|_| "header is not text")?;
+    let (body, elements) = parse_header(head)?;
+    let rest = &bytes[nl..];
+    let text = if body == Body::Ascii { std::str::from_utf8(rest).map_err(|_| "ASCII body is not text")? } else { "" };
+    let mut r = BodyReader { body, bytes: rest, pos: 0, tokens: text.split_ascii_whitespace() };
+    let mut out = PlyData::default();
+    for el in &elements {
+        let find = |n: &str| el.props.iter().position(|p| matches!(p, Property::Scalar(m, _) if m == n));
+        let is_vertex = el.name == "vertex";
+        let xyz = [find("x"), find("y"), find("z")];
+        if is_vertex && xyz.iter().any(Option::is_none) {
+            return Err("vertex element lacks x, y or z".into());
+        }
+        let rgb = [find("red"), find("green"), find("blue")];
+        let has_rgb = rgb.iter().all(Option::is_some);
+        let inten = find("intensity");
+        let mut vals = vec![0.0f64; el.props.len()];
+        for row in 0..el.count {
+            for (k, p) in el.props.iter().enumerate() {
+                match p {
+                    Property::Scalar(_, t) => vals[k] = r.next(*t).map_err(|e| format!("{} {row}: {e}", el.name))?,
+                    Property::List(name, ct, it) => {
+                        let n = r.next(*ct)?;
+                        if !(0.0..=1e6).contains(&n) {
+                            return Err(format!("{} {row}: list length {n}", el.name));
+                        }
+                        let idx = (0..n as usize).map(|_| r.next(*it)).collect::<Result<Vec<f64>, _>>()?;
+                        if el.name == "face" && (name == "vertex_indices" || name == "vertex_index") {
+                            for k in 1..idx.len().saturating_sub(1) {
+                                out.faces.push([idx[0] as u32, idx[k] as u32, idx[k + 1] as u32]);
+                            }
+                        }
+                    }
+                }
+            }
+            if is_vertex {
+                let g = |i: Option<usize>| i.map_or(0.0, |i| vals[i]);
+                out.points.push([g(xyz[0]) as f32, g(xyz[1]) as f32, g(xyz[2]) as f32]);
+                if has_rgb {
+                    out.colours.push([g(rgb[0]) as u8, g(rgb[1]) as u8, g(rgb[2]) as u8]);
+                }
+                if inten.is_some() {
+                    out.intensity.push(g(inten) as f32);
+                }
+            }
+        }
+    }
+    if let Some(f) = out.faces.iter().find(|f| f.iter().any(|&v| v as usize >= out.points.len())) {
+        return Err(format!("face {f:?} refers past the {} vertices", out.points.len()));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud() -> PointCloud {
+        PointCloud {
+            points: vec![[1.5, -2.25, 300.0], [0.1, 0.2, 0.3], [-1e-7, 1e6, 123.456]],
+            intensity: vec![0.0, 0.5, 1.0],
+            pixel: vec![[0, 0], [1, 0], [2, 0]],
+        }
+    }
+
+    fn mesh() -> Mesh {
+        Mesh {
+            vertices: vec![[0.0, 0.0, 10.0], [1.0, 0.0, 10.0], [0.0, 1.0, 10.5], [1.0, 1.0, 11.0]],
+            intensity: vec![0.1, 0.2, f32::NAN, 2.0],
+            faces: vec![[0, 2, 1], [1, 2, 3]],
+        }
+    }
+
+    #[test]
+    fn cloud_round_trips_in_both_formats() {
+        let dir = tempfile::tempdir().unwrap();
+        for format in [PlyFormat::BinaryLittleEndian, PlyFormat::Ascii] {
+            let p = dir.path().join(format!("{format:?}.ply"));
+            write_cloud_ply(&p, &cloud(), format).unwrap();
+            let d = read_ply(&p).unwrap();
+            assert_eq!(d.points, cloud().points, "{format:?}");
+            assert_eq!(d.intensity, cloud().intensity);
+            assert_eq!(d.colours, vec![[0; 3], [128; 3], [255; 3]]);
+            assert!(d.faces.is_empty());
+        }
+    }
+
+    #[test]
+    fn mesh_round_trips_in_both_formats() {
+        let dir = tempfile::tempdir().unwrap();
+        for format in [PlyFormat::BinaryLittleEndian, PlyFormat::Ascii] {
+            let p = dir.path().join(format!("{format:?}.ply"));
+            write_mesh_ply(&p, &mesh(), format).unwrap();
+            let d = read_ply(&p).unwrap();
+            assert_eq!(d.points, mesh().vertices);
+            assert_eq!(d.faces, mesh().faces);
+            assert_eq!(d.intensity, vec![0.1, 0.2, 0.0, 2.0]);
+            assert_eq!(d.colours[3], [255; 3]);
+        }
+    }
+
+    #[test]
+    fn header_is_standard_and_body_has_exact_size() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.ply");
+        write_mesh_ply(&p, &mesh(), PlyFormat::BinaryLittleEndian).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        let text = String::from_utf8_lossy(&bytes);
+        let head: Vec<&str> = text.split_inclusive('\n').take_while(|l| *l != "end_header\n").collect();
+        let head_len: usize = head.iter().map(|l| l.len()).sum::<usize>() + "end_header\n".len();
+        let lines: Vec<&str> =
+            head.iter().map(|l| l.trim_end_matches('\n')).filter(|l| !l.starts_with("comment")).collect();
+        assert_eq!(
+            lines,
+            [
+                "ply",
+                "format binary_little_endian 1.0",
+                "element vertex 4",
+                "property float x",
+                "property float y",
+                "property float z",
+                "property uchar red",
+                "property uchar green",
+                "property uchar blue",
+                "property float intensity",
+                "element face 2",
+                "property list uchar int vertex_indices",
+            ]
+        );
+        assert_eq!(bytes.len() - head_len, 4 * 19 + 2 * 13);
+    }
+
+    #[test]
+    fn bad_meshes_and_files_are_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.ply");
+        let mut m = mesh();
+        m.faces.push([0, 1, 4]);
+        let e = write_mesh_ply(&p, &m, PlyFormat::Ascii).unwrap_err().to_string();
+        assert!(e.contains("bad.ply: cannot write: face 2 is [0, 1, 4], expected indices below 4"), "{e}");
+        let mut c = cloud();
+        c.intensity.pop();
+        assert!(write_cloud_ply(&p, &c, PlyFormat::Ascii).is_err());
+        let mut c = cloud();
+        c.points[1][2] = f32::NAN;
+        assert!(write_cloud_ply(&p, &c, PlyFormat::Ascii).unwrap_err().to_string().contains("point 1"));
+        assert!(!p.exists());
+
+        write_cloud_ply(&p, &cloud(), PlyFormat::BinaryLittleEndian).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 5]).unwrap();
+        let e = read_ply(&p).unwrap_err().to_string();
+        assert!(e.contains("bad.ply: corrupt or truncated PLY file: vertex 2: body ends early"), "{e}");
+        std::fs::write(&p, "hello\n").unwrap();
+        assert!(read_ply(&p).is_err());
+    }
+
+    #[test]
+    fn reads_big_endian_quads_and_doubles() {
+        let mut bytes = b"ply\nformat binary_big_endian 1.0\nelement vertex 4\nproperty double x\n\
+            property double y\nproperty double z\nelement face 1\nproperty list uchar uint vertex_index\nend_header\n"
+            .to_vec();
+        for v in 0..4 {
+            for c in 0..3 {
+                bytes.extend_from_slice(&f64::from(v * 3 + c).to_be_bytes());
+            }
+        }
+        bytes.push(4);
+        for i in [0u32, 1, 2, 3] {
+            bytes.extend_from_slice(&i.to_be_bytes());
+        }
+        let d = parse_ply(&bytes).unwrap();
+        assert_eq!(d.points[3], [9.0, 10.0, 11.0]);
+        assert_eq!(d.faces, vec![[0, 1, 2], [0, 2, 3]]);
+        assert!(d.colours.is_empty() && d.intensity.is_empty());
+    }
+}
