@@ -277,5 +277,8 @@ mod tests {
         assert!(m.as_slice().iter().all(|v| v.is_finite()));
         let (lo, hi) = m.as_slice().iter().fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
         assert!(lo < hi && hi - lo < 10.0, "disparity range {lo}..{hi} is not a light-field disparity");
+        // Row 0 is the top: the far board at the top right (as in input_Cam040.png) has the lower disparity.
+        let (top_right, bottom_right) = (m[(505, 60)], m[(505, 400)]);
+        assert!(top_right < bottom_right - 0.3, "image upside down? {top_right} vs {bottom_right}");
     }
 }

@@ -159,7 +159,7 @@ pub fn render_preview(map: &Image<f32>, opts: &PreviewOptions) -> Image<[u8; 3]>
     };
 
     // Font scale grows with the map so labels stay readable when the PNG is shown shrunk.
-    let s = ((w.max(h) + 200) / 400).clamp(1, 4);
+    let s = ((w.max(h) + 150) / 330).clamp(1, 4);
     let text_h = GLYPH_H * s;
     let pad = 4 * s;
     let labels = format_labels(lo, hi).map(|l| if opts.unit.is_empty() { l } else { format!("{l} {}", opts.unit) });
@@ -167,10 +167,10 @@ pub fn render_preview(map: &Image<f32>, opts: &PreviewOptions) -> Image<[u8; 3]>
     let title_h = if opts.title.is_some() { text_h + 2 * pad } else { 0 };
     let body_h = h.max(5 * text_h + 2 * pad);
     let bar_w = 6 * s;
-    let tick = 2 * s;
+    let tick = 3 * s;
     let (map_x, map_y) = (pad, title_h + pad);
     let bar_x = map_x + w + 3 * pad;
-    let label_x = bar_x + bar_w + tick + 2 * s;
+    let label_x = bar_x + bar_w + tick + 3 * s;
     let title_w = opts.title.as_deref().map_or(0, |t| text_width(t, s));
     let canvas_w = (label_x + label_w + pad).max(title_w + 2 * pad);
     let canvas_h = title_h + body_h + 2 * pad;
@@ -277,7 +277,7 @@ mod tests {
         assert!(top < bot);
         // Labels are inked to the right of the bar.
         let inked =
-            (bar_x + 8..img.width()).flat_map(|x| (0..img.height()).map(move |y| (x, y))).filter(|&p| img[p] == [0; 3]);
+            (bar_x + 9..img.width()).flat_map(|x| (0..img.height()).map(move |y| (x, y))).filter(|&p| img[p] == [0; 3]);
         assert!(inked.count() > 100);
     }
 
