@@ -351,6 +351,53 @@ mod tests {
         assert_eq!(back.get_pixel(1, 0).0, [0, 0, 255]);
     }
 
+    /// A minimal Windows 8-bit palette BMP (BITMAPINFOHEADER, bottom-up rows padded to 4 bytes).
+    fn palette_bmp(w: usize, h: usize, palette: &[[u8; 3]], index: impl Fn(usize, usize) -> u8) -> Vec<u8> {
+        let stride = w.div_ceil(4) * 4;
+        let offset = 14 + 40 + 4 * palette.len();
+        let size = offset + stride * h;
+        let mut b = Vec::with_capacity(size);
+        b.extend_from_slice(b"BM");
+        for v in [size as u32, 0, offset as u32, 40, w as u32, h as u32] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(&1u16.to_le_bytes());
+        b.extend_from_slice(&8u16.to_le_bytes());
+        for v in [0u32, (stride * h) as u32, 2835, 2835, palette.len() as u32, 0] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        for c in palette {
+            b.extend_from_slice(&[c[2], c[1], c[0], 0]); // BGRA
+        }
+        for y in (0..h).rev() {
+            let row: Vec<u8> = (0..stride).map(|x| if x < w { index(x, y) } else { 0 }).collect();
+            b.extend_from_slice(&row);
+        }
+        b
+    }
+
+    #[test]
+    fn palette_bmp_grey_is_grey_and_colour_is_colour() {
+        let dir = tempfile::tempdir().unwrap();
+        // A grey palette in reverse order: the frame holds the palette's grey, not the index.
+        let grey: Vec<[u8; 3]> = (0..=255u8).map(|i| [255 - i; 3]).collect();
+        let p = dir.path().join("grey.bmp");
+        std::fs::write(&p, palette_bmp(5, 3, &grey, |x, y| (x + 10 * y) as u8)).unwrap();
+        let Frame::U8(img) = read_frame(&p).unwrap() else { panic!("expected 8-bit") };
+        assert_eq!(img.row(0), &[255, 254, 253, 252, 251]);
+        assert_eq!(img[(4, 2)], 255 - 24);
+        let colour = [[0, 0, 0], [255, 0, 0], [0, 0, 255]];
+        let pc = dir.path().join("colour.bmp");
+        std::fs::write(&pc, palette_bmp(3, 2, &colour, |x, _| x as u8)).unwrap();
+        let e = read_frame(&pc).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!("{}: 8-bit palette colour image, expected grey (pass --grey to convert)", pc.display())
+        );
+        let Frame::U8(g) = read_frame_with(&pc, ColorPolicy::ToGrey).unwrap() else { panic!("expected 8-bit") };
+        assert_eq!(g.row(1), &[0, luma601(255.0, 0.0, 0.0).round() as u8, luma601(0.0, 0.0, 255.0).round() as u8]);
+    }
+
     const SLMASTER_BMP: &str = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../../shared/data/slmaster-mono-sinus-cgc/data/monocularCamera/L/0.bmp"
