@@ -10,6 +10,7 @@
 //! target, renamed when complete. Every error is an [`IoError`] naming the file.
 
 pub mod atomic;
+pub mod capture;
 mod error;
 pub mod float_map;
 mod font;
