@@ -1,0 +1,674 @@
+//! The virtual camera–projector rig: one ray cast per camera pixel, then cheap frames.
+//!
+//! [`VirtualRig::new`] casts the camera ray of every pixel once (rows in
+//! parallel) and stores where it lands in the projector, whether the projector
+//! lights it, and a shading factor. [`VirtualRig::capture`] (the
+//! [`ProCam`] implementation) then renders a pattern in a few steps per pixel:
+//!
+//! 1. projector response per pattern level `v`:
+//!    `g(v) = black + (1 − black)·min(v / saturation, 1)^gamma`;
+//! 2. defocus: a separable Gaussian blur of `g(pattern)` in projector pixels;
+//! 3. bilinear sampling of the blurred radiance at the pixel's projector coordinates;
+//! 4. `radiance = shading·sample + albedo·(global_fraction·mean(g(pattern)) + ambient)`;
+//! 5. `DN = exposure_dn · radiance`, plus Gaussian noise of variance
+//!    `read_noise_dn² + DN / gain_e_per_dn`, rounded and clipped to the bit depth.
+//!
+//! The response is applied before the blur: the optics blur light, not levels.
+
+use lumetric::frames::Frame;
+use lumetric::geom::camera::{CameraModel, Pose, Projection};
+use lumetric::hw::{HwError, ProCam};
+use lumetric::Image;
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::scene::{Scene, NO_SURFACE};
+use crate::truth::{GroundTruth, Visibility};
+use crate::SimError;
+
+/// Simulation settings. Radiance is in units of the projector's full white on an
+/// albedo-1 matte surface facing it; grey levels (DN) are in the output bit depth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimOptions {
+    /// Projector response exponent (default 2.2).
+    pub gamma: f64,
+    /// Projector output for pattern level 0, a fraction of full white (default 0.02).
+    pub black_level: f64,
+    /// Pattern level at and above which the projector output is full (default 255).
+    pub projector_saturation: f64,
+    /// Projector defocus, Gaussian sigma in projector pixels (default 0.6; 0 = sharp).
+    pub defocus_sigma_px: f64,
+    /// Global illumination stand-in: this fraction of the pattern's mean radiance
+    /// reaches every surface point, times its albedo (default 0.02).
+    pub global_fraction: f64,
+    /// Ambient light reaching every surface point, radiance units, times its albedo (default 0.01).
+    pub ambient: f64,
+    /// Grey level of an albedo-1 matte surface facing the projector under full white
+    /// (default 200, for 8 bits).
+    pub exposure_dn: f64,
+    /// Conversion gain, electrons per DN: shot-noise variance is `DN / gain_e_per_dn`
+    /// (default 40; `f64::INFINITY` turns shot noise off).
+    pub gain_e_per_dn: f64,
+    /// Read noise, sigma in DN (default 1.0).
+    pub read_noise_dn: f64,
+    /// Output bits per sample, 1..=16 (default 8). Up to 8 gives [`Frame::U8`],
+    /// more [`Frame::U16`]; samples clip at `2^bit_depth − 1`.
+    pub bit_depth: u32,
+    /// Inverse-square falloff of the projector light: shading is scaled by
+    /// `(ref / distance)²` with the distance from the projector centre in mm.
+    /// `None` (default) turns it off; ignored for a telecentric projector.
+    pub inverse_square_ref_mm: Option<f64>,
+    /// Seed of the noise stream (default 0x5EED).
+    pub seed: u64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            gamma: 2.2,
+            black_level: 0.02,
+            projector_saturation: 255.0,
+            defocus_sigma_px: 0.6,
+            global_fraction: 0.02,
+            ambient: 0.01,
+            exposure_dn: 200.0,
+            gain_e_per_dn: 40.0,
+            read_noise_dn: 1.0,
+            bit_depth: 8,
+            inverse_square_ref_mm: None,
+            seed: 0x5EED,
+        }
+    }
+}
+
+impl SimOptions {
+    /// Noise-free options (no read or shot noise); everything else default.
+    #[must_use]
+    pub fn noiseless() -> Self {
+        Self { gain_e_per_dn: f64::INFINITY, read_noise_dn: 0.0, ..Self::default() }
+    }
+
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let check = |field, value: f64, ok: bool, expected| {
+            if ok && !value.is_nan() {
+                Ok(())
+            } else {
+                Err(SimError::Option { field, value, expected })
+            }
+        };
+        check("gamma", self.gamma, self.gamma > 0.0 && self.gamma.is_finite(), "> 0")?;
+        check("black_level", self.black_level, (0.0..1.0).contains(&self.black_level), "in [0, 1)")?;
+        check(
+            "projector_saturation",
+            self.projector_saturation,
+            self.projector_saturation > 0.0 && self.projector_saturation <= 255.0,
+            "in (0, 255]",
+        )?;
+        check(
+            "defocus_sigma_px",
+            self.defocus_sigma_px,
+            (0.0..=50.0).contains(&self.defocus_sigma_px),
+            "in [0, 50] px",
+        )?;
+        check("global_fraction", self.global_fraction, (0.0..=10.0).contains(&self.global_fraction), "in [0, 10]")?;
+        check("ambient", self.ambient, self.ambient >= 0.0 && self.ambient.is_finite(), ">= 0")?;
+        check("exposure_dn", self.exposure_dn, self.exposure_dn >= 0.0 && self.exposure_dn.is_finite(), ">= 0")?;
+        check("gain_e_per_dn", self.gain_e_per_dn, self.gain_e_per_dn > 0.0, "> 0 (or infinity)")?;
+        check(
+            "read_noise_dn",
+            self.read_noise_dn,
+            self.read_noise_dn >= 0.0 && self.read_noise_dn.is_finite(),
+            ">= 0",
+        )?;
+        check("bit_depth", f64::from(self.bit_depth), (1..=16).contains(&self.bit_depth), "in 1..=16")?;
+        if let Some(r) = self.inverse_square_ref_mm {
+            check("inverse_square_ref_mm", r, r > 0.0 && r.is_finite(), "> 0 mm")?;
+        }
+        Ok(())
+    }
+
+    /// The largest output grey level, `2^bit_depth − 1`.
+    #[must_use]
+    pub fn max_dn(&self) -> f64 {
+        f64::from((1u32 << self.bit_depth.clamp(1, 16)) - 1)
+    }
+
+    /// The projector response `g(v)` for pattern level `v` (0..=255), in radiance units.
+    #[must_use]
+    pub fn response(&self, v: f64) -> f64 {
+        self.black_level + (1.0 - self.black_level) * (v / self.projector_saturation).clamp(0.0, 1.0).powf(self.gamma)
+    }
+}
+
+/// What the renderer needs of one camera pixel.
+#[derive(Debug, Clone, Copy, Default)]
+struct PixelSample {
+    /// Index of the top-left bilinear neighbour in the projector image.
+    i00: u32,
+    /// Offset to the right neighbour (0 at the right edge or 1).
+    sx: u32,
+    /// Offset to the lower neighbour (0 at the bottom edge or the projector width).
+    sy: u32,
+    /// Bilinear weight of the right neighbour.
+    wx: f32,
+    /// Bilinear weight of the lower neighbour.
+    wy: f32,
+    /// Direct shading factor (0 where not lit).
+    shading: f32,
+    /// Diffuse albedo (weights global and ambient light; 0 where no hit).
+    albedo: f32,
+}
+
+/// Everything the one ray cast learns about a pixel.
+#[derive(Debug, Clone, Copy)]
+struct PixelCast {
+    visibility: Visibility,
+    surface: u8,
+    point: [f64; 3],
+    normal: [f64; 3],
+    proj: [f64; 2],
+    shading: f64,
+    albedo: f64,
+}
+
+impl Default for PixelCast {
+    fn default() -> Self {
+        Self {
+            visibility: Visibility::NoHit,
+            surface: NO_SURFACE,
+            point: [f64::NAN; 3],
+            normal: [f64::NAN; 3],
+            proj: [f64::NAN; 2],
+            shading: 0.0,
+            albedo: 0.0,
+        }
+    }
+}
+
+/// A simulated camera and projector looking at a [`Scene`], with ground truth.
+#[derive(Debug, Clone)]
+pub struct VirtualRig {
+    scene: Scene,
+    camera: CameraModel,
+    projector: CameraModel,
+    projector_from_camera: Pose,
+    options: SimOptions,
+    samples: Vec<PixelSample>,
+    truth: GroundTruth,
+    frame_index: u64,
+    scratch: Vec<f32>,
+    scratch2: Vec<f32>,
+}
+
+fn check_model(device: &'static str, m: &CameraModel) -> Result<(), SimError> {
+    let bad = |reason: String| Err(SimError::Device { device, reason });
+    if m.width == 0 || m.height == 0 {
+        return bad(format!("size is {}x{}, expected non-empty", m.width, m.height));
+    }
+    if u64::from(m.width) * u64::from(m.height) >= u64::from(u32::MAX) {
+        return bad(format!("size {}x{} is too large", m.width, m.height));
+    }
+    if !(m.fx > 0.0 && m.fy > 0.0 && m.fx.is_finite() && m.fy.is_finite()) {
+        return bad(format!("focal lengths {} {} must be positive", m.fx, m.fy));
+    }
+    if !(m.cx.is_finite() && m.cy.is_finite()) {
+        return bad("principal point is not finite".to_string());
+    }
+    Ok(())
+}
+
+impl VirtualRig {
+    /// Builds the rig and casts every camera ray once.
+    ///
+    /// `projector_from_camera` maps camera-frame points into the projector frame.
+    pub fn new(
+        scene: Scene,
+        camera: CameraModel,
+        projector: CameraModel,
+        projector_from_camera: Pose,
+        options: SimOptions,
+    ) -> Result<Self, SimError> {
+        options.validate()?;
+        check_model("camera", &camera)?;
+        check_model("projector", &projector)?;
+        let r = &projector_from_camera.rotation;
+        if (r.transpose() * r - nalgebra::Matrix3::identity()).norm() > 1e-6
+            || !projector_from_camera.translation.iter().all(|v| v.is_finite())
+        {
+            return Err(SimError::Device {
+                device: "projector",
+                reason: "projector_from_camera is not a rigid transform".to_string(),
+            });
+        }
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let mut rig = Self {
+            scene,
+            camera,
+            projector,
+            projector_from_camera,
+            options,
+            samples: Vec::new(),
+            truth: GroundTruth {
+                proj_x: Image::new(w, h, f32::NAN),
+                proj_y: Image::new(w, h, f32::NAN),
+                depth: Image::new(w, h, f32::NAN),
+                points: Image::new(w, h, [f32::NAN; 3]),
+                normals: Image::new(w, h, [f32::NAN; 3]),
+                lit: Image::new(w, h, false),
+                visibility: Image::new(w, h, Visibility::NoHit),
+                surface: Image::new(w, h, NO_SURFACE),
+                shading: Image::new(w, h, 0.0),
+                albedo: Image::new(w, h, 0.0),
+            },
+            frame_index: 0,
+            scratch: Vec::new(),
+            scratch2: Vec::new(),
+        };
+        rig.cast();
+        Ok(rig)
+    }
+
+    /// The camera model.
+    #[must_use]
+    pub fn camera(&self) -> &CameraModel {
+        &self.camera
+    }
+
+    /// The projector model.
+    #[must_use]
+    pub fn projector(&self) -> &CameraModel {
+        &self.projector
+    }
+
+    /// Maps camera-frame points into the projector frame.
+    #[must_use]
+    pub fn projector_from_camera(&self) -> Pose {
+        self.projector_from_camera
+    }
+
+    /// The scene.
+    #[must_use]
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The simulation options.
+    #[must_use]
+    pub fn options(&self) -> &SimOptions {
+        &self.options
+    }
+
+    /// Replaces the options (re-casting only if the falloff changed). The noise
+    /// stream restarts from the new seed at the current frame index.
+    pub fn set_options(&mut self, options: SimOptions) -> Result<(), SimError> {
+        options.validate()?;
+        let recast = options.inverse_square_ref_mm != self.options.inverse_square_ref_mm;
+        self.options = options;
+        if recast {
+            self.cast();
+        }
+        Ok(())
+    }
+
+    /// The ground truth of every camera pixel.
+    #[must_use]
+    pub fn ground_truth(&self) -> &GroundTruth {
+        &self.truth
+    }
+
+    /// The number of frames captured so far; frame `k` draws noise from stream `(seed, k)`.
+    #[must_use]
+    pub fn frame_index(&self) -> u64 {
+        self.frame_index
+    }
+
+    /// Sets the index of the next frame (to replay a noise sequence).
+    pub fn set_frame_index(&mut self, index: u64) {
+        self.frame_index = index;
+    }
+
+    /// Casts one ray per camera pixel and fills the samples and the ground truth.
+    fn cast(&mut self) {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let mut casts = vec![PixelCast::default(); w * h];
+        casts.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for (x, c) in row.iter_mut().enumerate() {
+                *c = self.cast_pixel(x as f64, y as f64);
+            }
+        });
+        let (pw, ph) = (self.projector.width as usize, self.projector.height as usize);
+        self.samples = casts
+            .par_iter()
+            .map(|c| {
+                if c.visibility != Visibility::Lit {
+                    return PixelSample { albedo: c.albedo as f32, ..PixelSample::default() };
+                }
+                let (fx, fy) = (c.proj[0].clamp(0.0, (pw - 1) as f64), c.proj[1].clamp(0.0, (ph - 1) as f64));
+                let (x0, y0) = ((fx.floor() as usize).min(pw - 1), (fy.floor() as usize).min(ph - 1));
+                PixelSample {
+                    i00: (y0 * pw + x0) as u32,
+                    sx: u32::from(x0 + 1 < pw),
+                    sy: if y0 + 1 < ph { pw as u32 } else { 0 },
+                    wx: (fx - x0 as f64) as f32,
+                    wy: (fy - y0 as f64) as f32,
+                    shading: c.shading as f32,
+                    albedo: c.albedo as f32,
+                }
+            })
+            .collect();
+        let t = &mut self.truth;
+        let f3 = |v: [f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32];
+        for (i, c) in casts.iter().enumerate() {
+            let lit = c.visibility == Visibility::Lit;
+            t.proj_x.as_mut_slice()[i] = if lit { c.proj[0] as f32 } else { f32::NAN };
+            t.proj_y.as_mut_slice()[i] = if lit { c.proj[1] as f32 } else { f32::NAN };
+            t.depth.as_mut_slice()[i] = c.point[2] as f32;
+            t.points.as_mut_slice()[i] = f3(c.point);
+            t.normals.as_mut_slice()[i] = f3(c.normal);
+            t.lit.as_mut_slice()[i] = lit;
+            t.visibility.as_mut_slice()[i] = c.visibility;
+            t.surface.as_mut_slice()[i] = c.surface;
+            t.shading.as_mut_slice()[i] = c.shading as f32;
+            t.albedo.as_mut_slice()[i] = c.albedo as f32;
+        }
+    }
+
+    /// The full geometric and photometric answer for camera pixel `(u, v)`.
+    fn cast_pixel(&self, u: f64, v: f64) -> PixelCast {
+        let Some(ray) = self.camera.ray(u, v) else { return PixelCast::default() };
+        let Some(hit) = self.scene.intersect(&ray) else { return PixelCast::default() };
+        let mut c = PixelCast {
+            visibility: Visibility::OutsideProjector,
+            surface: hit.surface_id,
+            point: hit.point.into(),
+            normal: hit.normal.into(),
+            albedo: hit.albedo,
+            ..PixelCast::default()
+        };
+        let p_proj = self.projector_from_camera.transform_point(&hit.point);
+        let camera_from_projector = self.projector_from_camera.inverse();
+        if p_proj.z <= 1e-9 {
+            return c;
+        }
+        let Some(px) = self.projector.project(&p_proj) else { return c };
+        if !self.projector.contains(px.x, px.y) {
+            return c;
+        }
+        c.proj = [px.x, px.y];
+        // Direction towards the projector and the point where its light leaves it.
+        let (to_light, source, dist) = match self.projector.projection {
+            Projection::Pinhole => {
+                let centre = camera_from_projector.translation;
+                let v = centre - hit.point;
+                let d = v.norm();
+                (v / d, centre, d)
+            }
+            Projection::Telecentric => {
+                let l = camera_from_projector.transform_vector(&-Vector3::z());
+                (l, hit.point + l * p_proj.z, p_proj.z)
+            }
+        };
+        let n_dot_l = hit.normal.dot(&to_light);
+        if n_dot_l <= 0.0 {
+            c.visibility = Visibility::FacingAway;
+            return c;
+        }
+        // Start the shadow ray a hair off the surface so it does not find its own point.
+        let from = hit.point + hit.normal * (1e-6 * (1.0 + hit.t));
+        if self.scene.occluded(&from, &source) {
+            c.visibility = Visibility::Shadowed;
+            return c;
+        }
+        c.visibility = Visibility::Lit;
+        let to_camera = -ray.dir;
+        let mirror = hit.normal * (2.0 * n_dot_l) - to_light;
+        let spec = mirror.dot(&to_camera).max(0.0).powf(hit.shininess);
+        let mut shading = hit.albedo * (1.0 - hit.specular) * n_dot_l + hit.specular * spec;
+        if let (Some(r), Projection::Pinhole) = (self.options.inverse_square_ref_mm, self.projector.projection) {
+            shading *= (r / dist).powi(2);
+        }
+        c.shading = shading;
+        c
+    }
+
+    fn check_pattern(&self, pattern: &Image<u8>) -> Result<(), HwError> {
+        let (pw, ph) = (self.projector.width, self.projector.height);
+        if pattern.size() != (pw as usize, ph as usize) {
+            return Err(HwError::PatternSize {
+                got_w: pattern.width(),
+                got_h: pattern.height(),
+                want_w: pw,
+                want_h: ph,
+            });
+        }
+        Ok(())
+    }
+
+    /// The noise-free frame of `pattern`: grey levels before noise and rounding,
+    /// clipped to `[0, max_dn]`.
+    pub fn expected(&self, pattern: &Image<u8>) -> Result<Image<f32>, HwError> {
+        self.check_pattern(pattern)?;
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mean = projector_radiance(&self.options, pattern, &mut a, &mut b);
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let mut out = vec![0.0f32; w * h];
+        let max = self.options.max_dn() as f32;
+        self.render_rows(&a, mean, None, &mut out, |v| v.clamp(0.0, max));
+        Ok(Image::from_vec(w, h, out).expect("buffer of camera size"))
+    }
+
+    /// Renders `pattern` with the noise of frame `frame_index` into a frame.
+    fn render(&mut self, pattern: &Image<u8>) -> Result<Frame, HwError> {
+        self.check_pattern(pattern)?;
+        let (mut a, mut b) = (std::mem::take(&mut self.scratch), std::mem::take(&mut self.scratch2));
+        let mean = projector_radiance(&self.options, pattern, &mut a, &mut b);
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let max = self.options.max_dn() as f32;
+        let frame = self.frame_index;
+        let frame_out = if self.options.bit_depth <= 8 {
+            let mut out = vec![0u8; w * h];
+            self.render_rows(&a, mean, Some(frame), &mut out, |v| v.round().clamp(0.0, max) as u8);
+            Frame::U8(Image::from_vec(w, h, out).expect("buffer of camera size"))
+        } else {
+            let mut out = vec![0u16; w * h];
+            self.render_rows(&a, mean, Some(frame), &mut out, |v| v.round().clamp(0.0, max) as u16);
+            Frame::U16(Image::from_vec(w, h, out).expect("buffer of camera size"))
+        };
+        self.scratch = a;
+        self.scratch2 = b;
+        self.frame_index += 1;
+        Ok(frame_out)
+    }
+
+    /// Shades every camera row in parallel; `noise_frame` selects the noise stream
+    /// (`None`: noise-free).
+    fn render_rows<T: Send>(
+        &self,
+        proj: &[f32],
+        mean_radiance: f64,
+        noise_frame: Option<u64>,
+        out: &mut [T],
+        convert: impl Fn(f32) -> T + Sync,
+    ) {
+        let o = &self.options;
+        let w = self.camera.width as usize;
+        let exposure = o.exposure_dn as f32;
+        let indirect = (o.global_fraction * mean_radiance + o.ambient) as f32;
+        let read_var = (o.read_noise_dn * o.read_noise_dn) as f32;
+        let inv_gain = if o.gain_e_per_dn.is_finite() { (1.0 / o.gain_e_per_dn) as f32 } else { 0.0 };
+        let noisy = read_var > 0.0 || inv_gain > 0.0;
+        out.par_chunks_mut(w).zip(self.samples.par_chunks(w)).enumerate().for_each(|(y, (row, samples))| {
+            let mut rng = noise_frame.filter(|_| noisy).map(|f| ChaCha8Rng::seed_from_u64(stream_seed(o.seed, f, y)));
+            for (dst, s) in row.iter_mut().zip(samples) {
+                let mut dn = exposure * (s.shading * sample(proj, s) + s.albedo * indirect);
+                if let Some(rng) = rng.as_mut() {
+                    let z: f32 = StandardNormal.sample(rng);
+                    dn += z * (read_var + dn.max(0.0) * inv_gain).sqrt();
+                }
+                *dst = convert(dn);
+            }
+        });
+    }
+}
+
+/// Bilinear sample of the projector radiance for one camera pixel.
+#[inline]
+fn sample(proj: &[f32], s: &PixelSample) -> f32 {
+    if s.shading == 0.0 {
+        return 0.0;
+    }
+    let i = s.i00 as usize;
+    let (sx, sy) = (s.sx as usize, s.sy as usize);
+    let top = proj[i] + s.wx * (proj[i + sx] - proj[i]);
+    let bottom = proj[i + sy] + s.wx * (proj[i + sy + sx] - proj[i + sy]);
+    top + s.wy * (bottom - top)
+}
+
+/// A seed for the noise of row `row` of frame `frame`, independent of thread scheduling.
+fn stream_seed(seed: u64, frame: u64, row: usize) -> u64 {
+    fn splitmix(mut z: u64) -> u64 {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    splitmix(splitmix(splitmix(seed) ^ frame) ^ row as u64)
+}
+
+/// Fills `out` with the projector radiance `g(pattern)` blurred by the defocus,
+/// using `tmp` as scratch; returns the mean radiance.
+fn projector_radiance(o: &SimOptions, pattern: &Image<u8>, out: &mut Vec<f32>, tmp: &mut Vec<f32>) -> f64 {
+    let lut: Vec<f32> = (0..256).map(|v| o.response(f64::from(v)) as f32).collect();
+    let (w, h) = pattern.size();
+    let mut hist = [0u64; 256];
+    for &v in pattern.as_slice() {
+        hist[usize::from(v)] += 1;
+    }
+    let mean = hist.iter().zip(&lut).map(|(&n, &g)| n as f64 * f64::from(g)).sum::<f64>() / (w * h).max(1) as f64;
+    out.clear();
+    out.resize(w * h, 0.0);
+    let kernel = gaussian_kernel(o.defocus_sigma_px);
+    if kernel.len() == 1 {
+        out.par_chunks_mut(w).zip(pattern.as_slice().par_chunks(w)).for_each(|(dst, src)| {
+            for (d, &s) in dst.iter_mut().zip(src) {
+                *d = lut[usize::from(s)];
+            }
+        });
+        return mean;
+    }
+    let r = (kernel.len() / 2) as isize;
+    tmp.clear();
+    tmp.resize(w * h, 0.0);
+    // Horizontal pass on g(pattern), edges replicated.
+    tmp.par_chunks_mut(w).zip(pattern.as_slice().par_chunks(w)).for_each(|(dst, src)| {
+        for (x, d) in dst.iter_mut().enumerate() {
+            let mut acc = 0.0f32;
+            for (k, &kv) in kernel.iter().enumerate() {
+                let xi = (x as isize + k as isize - r).clamp(0, w as isize - 1) as usize;
+                acc += kv * lut[usize::from(src[xi])];
+            }
+            *d = acc;
+        }
+    });
+    // Vertical pass.
+    let tmp_ref: &[f32] = tmp;
+    out.par_chunks_mut(w).enumerate().for_each(|(y, dst)| {
+        for (k, &kv) in kernel.iter().enumerate() {
+            let yi = (y as isize + k as isize - r).clamp(0, h as isize - 1) as usize;
+            let src = &tmp_ref[yi * w..(yi + 1) * w];
+            for (d, &s) in dst.iter_mut().zip(src) {
+                *d += kv * s;
+            }
+        }
+    });
+    mean
+}
+
+/// A normalised Gaussian kernel of radius ⌈3σ⌉; `[1]` for σ below 0.05 px.
+fn gaussian_kernel(sigma: f64) -> Vec<f32> {
+    if sigma < 0.05 {
+        return vec![1.0];
+    }
+    let r = (3.0 * sigma).ceil() as i32;
+    let k: Vec<f64> = (-r..=r).map(|i| (-0.5 * (f64::from(i) / sigma).powi(2)).exp()).collect();
+    let s: f64 = k.iter().sum();
+    k.iter().map(|v| (v / s) as f32).collect()
+}
+
+impl ProCam for VirtualRig {
+    fn projector_size(&self) -> (u32, u32) {
+        (self.projector.width, self.projector.height)
+    }
+
+    fn camera_size(&self) -> (u32, u32) {
+        (self.camera.width, self.camera.height)
+    }
+
+    fn capture(&mut self, pattern: &Image<u8>) -> Result<Frame, HwError> {
+        self.render(pattern)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kernel_is_normalised_and_symmetric() {
+        let k = gaussian_kernel(0.6);
+        assert_eq!(k.len(), 5);
+        assert!((k.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        assert!((k[0] - k[4]).abs() < 1e-9 && k[2] > k[1]);
+        assert_eq!(gaussian_kernel(0.0), vec![1.0]);
+    }
+
+    #[test]
+    fn response_spans_black_to_white() {
+        let o = SimOptions::default();
+        assert!((o.response(0.0) - 0.02).abs() < 1e-12);
+        assert!((o.response(255.0) - 1.0).abs() < 1e-12);
+        let mid = o.response(127.5);
+        assert!((mid - (0.02 + 0.98 * 0.5f64.powf(2.2))).abs() < 1e-12);
+        let sat = SimOptions { projector_saturation: 200.0, ..o };
+        assert_eq!(sat.response(220.0), 1.0);
+    }
+
+    #[test]
+    fn blur_keeps_flat_patterns_flat_and_spreads_edges() {
+        let o = SimOptions { defocus_sigma_px: 1.5, ..SimOptions::default() };
+        let flat = Image::new(20, 10, 128u8);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mean = projector_radiance(&o, &flat, &mut a, &mut b);
+        let g = o.response(128.0) as f32;
+        assert!(a.iter().all(|&v| (v - g).abs() < 1e-5));
+        assert!((mean - f64::from(g)).abs() < 1e-6);
+        let edge = Image::from_fn(20, 10, |x, _| if x < 10 { 0u8 } else { 255 });
+        projector_radiance(&o, &edge, &mut a, &mut b);
+        let row = &a[5 * 20..6 * 20];
+        assert!(row[9] > 0.05 && row[10] < 0.95, "edge not blurred: {row:?}");
+        assert!((row[9] + row[10] - 1.02).abs() < 1e-4, "blur is symmetric about the edge");
+        assert!((row[0] - 0.02).abs() < 1e-6 && (row[19] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn bad_options_name_the_field() {
+        let o = SimOptions { gamma: -1.0, ..SimOptions::default() };
+        assert_eq!(o.validate().unwrap_err().to_string(), "sim option gamma is -1, expected > 0");
+        let o = SimOptions { bit_depth: 17, ..SimOptions::default() };
+        assert!(o.validate().is_err());
+        assert!(SimOptions::default().validate().is_ok());
+        assert!(SimOptions::noiseless().validate().is_ok());
+    }
+
+    #[test]
+    fn stream_seeds_differ_by_frame_and_row() {
+        assert_ne!(stream_seed(1, 0, 0), stream_seed(1, 1, 0));
+        assert_ne!(stream_seed(1, 0, 0), stream_seed(1, 0, 1));
+        assert_ne!(stream_seed(1, 0, 0), stream_seed(2, 0, 0));
+        assert_eq!(stream_seed(7, 3, 9), stream_seed(7, 3, 9));
+    }
+}
