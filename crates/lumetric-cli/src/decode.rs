@@ -135,7 +135,8 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
 pub fn run(args: &DecodeArgs) -> Result<()> {
     let layout = layout_from_args(args.layout, args.projector)?;
     let t0 = std::time::Instant::now();
-    let (corr, capture) = decode_folder(&args.capture, layout, args.grey, (args.shadow, args.contrast, args.global_ratio))?;
+    let (corr, capture) =
+        decode_folder(&args.capture, layout, args.grey, (args.shadow, args.contrast, args.global_ratio))?;
     let out = prepare_out_dir(&args.out, &[&args.capture])?;
     let mut summary = write_correspondence(&out, &corr)?;
     summary["capture"] = json!(args.capture.display().to_string());

@@ -40,7 +40,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let t0 = Instant::now();
     let out = prepare_out_dir(&args.out, &[])?;
     let pb = step("ray casting the demo scene (1280x1024 camera, 1024x768 projector)");
-    let mut opts = lumetric_sim::SimOptions { seed: args.seed, ..lumetric_sim::SimOptions::default() };
+    let opts = lumetric_sim::SimOptions { seed: args.seed, ..lumetric_sim::SimOptions::default() };
     opts.validate()?;
     let mut rig = lumetric_sim::scenes::demo_rig_with(opts)?;
     let setup_s = t0.elapsed().as_secs_f64();
@@ -99,7 +99,12 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     Ok(())
 }
 
-fn write_outputs(out: &Path, scan: &GrayScan, truth: &lumetric_sim::GroundTruth, args: &DemoArgs) -> Result<Vec<String>> {
+fn write_outputs(
+    out: &Path,
+    scan: &GrayScan,
+    truth: &lumetric_sim::GroundTruth,
+    args: &DemoArgs,
+) -> Result<Vec<String>> {
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
     let mut files = vec!["cloud.ply".to_string(), "mesh.ply".into(), "depth.tiff".into(), "depth.png".into()];
     write_cloud_ply(&out.join("cloud.ply"), &scan.cloud, format)?;
@@ -132,6 +137,9 @@ fn write_outputs(out: &Path, scan: &GrayScan, truth: &lumetric_sim::GroundTruth,
     write_preview(&out.join("error.png"), &err, &err_opts)?;
     files.push("error.png".into());
     crate::decode::write_correspondence(out, &scan.correspondence)?;
-    files.extend(["proj_x.tiff", "proj_y.tiff", "proj_x.png", "proj_y.png", "status.png", "status_preview.png"].map(String::from));
+    files.extend(
+        ["proj_x.tiff", "proj_y.tiff", "proj_x.png", "proj_y.png", "status.png", "status_preview.png"]
+            .map(String::from),
+    );
     Ok(files)
 }

@@ -7,7 +7,7 @@ use clap::Args;
 use lumetric::codec::{Correspondence, Status};
 use lumetric::frames::Frame;
 use lumetric::geom::rig::Rig;
-use lumetric::geom::triangulate::{self, depth_image, Method, MeshOptions, TriangulateOptions};
+use lumetric::geom::triangulate::{self, depth_image, MeshOptions, Method, TriangulateOptions};
 use lumetric::image::Image;
 use lumetric::io::manifest::Manifest;
 use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
@@ -73,8 +73,9 @@ fn read_optional_map(dir: &Path, name: &str) -> Result<Option<Image<f32>>> {
 /// Reads the maps `lumetric decode` wrote back into a correspondence.
 pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
     let manifest_path = dir.join("capture.toml");
-    let text = std::fs::read_to_string(&manifest_path)
-        .with_context(|| format!("{}: cannot read (expected the folder `lumetric decode` wrote)", manifest_path.display()))?;
+    let text = std::fs::read_to_string(&manifest_path).with_context(|| {
+        format!("{}: cannot read (expected the folder `lumetric decode` wrote)", manifest_path.display())
+    })?;
     let manifest = Manifest::parse(&text, &manifest_path.display().to_string())?;
     let proj_x = read_optional_map(dir, "proj_x.tiff")?;
     let proj_y = read_optional_map(dir, "proj_y.tiff")?;
@@ -84,7 +85,9 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
     let status_path = dir.join("status.png");
     let status = match lumetric::io::read_frame(&status_path)? {
         Frame::U8(s) => s,
-        Frame::U16(_) => bail!("{}: 16-bit, expected the 8-bit status codes `lumetric decode` writes", status_path.display()),
+        Frame::U16(_) => {
+            bail!("{}: 16-bit, expected the 8-bit status codes `lumetric decode` writes", status_path.display())
+        }
     };
     let size = status.size();
     let texture = read_optional_map(dir, "texture.tiff")?.unwrap_or_else(|| Image::new(size.0, size.1, 1.0));
@@ -92,7 +95,14 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
     for (name, m) in [("proj_x.tiff", &proj_x), ("proj_y.tiff", &proj_y), ("texture.tiff", &Some(texture.clone()))] {
         if let Some(m) = m {
             if m.size() != size {
-                bail!("{}: {}x{}, status.png is {}x{}", dir.join(name).display(), m.width(), m.height(), size.0, size.1);
+                bail!(
+                    "{}: {}x{}, status.png is {}x{}",
+                    dir.join(name).display(),
+                    m.width(),
+                    m.height(),
+                    size.0,
+                    size.1
+                );
             }
         }
     }
@@ -122,7 +132,8 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap_mm, z_range_mm };
     let points = triangulate::triangulate(&corr, &rig, &opts)?;
     let cloud = triangulate::point_cloud(&points, &corr);
-    let mesh = triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
+    let mesh =
+        triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
     write_cloud_ply(&out.join("cloud.ply"), &cloud, format)?;
     write_mesh_ply(&out.join("mesh.ply"), &mesh, format)?;

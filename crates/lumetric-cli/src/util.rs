@@ -26,7 +26,11 @@ pub fn prepare_out_dir(out: &Path, inputs: &[&Path]) -> Result<PathBuf> {
         let Ok(in_c) = input.canonicalize() else { continue };
         let in_dir = if in_c.is_file() { in_c.parent().map(Path::to_path_buf).unwrap_or_default() } else { in_c };
         if in_dir == out_c {
-            bail!("{}: the output folder is the input folder {}; choose another --out so no input is overwritten", out.display(), input.display());
+            bail!(
+                "{}: the output folder is the input folder {}; choose another --out so no input is overwritten",
+                out.display(),
+                input.display()
+            );
         }
     }
     Ok(out.to_path_buf())
@@ -36,7 +40,10 @@ pub fn prepare_out_dir(out: &Path, inputs: &[&Path]) -> Result<PathBuf> {
 pub fn step(msg: &str) -> ProgressBar {
     let pb = ProgressBar::new_spinner();
     if std::io::stderr().is_terminal() {
-        pb.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap_or_else(|_| ProgressStyle::default_spinner()));
+        pb.set_style(
+            ProgressStyle::with_template("{spinner} {msg} {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
         pb.enable_steady_tick(std::time::Duration::from_millis(100));
     } else {
         pb.set_draw_target(ProgressDrawTarget::hidden());

@@ -11,7 +11,7 @@ use lumetric::codec::gray::GrayCode;
 use lumetric::codec::{Codec, Correspondence, Status};
 use lumetric::frames::FrameStack;
 use lumetric::geom::rig::Rig;
-use lumetric::geom::triangulate::{self, Method, MeshOptions, PointMap, TriangulateOptions};
+use lumetric::geom::triangulate::{self, MeshOptions, Method, PointMap, TriangulateOptions};
 use lumetric::image::Image;
 use serde::Serialize;
 

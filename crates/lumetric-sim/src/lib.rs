@@ -32,6 +32,7 @@
 
 #![deny(missing_docs)]
 
+pub mod eval;
 pub mod rig;
 pub mod scene;
 pub mod scenes;

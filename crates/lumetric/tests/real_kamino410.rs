@@ -14,7 +14,10 @@ use lumetric::io::manifest::Layout;
 use lumetric::io::ColorPolicy;
 
 fn data_dir() -> Option<PathBuf> {
-    let d = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/procam-graycode-kamino410/sample_data"));
+    let d = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/procam-graycode-kamino410/sample_data"
+    ));
     if d.is_dir() {
         Some(d)
     } else {
@@ -146,9 +149,12 @@ fn real_kamino410_board_decodes_with_monotone_columns() {
 #[test]
 fn real_kamino410_capture_sizes_and_frame_count() {
     let Some(dir) = data_dir() else { return };
-    let capture =
-        load_capture(&dir.join("capture_0"), Some(Layout::OpenCvGrayCode { width: 1024, height: 768 }), ColorPolicy::Strict)
-            .expect("loads");
+    let capture = load_capture(
+        &dir.join("capture_0"),
+        Some(Layout::OpenCvGrayCode { width: 1024, height: 768 }),
+        ColorPolicy::Strict,
+    )
+    .expect("loads");
     assert_eq!(capture.frames.len(), 42);
     assert_eq!(capture.frames.size(), (1280, 1024));
     let codec = capture.manifest.gray_codec().expect("codec");

@@ -18,7 +18,9 @@ pub enum CaptureError {
     #[error("{0}: not a folder")]
     NotADir(PathBuf),
     /// No manifest and no layout given.
-    #[error("{0}: no capture.toml, expected one beside the frames (or pass a layout such as --layout opencv-graycode)")]
+    #[error(
+        "{0}: no capture.toml, expected one beside the frames (or pass a layout such as --layout opencv-graycode)"
+    )]
     NoManifest(PathBuf),
     /// A layout was given but the folder holds no image.
     #[error("{0}: no image files, expected .png, .bmp or .tif frames")]

@@ -227,7 +227,11 @@ impl Layout {
         if files.len() != kinds.len() {
             return Err(ManifestError::Field {
                 field: "layout".into(),
-                why: format!("opencv-graycode for this projector needs {} frames, the folder has {}", kinds.len(), files.len()),
+                why: format!(
+                    "opencv-graycode for this projector needs {} frames, the folder has {}",
+                    kinds.len(),
+                    files.len()
+                ),
             });
         }
         let Layout::OpenCvGrayCode { width, height } = *self;
@@ -250,7 +254,12 @@ impl Manifest {
         let has_axis = |a: Axis| kinds.iter().any(|k| matches!(k, FrameKind::Gray { axis, .. } if *axis == a));
         Manifest {
             version: MANIFEST_VERSION,
-            codec: CodecSection { name: "gray".into(), projector: [w, h], columns: has_axis(Axis::X), rows: has_axis(Axis::Y) },
+            codec: CodecSection {
+                name: "gray".into(),
+                projector: [w, h],
+                columns: has_axis(Axis::X),
+                rows: has_axis(Axis::Y),
+            },
             camera: None,
             decode: None,
             frames: kinds
@@ -305,7 +314,10 @@ impl Manifest {
                 let size = if axis == Axis::X { w } else { h };
                 let n = crate::codec::gray::bits_for(size);
                 if bit >= n {
-                    return bad(&format!("frame[{i}].bit"), format!("{bit}, expected 0..{n} for a projector {size} px along {axis:?}"));
+                    return bad(
+                        &format!("frame[{i}].bit"),
+                        format!("{bit}, expected 0..{n} for a projector {size} px along {axis:?}"),
+                    );
                 }
             }
             if f.file.is_empty() {
@@ -376,7 +388,10 @@ mod tests {
     #[test]
     fn bad_fields_are_named() {
         let base = "version = 1\n[codec]\nname = \"gray\"\nprojector = [8, 8]\n";
-        let e = Manifest::parse(&format!("{base}[[frame]]\nfile = \"a.png\"\nkind = \"gray\"\naxis = \"x\"\nbit = 3\n"), "c.toml");
+        let e = Manifest::parse(
+            &format!("{base}[[frame]]\nfile = \"a.png\"\nkind = \"gray\"\naxis = \"x\"\nbit = 3\n"),
+            "c.toml",
+        );
         assert_eq!(e.unwrap_err().to_string(), "c.toml: frame[0].bit: 3, expected 0..3 for a projector 8 px along X");
         let e = Manifest::parse(&format!("{base}[[frame]]\nfile = \"a.png\"\nkind = \"grey\"\n"), "c.toml");
         assert!(e.unwrap_err().to_string().contains("frame[0].kind: \"grey\" is not a frame kind"));
