@@ -1,0 +1,182 @@
+//! The `lumetric` binary end to end: simulate → decode → reconstruct, and bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn lumetric(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 temp path")
+}
+
+/// A small simulated capture (320×256 camera) in a fresh temp folder.
+fn small_capture() -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let cap = tmp.path().join("cap");
+    let out = lumetric(&["simulate", "--scene", "small", "--out", s(&cap)]);
+    assert!(out.status.success(), "simulate failed: {}", String::from_utf8_lossy(&out.stderr));
+    (tmp, cap)
+}
+
+/// Asserts a failed run with a one-line error that mentions every `needle`, and
+/// that no output file was written.
+fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
+    assert!(!out.status.success(), "expected failure, got success");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "expected one error line, got: {err}");
+    for n in needles {
+        assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
+    }
+    let written: Vec<_> = std::fs::read_dir(out_dir).map(|d| d.filter_map(Result::ok).collect()).unwrap_or_default();
+    assert!(written.is_empty(), "outputs were written: {written:?}");
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).expect("mkdir");
+    for e in std::fs::read_dir(from).expect("read dir").filter_map(Result::ok) {
+        std::fs::copy(e.path(), to.join(e.file_name())).expect("copy");
+    }
+}
+
+#[test]
+fn simulate_decode_reconstruct_round_trip() {
+    let (tmp, cap) = small_capture();
+    let dec = tmp.path().join("dec");
+    let out = lumetric(&["decode", s(&cap), "--out", s(&dec), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON summary");
+    let valid = summary["valid_fraction"].as_f64().expect("valid_fraction");
+    assert!(valid > 0.5, "only {valid} valid");
+    for f in ["proj_x.tiff", "proj_y.tiff", "status.png", "proj_x.png", "status_preview.png", "capture.toml"] {
+        assert!(dec.join(f).is_file(), "{f} missing");
+    }
+    // Decoded columns against the simulator's truth.
+    let px = lumetric::io::read_tiff_f32(&dec.join("proj_x.tiff")).expect("proj_x");
+    let tx = lumetric::io::read_tiff_f32(&cap.join("truth_proj_x.tiff")).expect("truth");
+    let (mut n, mut exact) = (0usize, 0usize);
+    for (a, t) in px.as_slice().iter().zip(tx.as_slice()) {
+        if a.is_finite() && t.is_finite() {
+            n += 1;
+            exact += usize::from(*a == (t + 0.5).floor());
+        }
+    }
+    assert!(n > 10_000);
+    assert!(exact as f64 / n as f64 > 0.99, "exact columns {exact}/{n}");
+
+    let rec = tmp.path().join("rec");
+    let out = lumetric(&["reconstruct", s(&dec), "--rig", s(&cap.join("rig.toml")), "--out", s(&rec), "--obj"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cloud = lumetric::io::ply::read_ply(&rec.join("cloud.ply")).expect("cloud reads back");
+    assert!(cloud.points.len() > 10_000);
+    let depth = lumetric::io::read_tiff_f32(&rec.join("depth.tiff")).expect("depth");
+    let truth = lumetric::io::read_tiff_f32(&cap.join("truth_depth.tiff")).expect("truth depth");
+    let mut errs: Vec<f32> = depth
+        .as_slice()
+        .iter()
+        .zip(truth.as_slice())
+        .filter(|(d, t)| d.is_finite() && t.is_finite())
+        .map(|(d, t)| (d - t).abs())
+        .collect();
+    errs.sort_by(f32::total_cmp);
+    let median = errs[errs.len() / 2];
+    assert!(median < 5.0, "median depth error {median} mm");
+    assert!(rec.join("mesh.ply").is_file() && rec.join("mesh.obj").is_file() && rec.join("depth.png").is_file());
+}
+
+#[test]
+fn bad_input_gives_one_line_errors_and_no_output() {
+    let (tmp, cap) = small_capture();
+    let out_dir = tmp.path().join("never");
+
+    // A missing frame.
+    let c1 = tmp.path().join("missing");
+    copy_dir(&cap, &c1);
+    std::fs::remove_file(c1.join("frame_07.png")).expect("rm");
+    let out = lumetric(&["decode", s(&c1), "--out", s(&out_dir)]);
+    assert_clean_failure(&out, &["frame_07.png", "missing"], &out_dir);
+
+    // A frame of the wrong size.
+    let c2 = tmp.path().join("size");
+    copy_dir(&cap, &c2);
+    lumetric::io::write_png_u8(&c2.join("frame_05.png"), &lumetric::Image::new(100, 80, 7u8)).expect("write");
+    let out = lumetric(&["decode", s(&c2), "--out", s(&out_dir)]);
+    assert_clean_failure(&out, &["frame_05.png", "100x80", "320x256"], &out_dir);
+
+    // An unreadable file.
+    let c3 = tmp.path().join("garbage");
+    copy_dir(&cap, &c3);
+    std::fs::write(c3.join("frame_03.png"), b"this is not a png").expect("write");
+    let out = lumetric(&["decode", s(&c3), "--out", s(&out_dir)]);
+    assert_clean_failure(&out, &["frame_03.png", "not a PNG/BMP/TIFF image"], &out_dir);
+
+    // A manifest with an unknown key.
+    let c4 = tmp.path().join("key");
+    copy_dir(&cap, &c4);
+    let text = std::fs::read_to_string(c4.join("capture.toml")).expect("read");
+    std::fs::write(c4.join("capture.toml"), text.replace("version = 1", "version = 1\nexposure = 3")).expect("write");
+    let out = lumetric(&["decode", s(&c4), "--out", s(&out_dir)]);
+    assert_clean_failure(&out, &["capture.toml", "unknown field `exposure`"], &out_dir);
+
+    // An empty folder.
+    let c5 = tmp.path().join("empty");
+    std::fs::create_dir_all(&c5).expect("mkdir");
+    let out = lumetric(&["decode", s(&c5), "--out", s(&out_dir)]);
+    assert_clean_failure(&out, &["empty", "no image files"], &out_dir);
+
+    // A layout without the projector size.
+    let out = lumetric(&["decode", s(&cap), "--layout", "opencv-graycode", "--out", s(&out_dir)]);
+    assert_clean_failure(&out, &["--projector"], &out_dir);
+}
+
+#[test]
+fn output_folder_may_not_be_the_input_folder() {
+    let (_tmp, cap) = small_capture();
+    let before = std::fs::read(cap.join("frame_00.png")).expect("read");
+    let n_before = std::fs::read_dir(&cap).expect("dir").count();
+    let out = lumetric(&["decode", s(&cap), "--out", s(&cap)]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("input folder") && err.lines().count() == 1, "{err}");
+    assert_eq!(std::fs::read(cap.join("frame_00.png")).expect("read"), before);
+    assert_eq!(std::fs::read_dir(&cap).expect("dir").count(), n_before);
+}
+
+#[test]
+fn patterns_write_a_manifest_that_decodes_the_patterns_themselves() {
+    let tmp = tempfile::tempdir().expect("temp");
+    let pat = tmp.path().join("pat");
+    let out = lumetric(&["patterns", "--projector", "200x120", "--out", s(&pat)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // A user "captures" by saving each pattern under the frame name: an ideal camera.
+    let m = lumetric::io::manifest::Manifest::parse(
+        &std::fs::read_to_string(pat.join("capture.toml")).expect("read"),
+        "capture.toml",
+    )
+    .expect("valid manifest");
+    for f in &m.frames {
+        std::fs::copy(pat.join(f.pattern.as_ref().expect("pattern name")), pat.join(&f.file)).expect("copy");
+    }
+    let dec = tmp.path().join("dec");
+    let out = lumetric(&["decode", s(&pat), "--out", s(&dec), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let px = lumetric::io::read_tiff_f32(&dec.join("proj_x.tiff")).expect("proj_x");
+    let py = lumetric::io::read_tiff_f32(&dec.join("proj_y.tiff")).expect("proj_y");
+    for y in 0..120 {
+        for x in 0..200 {
+            assert_eq!(px[(x, y)], x as f32);
+            assert_eq!(py[(x, y)], y as f32);
+        }
+    }
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for sub in ["demo", "patterns", "simulate", "decode", "reconstruct"] {
+        let out = lumetric(&[sub, "--help"]);
+        assert!(out.status.success(), "{sub} --help failed");
+        assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"), "{sub} --help prints no usage");
+    }
+}
