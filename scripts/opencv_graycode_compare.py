@@ -15,7 +15,7 @@ Per pose:
     |white - black| > blackThreshold) is applied here separately, in the same
     form. Results are cached as .npy in --out.
   * lumetric (unless --skip-lumetric):
-        LUMETRIC decode <capture_dir> --layout opencv-graycode --out <out>/lumetric_capture_N
+        LUMETRIC decode <capture_dir> --layout opencv-graycode --projector 1024x768 --out <out>/lumetric_capture_N
     which writes proj_x.tiff, proj_y.tiff (float32, NaN = invalid) and
     status.png (uint8, 0 = valid).
   * Valid counts, exact agreement on pixels valid in both, and valid fractions
@@ -248,7 +248,7 @@ def board_square_classes(white, inside):
 # --------------------------------------------------------------------------- lumetric
 
 def run_lumetric(binary, cdir, out_dir):
-    cmd = [binary, "decode", cdir, "--layout", "opencv-graycode", "--out", out_dir]
+    cmd = [binary, "decode", cdir, "--layout", "opencv-graycode", "--projector", "1024x768", "--out", out_dir]
     t0 = time.perf_counter()
     res = subprocess.run(cmd, capture_output=True, text=True)
     dt = time.perf_counter() - t0
