@@ -128,6 +128,17 @@ impl GrayCode {
         [(Axis::X, self.columns), (Axis::Y, self.rows)].into_iter().filter(|a| a.1).map(|a| a.0)
     }
 
+    /// As [`Codec::decode`], into the buffers of `out` (reused when their size
+    /// fits): a scanner decoding capture after capture allocates nothing.
+    pub fn decode_into(&self, frames: &FrameStack, kinds: &[FrameKind], out: &mut Correspondence) -> Result<(), DecodeError> {
+        let plan = Plan::new(self, kinds, frames.len())?;
+        match frames {
+            FrameStack::U8(f) => decode_stack(self, &plan, f, 255, out),
+            FrameStack::U16(f) => decode_stack(self, &plan, f, 65535, out),
+        }
+        Ok(())
+    }
+
     /// The OpenCV `GrayCodePattern` order: columns then rows, each bit MSB first
     /// as (positive, inverse), then white, then black.
     #[must_use]
@@ -198,11 +209,9 @@ impl Codec for GrayCode {
     }
 
     fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError> {
-        let plan = Plan::new(self, kinds, frames.len())?;
-        Ok(match frames {
-            FrameStack::U8(f) => decode_stack(self, &plan, f, 255),
-            FrameStack::U16(f) => decode_stack(self, &plan, f, 65535),
-        })
+        let mut out = empty_correspondence(self.projector_size());
+        self.decode_into(frames, kinds, &mut out)?;
+        Ok(out)
     }
 }
 
@@ -345,26 +354,59 @@ fn decode_pixel_oracle(
     (status, x, y, margin as f32, texture)
 }
 
-fn decode_stack<T: Sample>(codec: &GrayCode, plan: &Plan, frames: &[Image<T>], max_value: i32) -> Correspondence {
+/// Makes `out` hold buffers of the right size for this decode, reusing what it has.
+///
+/// New buffers are zero-filled, which the allocator serves as untouched pages:
+/// they are faulted in by the parallel decode, not by one thread up front.
+fn prepare_output(out: &mut Correspondence, w: usize, h: usize, plan: &Plan, size: (u32, u32)) {
+    let fit = |img: &mut Option<Image<f32>>, wanted: bool| {
+        if !wanted {
+            *img = None;
+        } else if img.as_ref().is_none_or(|i| i.size() != (w, h)) {
+            *img = Some(Image::new(w, h, 0.0));
+        }
+    };
+    fit(&mut out.proj_x, plan.x.is_some());
+    fit(&mut out.proj_y, plan.y.is_some());
+    if out.status.size() != (w, h) {
+        out.status = Image::new(w, h, 0);
+    }
+    if out.quality.size() != (w, h) {
+        out.quality = Image::new(w, h, 0.0);
+    }
+    if out.texture.size() != (w, h) {
+        out.texture = Image::new(w, h, 0.0);
+    }
+    out.projector_size = size;
+}
+
+fn empty_correspondence(size: (u32, u32)) -> Correspondence {
+    Correspondence {
+        proj_x: None,
+        proj_y: None,
+        status: Image::new(0, 0, 0),
+        quality: Image::new(0, 0, 0.0),
+        texture: Image::new(0, 0, 0.0),
+        projector_size: size,
+    }
+}
+
+fn decode_stack<T: Sample>(codec: &GrayCode, plan: &Plan, frames: &[Image<T>], max_value: i32, out: &mut Correspondence) {
     let (w, h) = frames[0].size();
     let n = w * h;
-    let mut proj_x = plan.x.as_ref().map(|_| vec![f32::NAN; n]);
-    let mut proj_y = plan.y.as_ref().map(|_| vec![f32::NAN; n]);
-    let mut status = vec![0u8; n];
-    let mut quality = vec![0f32; n];
-    let mut texture = vec![0f32; n];
+    let size = (codec.width, codec.height);
+    prepare_output(out, w, h, plan, size);
     let band = BAND_ROWS * w.max(1);
     let t = codec.thresholds;
-    let size = (codec.width, codec.height);
 
     // Split every output into bands of rows; an axis that is not coded gets an
     // empty band so the zip stays uniform.
-    let bx = split_bands(&mut proj_x, band, n);
-    let by = split_bands(&mut proj_y, band, n);
+    let bx = split_bands(out.proj_x.as_mut().map(Image::as_mut_slice), band, n);
+    let by = split_bands(out.proj_y.as_mut().map(Image::as_mut_slice), band, n);
     bx.into_par_iter()
         .zip(by)
-        .zip(status.par_chunks_mut(band))
-        .zip(quality.par_chunks_mut(band).zip(texture.par_chunks_mut(band)))
+        .zip(out.status.as_mut_slice().par_chunks_mut(band))
+        .zip(out.quality.as_mut_slice().par_chunks_mut(band).zip(out.texture.as_mut_slice().par_chunks_mut(band)))
         .enumerate()
         .for_each(|(bi, (((mut ox, mut oy), os), (oq, ot)))| {
             // The frames have no row padding, so a band of rows is one contiguous
@@ -406,20 +448,10 @@ fn decode_stack<T: Sample>(codec: &GrayCode, plan: &Plan, frames: &[Image<T>], m
                 RowOut { proj_x: ox.as_deref_mut(), proj_y: oy.as_deref_mut(), status: os, quality: oq, texture: ot },
             );
         });
-
-    let img = |v: Vec<f32>| Image::from_vec(w, h, v).expect("sizes match by construction");
-    Correspondence {
-        proj_x: proj_x.map(img),
-        proj_y: proj_y.map(img),
-        status: Image::from_vec(w, h, status).expect("sizes match by construction"),
-        quality: img(quality),
-        texture: img(texture),
-        projector_size: size,
-    }
 }
 
 /// Bands of an optional output; `None` bands for an axis that is not coded.
-fn split_bands(v: &mut Option<Vec<f32>>, band: usize, n: usize) -> Vec<Option<&mut [f32]>> {
+fn split_bands(v: Option<&mut [f32]>, band: usize, n: usize) -> Vec<Option<&mut [f32]>> {
     match v {
         Some(v) => v.chunks_mut(band).map(Some).collect(),
         None => (0..n.div_ceil(band)).map(|_| None).collect(),
