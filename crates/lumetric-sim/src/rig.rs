@@ -144,25 +144,21 @@ impl SimOptions {
     }
 }
 
-/// What the renderer needs of one camera pixel.
+/// What the renderer needs of one camera pixel (16 bytes: rendering streams these).
 #[derive(Debug, Clone, Copy, Default)]
 struct PixelSample {
-    /// Index of the top-left bilinear neighbour in the projector image.
+    /// Index of the top-left bilinear neighbour in the padded projector image.
     i00: u32,
-    /// Offset to the right neighbour (0 at the right edge or 1).
-    sx: u32,
-    /// Offset to the lower neighbour (0 at the bottom edge or the projector width).
-    sy: u32,
-    /// Bilinear weight of the right neighbour.
-    wx: f32,
-    /// Bilinear weight of the lower neighbour.
-    wy: f32,
+    /// Bilinear weights of the right and lower neighbours, in units of 1/65536.
+    w: [u16; 2],
     /// Direct shading factor (0 where not lit).
     shading: f32,
     /// Diffuse albedo (weights global and ambient light; 0 where no hit).
     albedo: f32,
 }
 
+/// Scale of the fixed-point bilinear weights.
+const WEIGHT_ONE: f64 = 65536.0;
 /// Everything the one ray cast learns about a pixel.
 #[derive(Debug, Clone, Copy)]
 struct PixelCast {
@@ -349,12 +345,11 @@ impl VirtualRig {
                 }
                 let (fx, fy) = (c.proj[0].clamp(0.0, (pw - 1) as f64), c.proj[1].clamp(0.0, (ph - 1) as f64));
                 let (x0, y0) = ((fx.floor() as usize).min(pw - 1), (fy.floor() as usize).min(ph - 1));
+                let weight = |f: f64| ((f * WEIGHT_ONE).round() as u32).min(65535) as u16;
                 PixelSample {
-                    i00: (y0 * pw + x0) as u32,
-                    sx: u32::from(x0 + 1 < pw),
-                    sy: if y0 + 1 < ph { pw as u32 } else { 0 },
-                    wx: (fx - x0 as f64) as f32,
-                    wy: (fy - y0 as f64) as f32,
+                    // The projector image is padded by one column and one row.
+                    i00: (y0 * (pw + 1) + x0) as u32,
+                    w: [weight(fx - x0 as f64), weight(fy - y0 as f64)],
                     shading: c.shading as f32,
                     albedo: c.albedo as f32,
                 }
@@ -471,11 +466,11 @@ impl VirtualRig {
         let frame = self.frame_index;
         let frame_out = if self.options.bit_depth <= 8 {
             let mut out = vec![0u8; w * h];
-            self.render_rows(&a, mean, Some(frame), &mut out, |v| v.round().clamp(0.0, max) as u8);
+            self.render_rows(&a, mean, Some(frame), &mut out, |v| (v.clamp(0.0, max) + 0.5) as u8);
             Frame::U8(Image::from_vec(w, h, out).expect("buffer of camera size"))
         } else {
             let mut out = vec![0u16; w * h];
-            self.render_rows(&a, mean, Some(frame), &mut out, |v| v.round().clamp(0.0, max) as u16);
+            self.render_rows(&a, mean, Some(frame), &mut out, |v| (v.clamp(0.0, max) + 0.5) as u16);
             Frame::U16(Image::from_vec(w, h, out).expect("buffer of camera size"))
         };
         self.scratch = a;
@@ -496,6 +491,7 @@ impl VirtualRig {
     ) {
         let o = &self.options;
         let w = self.camera.width as usize;
+        let stride = self.projector.width as usize + 1;
         let exposure = o.exposure_dn as f32;
         let indirect = (o.global_fraction * mean_radiance + o.ambient) as f32;
         let read_var = (o.read_noise_dn * o.read_noise_dn) as f32;
@@ -504,7 +500,7 @@ impl VirtualRig {
         out.par_chunks_mut(w).zip(self.samples.par_chunks(w)).enumerate().for_each(|(y, (row, samples))| {
             let mut rng = noise_frame.filter(|_| noisy).map(|f| ChaCha8Rng::seed_from_u64(stream_seed(o.seed, f, y)));
             for (dst, s) in row.iter_mut().zip(samples) {
-                let mut dn = exposure * (s.shading * sample(proj, s) + s.albedo * indirect);
+                let mut dn = exposure * (s.shading * sample(proj, stride, s) + s.albedo * indirect);
                 if let Some(rng) = rng.as_mut() {
                     let z: f32 = StandardNormal.sample(rng);
                     dn += z * (read_var + dn.max(0.0) * inv_gain).sqrt();
@@ -515,17 +511,17 @@ impl VirtualRig {
     }
 }
 
-/// Bilinear sample of the projector radiance for one camera pixel.
+/// Bilinear sample of the padded projector radiance (row length `stride`) for one camera pixel.
 #[inline]
-fn sample(proj: &[f32], s: &PixelSample) -> f32 {
-    if s.shading == 0.0 {
-        return 0.0;
-    }
+fn sample(proj: &[f32], stride: usize, s: &PixelSample) -> f32 {
     let i = s.i00 as usize;
-    let (sx, sy) = (s.sx as usize, s.sy as usize);
-    let top = proj[i] + s.wx * (proj[i + sx] - proj[i]);
-    let bottom = proj[i + sy] + s.wx * (proj[i + sy + sx] - proj[i + sy]);
-    top + s.wy * (bottom - top)
+    let scale = (1.0 / WEIGHT_ONE) as f32;
+    let (wx, wy) = (f32::from(s.w[0]) * scale, f32::from(s.w[1]) * scale);
+    let Some(q) = proj.get(i..i + stride + 2) else { return 0.0 };
+    let (t0, t1, b0, b1) = (q[0], q[1], q[q.len() - 2], q[q.len() - 1]);
+    let top = t0 + wx * (t1 - t0);
+    let bottom = b0 + wx * (b1 - b0);
+    top + wy * (bottom - top)
 }
 
 /// A seed for the noise of row `row` of frame `frame`, independent of thread scheduling.
@@ -540,7 +536,8 @@ fn stream_seed(seed: u64, frame: u64, row: usize) -> u64 {
 }
 
 /// Fills `out` with the projector radiance `g(pattern)` blurred by the defocus,
-/// using `tmp` as scratch; returns the mean radiance.
+/// padded by one replicated column and row (row length `width + 1`), using
+/// `tmp` as scratch; returns the mean radiance.
 fn projector_radiance(o: &SimOptions, pattern: &Image<u8>, out: &mut Vec<f32>, tmp: &mut Vec<f32>) -> f64 {
     let lut: Vec<f32> = (0..256).map(|v| o.response(f64::from(v)) as f32).collect();
     let (w, h) = pattern.size();
@@ -550,16 +547,11 @@ fn projector_radiance(o: &SimOptions, pattern: &Image<u8>, out: &mut Vec<f32>, t
     }
     let mean = hist.iter().zip(&lut).map(|(&n, &g)| n as f64 * f64::from(g)).sum::<f64>() / (w * h).max(1) as f64;
     out.clear();
-    out.resize(w * h, 0.0);
-    let kernel = gaussian_kernel(o.defocus_sigma_px);
-    if kernel.len() == 1 {
-        out.par_chunks_mut(w).zip(pattern.as_slice().par_chunks(w)).for_each(|(dst, src)| {
-            for (d, &s) in dst.iter_mut().zip(src) {
-                *d = lut[usize::from(s)];
-            }
-        });
+    out.resize((w + 1) * (h + 1), 0.0);
+    if w == 0 || h == 0 {
         return mean;
     }
+    let kernel = gaussian_kernel(o.defocus_sigma_px);
     let r = (kernel.len() / 2) as isize;
     tmp.clear();
     tmp.resize(w * h, 0.0);
@@ -574,9 +566,10 @@ fn projector_radiance(o: &SimOptions, pattern: &Image<u8>, out: &mut Vec<f32>, t
             *d = acc;
         }
     });
-    // Vertical pass.
+    // Vertical pass into the padded rows; the pad column repeats the last column.
     let tmp_ref: &[f32] = tmp;
-    out.par_chunks_mut(w).enumerate().for_each(|(y, dst)| {
+    out.par_chunks_mut(w + 1).enumerate().for_each(|(y, dst)| {
+        let y = y.min(h - 1); // the pad row repeats the last row
         for (k, &kv) in kernel.iter().enumerate() {
             let yi = (y as isize + k as isize - r).clamp(0, h as isize - 1) as usize;
             let src = &tmp_ref[yi * w..(yi + 1) * w];
@@ -584,6 +577,7 @@ fn projector_radiance(o: &SimOptions, pattern: &Image<u8>, out: &mut Vec<f32>, t
                 *d += kv * s;
             }
         }
+        dst[w] = dst[w - 1];
     });
     mean
 }
@@ -644,11 +638,14 @@ mod tests {
         let (mut a, mut b) = (Vec::new(), Vec::new());
         let mean = projector_radiance(&o, &flat, &mut a, &mut b);
         let g = o.response(128.0) as f32;
+        assert_eq!(a.len(), 21 * 11, "padded by a column and a row");
         assert!(a.iter().all(|&v| (v - g).abs() < 1e-5));
         assert!((mean - f64::from(g)).abs() < 1e-6);
         let edge = Image::from_fn(20, 10, |x, _| if x < 10 { 0u8 } else { 255 });
         projector_radiance(&o, &edge, &mut a, &mut b);
-        let row = &a[5 * 20..6 * 20];
+        let row = &a[5 * 21..5 * 21 + 20];
+        assert_eq!(a[5 * 21 + 20], row[19], "pad column repeats the edge");
+        assert_eq!(&a[10 * 21..], &a[9 * 21..10 * 21], "pad row repeats the edge");
         assert!(row[9] > 0.05 && row[10] < 0.95, "edge not blurred: {row:?}");
         assert!((row[9] + row[10] - 1.02).abs() < 1e-4, "blur is symmetric about the edge");
         assert!((row[0] - 0.02).abs() < 1e-6 && (row[19] - 1.0).abs() < 1e-6);
