@@ -552,29 +552,37 @@ fn projector_radiance(o: &SimOptions, pattern: &Image<u8>, out: &mut Vec<f32>, t
         return mean;
     }
     let kernel = gaussian_kernel(o.defocus_sigma_px);
-    let r = (kernel.len() / 2) as isize;
+    let r = kernel.len() / 2;
     tmp.clear();
     tmp.resize(w * h, 0.0);
-    // Horizontal pass on g(pattern), edges replicated.
-    tmp.par_chunks_mut(w).zip(pattern.as_slice().par_chunks(w)).for_each(|(dst, src)| {
-        for (x, d) in dst.iter_mut().enumerate() {
-            let mut acc = 0.0f32;
-            for (k, &kv) in kernel.iter().enumerate() {
-                let xi = (x as isize + k as isize - r).clamp(0, w as isize - 1) as usize;
-                acc += kv * lut[usize::from(src[xi])];
+    // Vertical pass on g(pattern), edges replicated.
+    let src = pattern.as_slice();
+    tmp.par_chunks_mut(w).enumerate().for_each(|(y, dst)| {
+        for (k, &kv) in kernel.iter().enumerate() {
+            let yi = (y + k).saturating_sub(r).min(h - 1);
+            for (d, &v) in dst.iter_mut().zip(&src[yi * w..(yi + 1) * w]) {
+                *d += kv * lut[usize::from(v)];
             }
-            *d = acc;
         }
     });
-    // Vertical pass into the padded rows; the pad column repeats the last column.
+    // Horizontal pass into the padded rows; the pad column and row repeat the edges.
     let tmp_ref: &[f32] = tmp;
     out.par_chunks_mut(w + 1).enumerate().for_each(|(y, dst)| {
-        let y = y.min(h - 1); // the pad row repeats the last row
-        for (k, &kv) in kernel.iter().enumerate() {
-            let yi = (y as isize + k as isize - r).clamp(0, h as isize - 1) as usize;
-            let src = &tmp_ref[yi * w..(yi + 1) * w];
-            for (d, &s) in dst.iter_mut().zip(src) {
-                *d += kv * s;
+        let y = y.min(h - 1);
+        let row = &tmp_ref[y * w..(y + 1) * w];
+        let clamped = |x: usize| -> f32 {
+            kernel.iter().enumerate().map(|(k, &kv)| kv * row[(x + k).saturating_sub(r).min(w - 1)]).sum()
+        };
+        if w > 2 * r {
+            for (d, win) in dst[r..w - r].iter_mut().zip(row.windows(2 * r + 1)) {
+                *d = win.iter().zip(&kernel).map(|(&v, &kv)| v * kv).sum();
+            }
+            for x in (0..r).chain(w - r..w) {
+                dst[x] = clamped(x);
+            }
+        } else {
+            for (x, d) in dst[..w].iter_mut().enumerate() {
+                *d = clamped(x);
             }
         }
         dst[w] = dst[w - 1];
@@ -649,6 +657,33 @@ mod tests {
         assert!(row[9] > 0.05 && row[10] < 0.95, "edge not blurred: {row:?}");
         assert!((row[9] + row[10] - 1.02).abs() < 1e-4, "blur is symmetric about the edge");
         assert!((row[0] - 0.02).abs() < 1e-6 && (row[19] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn blur_matches_a_plain_2d_convolution() {
+        let o = SimOptions { defocus_sigma_px: 1.1, ..SimOptions::default() };
+        for (w, h) in [(23usize, 17usize), (5, 4)] {
+            let p = Image::from_fn(w, h, |x, y| ((x * 37 + y * 101 + x * y * 13) % 256) as u8);
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            projector_radiance(&o, &p, &mut a, &mut b);
+            let k = gaussian_kernel(o.defocus_sigma_px);
+            let r = (k.len() / 2) as isize;
+            for y in 0..=h {
+                for x in 0..=w {
+                    let (xc, yc) = (x.min(w - 1) as isize, y.min(h - 1) as isize);
+                    let mut want = 0.0f64;
+                    for (j, &kj) in k.iter().enumerate() {
+                        for (i, &ki) in k.iter().enumerate() {
+                            let xs = (xc + i as isize - r).clamp(0, w as isize - 1) as usize;
+                            let ys = (yc + j as isize - r).clamp(0, h as isize - 1) as usize;
+                            want += f64::from(ki * kj) * o.response(f64::from(p[(xs, ys)]));
+                        }
+                    }
+                    let got = f64::from(a[y * (w + 1) + x]);
+                    assert!((got - want).abs() < 1e-5, "{w}x{h} at {x},{y}: {got} vs {want}");
+                }
+            }
+        }
     }
 
     #[test]
