@@ -20,8 +20,7 @@ use lumetric::geom::camera::{CameraModel, Pose, Projection};
 use lumetric::hw::{HwError, ProCam};
 use lumetric::Image;
 use nalgebra::Vector3;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use rand::RngCore;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
@@ -498,7 +497,7 @@ impl VirtualRig {
         let inv_gain = if o.gain_e_per_dn.is_finite() { (1.0 / o.gain_e_per_dn) as f32 } else { 0.0 };
         let noisy = read_var > 0.0 || inv_gain > 0.0;
         out.par_chunks_mut(w).zip(self.samples.par_chunks(w)).enumerate().for_each(|(y, (row, samples))| {
-            let mut rng = noise_frame.filter(|_| noisy).map(|f| ChaCha8Rng::seed_from_u64(stream_seed(o.seed, f, y)));
+            let mut rng = noise_frame.filter(|_| noisy).map(|f| NoiseRng::new(stream_seed(o.seed, f, y)));
             for (dst, s) in row.iter_mut().zip(samples) {
                 let mut dn = exposure * (s.shading * sample(proj, stride, s) + s.albedo * indirect);
                 if let Some(rng) = rng.as_mut() {
@@ -522,6 +521,57 @@ fn sample(proj: &[f32], stride: usize, s: &PixelSample) -> f32 {
     let top = t0 + wx * (t1 - t0);
     let bottom = b0 + wx * (b1 - b0);
     top + wy * (bottom - top)
+}
+
+/// xoshiro256++ (Blackman & Vigna), the per-row noise generator: fast, and
+/// defined here so a seed gives the same frames on every platform and version.
+struct NoiseRng([u64; 4]);
+
+impl NoiseRng {
+    fn new(seed: u64) -> Self {
+        let mut z = seed;
+        let mut next = || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut x = z;
+            x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            x ^ (x >> 31)
+        };
+        Self([next(), next(), next(), next()])
+    }
+}
+
+impl RngCore for NoiseRng {
+    #[inline]
+    fn next_u64(&mut self) -> u64 {
+        let s = &mut self.0;
+        let out = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
+        let t = s[1] << 17;
+        s[2] ^= s[0];
+        s[3] ^= s[1];
+        s[1] ^= s[2];
+        s[0] ^= s[3];
+        s[2] ^= t;
+        s[3] = s[3].rotate_left(45);
+        out
+    }
+
+    #[inline]
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+
+    fn fill_bytes(&mut self, dest: &mut [u8]) {
+        for chunk in dest.chunks_mut(8) {
+            let v = self.next_u64().to_le_bytes();
+            chunk.copy_from_slice(&v[..chunk.len()]);
+        }
+    }
+
+    fn try_fill_bytes(&mut self, dest: &mut [u8]) -> Result<(), rand::Error> {
+        self.fill_bytes(dest);
+        Ok(())
+    }
 }
 
 /// A seed for the noise of row `row` of frame `frame`, independent of thread scheduling.
@@ -694,6 +744,19 @@ mod tests {
         assert!(o.validate().is_err());
         assert!(SimOptions::default().validate().is_ok());
         assert!(SimOptions::noiseless().validate().is_ok());
+    }
+
+    #[test]
+    fn noise_rng_is_xoshiro256plusplus() {
+        // Reference outputs of xoshiro256++ from the state [1, 2, 3, 4] (rand_xoshiro's test vector).
+        let mut r = NoiseRng([1, 2, 3, 4]);
+        let want = [41943041u64, 58720359, 3588806011781223, 3591011842654386];
+        for w in want {
+            assert_eq!(r.next_u64(), w);
+        }
+        let mut bytes = [0u8; 11];
+        NoiseRng::new(5).fill_bytes(&mut bytes);
+        assert!(bytes.iter().any(|&b| b != 0));
     }
 
     #[test]
