@@ -30,7 +30,10 @@ use crate::SimError;
 
 /// Simulation settings. Radiance is in units of the projector's full white on an
 /// albedo-1 matte surface facing it; grey levels (DN) are in the output bit depth.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Serialises with serde (missing fields take their defaults).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SimOptions {
     /// Projector response exponent (default 2.2).
     pub gamma: f64,
@@ -757,6 +760,13 @@ mod tests {
         let mut bytes = [0u8; 11];
         NoiseRng::new(5).fill_bytes(&mut bytes);
         assert!(bytes.iter().any(|&b| b != 0));
+    }
+
+    #[test]
+    fn options_deserialise_with_defaults() {
+        let o: SimOptions = serde_json::from_str(r#"{"gamma": 1.8, "seed": 7}"#).unwrap();
+        assert_eq!(o, SimOptions { gamma: 1.8, seed: 7, ..SimOptions::default() });
+        assert!(serde_json::from_str::<SimOptions>(r#"{"gama": 1.8}"#).is_err());
     }
 
     #[test]

@@ -183,5 +183,14 @@ mod tests {
         assert!(bump > 10_000, "bump covers {bump} pixels");
         let zmin = gt.depth.as_slice().iter().copied().fold(f32::INFINITY, f32::min);
         assert!((zmin - 495.0).abs() < 0.01, "nearest depth {zmin}");
+        // Lit points reproject to their projector coordinates through the telecentric model.
+        let (w, _) = gt.lit.size();
+        for i in (0..gt.lit.len()).step_by(997).filter(|&i| gt.lit.as_slice()[i]) {
+            let p = gt.points.as_slice()[i].map(f64::from);
+            let q = rig.projector_from_camera().transform_point(&Vector3::from(p));
+            let px = rig.projector().project(&q).unwrap();
+            assert!((px.x - f64::from(gt.proj_x.as_slice()[i])).abs() < 1e-3, "pixel {},{}", i % w, i / w);
+            assert!((px.y - f64::from(gt.proj_y.as_slice()[i])).abs() < 1e-3);
+        }
     }
 }
