@@ -35,15 +35,28 @@ fn synthetic_capture(codec: &GrayCode, kinds: &[FrameKind]) -> FrameStack {
     FrameStack::U8(frames)
 }
 
+fn real_capture() -> Option<FrameStack> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/procam-graycode-kamino410/sample_data/capture_0");
+    let layout = lumetric::io::manifest::Layout::OpenCvGrayCode { width: 1024, height: 768 };
+    lumetric::io::capture::load_capture(&dir, Some(layout), lumetric::io::ColorPolicy::Strict).ok().map(|c| c.frames)
+}
+
 fn bench(c: &mut Criterion) {
     let codec = GrayCode::new(1024, 768).expect("valid size");
     let kinds = GrayCode::opencv_layout(1024, 768);
     let frames = synthetic_capture(&codec, &kinds);
     let mut group = c.benchmark_group("gray_decode");
     group.throughput(Throughput::Elements(1280 * 1024));
-    group.bench_function("synthetic_1280x1024_42_frames", |b| {
-        b.iter(|| codec.decode(&frames, &kinds).expect("decodes"))
-    });
+    group.bench_function("fresh_output", |b| b.iter(|| codec.decode(&frames, &kinds).expect("decodes")));
+    let mut out = codec.decode(&frames, &kinds).expect("decodes");
+    group
+        .bench_function("reused_output", |b| b.iter(|| codec.decode_into(&frames, &kinds, &mut out).expect("decodes")));
+    if let Some(real) = real_capture() {
+        group.bench_function("kamino410_capture_0_reused_output", |b| {
+            b.iter(|| codec.decode_into(&real, &kinds, &mut out).expect("decodes"))
+        });
+    }
     group.finish();
 }
 

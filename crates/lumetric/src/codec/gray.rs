@@ -130,7 +130,12 @@ impl GrayCode {
 
     /// As [`Codec::decode`], into the buffers of `out` (reused when their size
     /// fits): a scanner decoding capture after capture allocates nothing.
-    pub fn decode_into(&self, frames: &FrameStack, kinds: &[FrameKind], out: &mut Correspondence) -> Result<(), DecodeError> {
+    pub fn decode_into(
+        &self,
+        frames: &FrameStack,
+        kinds: &[FrameKind],
+        out: &mut Correspondence,
+    ) -> Result<(), DecodeError> {
         let plan = Plan::new(self, kinds, frames.len())?;
         match frames {
             FrameStack::U8(f) => decode_stack(self, &plan, f, 255, out),
@@ -391,7 +396,13 @@ fn empty_correspondence(size: (u32, u32)) -> Correspondence {
     }
 }
 
-fn decode_stack<T: Sample>(codec: &GrayCode, plan: &Plan, frames: &[Image<T>], max_value: i32, out: &mut Correspondence) {
+fn decode_stack<T: Sample>(
+    codec: &GrayCode,
+    plan: &Plan,
+    frames: &[Image<T>],
+    max_value: i32,
+    out: &mut Correspondence,
+) {
     let (w, h) = frames[0].size();
     let n = w * h;
     let size = (codec.width, codec.height);
