@@ -276,7 +276,7 @@ pub trait Sample: Copy + Send + Sync + Into<i32> + 'static {
 macro_rules! sample_kernels {
     ($t:ty, $wide:ty) => {
         impl Sample for $t {
-            #[inline]
+            #[inline(always)]
             fn accumulate_bit(pos: &[$t], inv: &[$t], code: &mut [u16], margin: &mut [u16]) {
                 let n = code.len();
                 let (pos, inv, margin) = (&pos[..n], &inv[..n], &mut margin[..n]);
@@ -287,7 +287,7 @@ macro_rules! sample_kernels {
                 }
             }
 
-            #[inline]
+            #[inline(always)]
             fn accumulate_bit_midpoint(pos: &[$t], white: &[$t], black: &[$t], code: &mut [u16], margin: &mut [u16]) {
                 let n = code.len();
                 let (pos, white, black, margin) = (&pos[..n], &white[..n], &black[..n], &mut margin[..n]);
@@ -419,46 +419,130 @@ fn decode_stack<T: Sample>(
         .zip(out.status.as_mut_slice().par_chunks_mut(band))
         .zip(out.quality.as_mut_slice().par_chunks_mut(band).zip(out.texture.as_mut_slice().par_chunks_mut(band)))
         .enumerate()
-        .for_each(|(bi, (((mut ox, mut oy), os), (oq, ot)))| {
-            // The frames have no row padding, so a band of rows is one contiguous
-            // run of every frame: one long stream per frame and bit.
-            let start = bi * band;
-            let len = os.len();
-            let run = |i: usize| &frames[i].as_slice()[start..start + len];
-            let (white, black) = (run(plan.white), run(plan.black));
-            let mut code_x = vec![0u16; len];
-            let mut code_y = vec![0u16; len];
-            let mut margin = vec![u16::MAX; len];
-            for (bits, code) in [(&plan.x, &mut code_x), (&plan.y, &mut code_y)] {
-                if let Some(bits) = bits {
-                    for &(p, i) in bits {
-                        match i {
-                            Some(i) => T::accumulate_bit(run(p), run(i), code, &mut margin),
-                            None => T::accumulate_bit_midpoint(run(p), white, black, code, &mut margin),
-                        }
-                    }
+        .for_each(|(bi, (((ox, oy), os), (oq, ot)))| {
+            let job = Band { frames, plan, t: &t, max_value, size, start: bi * band };
+            let out = RowOut { proj_x: ox, proj_y: oy, status: os, quality: oq, texture: ot };
+            if simd::has_avx2() && !simd::portable_forced() {
+                simd::decode_band_avx2(&job, out);
+            } else {
+                decode_band(&job, out);
+            }
+        });
+}
+
+/// One band of rows to decode: everything but the outputs.
+struct Band<'a, T> {
+    frames: &'a [Image<T>],
+    plan: &'a Plan,
+    t: &'a GrayThresholds,
+    max_value: i32,
+    size: (u32, u32),
+    /// First pixel of the band in row-major order.
+    start: usize,
+}
+
+/// Decodes one band. Always inlined, so that [`simd::decode_band_avx2`]
+/// compiles the same code for AVX2.
+#[inline(always)]
+fn decode_band<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
+    let (frames, plan) = (job.frames, job.plan);
+    // The frames have no row padding, so a band of rows is one contiguous
+    // run of every frame: one long stream per frame and bit.
+    let len = out.status.len();
+    let start = job.start;
+    let run = |i: usize| &frames[i].as_slice()[start..start + len];
+    let (white, black) = (run(plan.white), run(plan.black));
+    let mut code_x = vec![0u16; len];
+    let mut code_y = vec![0u16; len];
+    let mut margin = vec![u16::MAX; len];
+    for (bits, code) in [(&plan.x, &mut code_x), (&plan.y, &mut code_y)] {
+        if let Some(bits) = bits {
+            for &(p, i) in bits {
+                match i {
+                    Some(i) => T::accumulate_bit(run(p), run(i), code, &mut margin),
+                    None => T::accumulate_bit_midpoint(run(p), white, black, code, &mut margin),
                 }
             }
-            finish_row(
-                FinishRow {
-                    white,
-                    black,
-                    code_x: plan.x.as_ref().map(|_| &code_x[..]),
-                    code_y: plan.y.as_ref().map(|_| &code_y[..]),
-                    margin: &margin,
-                    finest: plan
-                        .x
-                        .as_ref()
-                        .or(plan.y.as_ref())
-                        .and_then(|b| b.last())
-                        .and_then(|&(p, i)| i.map(|i| (run(p), run(i)))),
-                },
-                &t,
-                max_value,
-                size,
-                RowOut { proj_x: ox.as_deref_mut(), proj_y: oy.as_deref_mut(), status: os, quality: oq, texture: ot },
-            );
-        });
+        }
+    }
+    finish_row(
+        FinishRow {
+            white,
+            black,
+            code_x: plan.x.as_ref().map(|_| &code_x[..]),
+            code_y: plan.y.as_ref().map(|_| &code_y[..]),
+            margin: &margin,
+            finest: plan
+                .x
+                .as_ref()
+                .or(plan.y.as_ref())
+                .and_then(|b| b.last())
+                .and_then(|&(p, i)| i.map(|i| (run(p), run(i)))),
+        },
+        job.t,
+        job.max_value,
+        job.size,
+        out,
+    );
+}
+
+/// Runtime CPU dispatch: the band decoder compiled for AVX2 where the CPU has it.
+///
+/// AVX2 doubles the lanes of every kernel (16 × u16 instead of 8); on the
+/// 2-core test machine it lifts in-memory decoding from ~190 to ~270 Mpx/s
+/// (BENCHMARKS.md). The binary stays portable: the check is made at run time.
+/// This is the crate's only `unsafe`, and it is the standard idiom for it.
+mod simd {
+    use super::{decode_band, Band, RowOut, Sample};
+
+    /// Tests set this to run the portable path on an AVX2 machine too.
+    #[cfg(test)]
+    pub(super) static FORCE_PORTABLE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+    /// Whether a test asked for the portable path.
+    #[inline]
+    pub(super) fn portable_forced() -> bool {
+        #[cfg(test)]
+        {
+            FORCE_PORTABLE.load(std::sync::atomic::Ordering::Relaxed)
+        }
+        #[cfg(not(test))]
+        {
+            false
+        }
+    }
+
+    /// True when the CPU runs AVX2 (cached by the standard library).
+    #[inline]
+    pub(super) fn has_avx2() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::arch::is_x86_feature_detected!("avx2")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    }
+
+    /// [`decode_band`] compiled with AVX2 enabled; call only when [`has_avx2`] is true.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    pub(super) fn decode_band_avx2<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
+        #[target_feature(enable = "avx2")]
+        fn inner<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
+            decode_band(job, out);
+        }
+        // SAFETY: only called after `has_avx2()` confirmed the CPU supports AVX2,
+        // which is the sole requirement of a `target_feature(enable = "avx2")` function.
+        unsafe { inner(job, out) }
+    }
+
+    /// Without x86_64 there is no AVX2 path; never called since [`has_avx2`] is false.
+    #[cfg(not(target_arch = "x86_64"))]
+    pub(super) fn decode_band_avx2<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
+        decode_band(job, out);
+    }
 }
 
 /// Bands of an optional output; `None` bands for an axis that is not coded.
@@ -487,7 +571,7 @@ struct RowOut<'a> {
 }
 
 /// [`gray_decode`] on 16 bits, in a form that vectorises.
-#[inline]
+#[inline(always)]
 fn gray_decode16(g: u16) -> u16 {
     let mut b = g;
     b ^= b >> 1;
@@ -501,7 +585,7 @@ fn gray_decode16(g: u16) -> u16 {
 ///
 /// Each pass is a branch-free loop over the band so that it vectorises; the
 /// per-pixel rules are those of [`decode_pixel_oracle`], which a test checks.
-#[inline]
+#[inline(always)]
 fn finish_row<T: Sample>(inp: FinishRow<'_, T>, t: &GrayThresholds, max_value: i32, size: (u32, u32), out: RowOut<'_>) {
     let RowOut { proj_x, proj_y, status, quality, texture } = out;
     let n = status.len();
@@ -671,6 +755,31 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn portable_and_avx2_paths_agree() {
+        let codec = GrayCode::new(1024, 768).unwrap();
+        let kinds = GrayCode::opencv_layout(1024, 768);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let frames: Vec<Image<u8>> = kinds
+            .iter()
+            .map(|k| {
+                let p = codec.pattern(k);
+                Image::from_fn(131, 67, |x, y| (p[(x * 7, y * 11)] / 2 + rng.gen_range(10..60)).min(255))
+            })
+            .collect();
+        let stack = FrameStack::U8(frames);
+        let fast = codec.decode(&stack, &kinds).unwrap();
+        simd::FORCE_PORTABLE.store(true, std::sync::atomic::Ordering::Relaxed);
+        let portable = codec.decode(&stack, &kinds).unwrap();
+        simd::FORCE_PORTABLE.store(false, std::sync::atomic::Ordering::Relaxed);
+        assert_eq!(fast.status, portable.status);
+        assert_eq!(fast.quality, portable.quality);
+        let bits =
+            |c: &Correspondence| c.proj_x.as_ref().unwrap().as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fast), bits(&portable));
+        assert!(fast.valid_count() > 100);
     }
 
     #[test]
