@@ -47,6 +47,10 @@ pub struct DecodeArgs {
     /// Convert colour frames to grey instead of refusing them.
     #[arg(long)]
     pub grey: bool,
+    /// Decode the frames, already in memory, this many times and report the best
+    /// time (`decode_best_s` in decode.json): a benchmark on your own data.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub repeat: u32,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -75,18 +79,21 @@ pub fn decode_folder(
     let policy = if grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
     let capture = load_capture(dir, layout, policy)?;
     let mut codec = capture.manifest.gray_codec()?;
-    let (shadow, contrast, global) = thresholds;
-    if let Some(s) = shadow {
-        codec.thresholds.shadow = s;
-    }
-    if let Some(c) = contrast {
-        codec.thresholds.contrast = c;
-    }
-    if global.is_some() {
-        codec.thresholds.global_ratio = global;
-    }
+    codec.thresholds = decode_thresholds(&codec, thresholds);
     let corr = codec.decode(&capture.frames, &capture.kinds).with_context(|| format!("{}", dir.display()))?;
     Ok((corr, capture))
+}
+
+/// The codec's thresholds (from capture.toml or the defaults) overridden by the flags given.
+fn decode_thresholds(
+    codec: &lumetric::codec::gray::GrayCode,
+    (shadow, contrast, global): (Option<f32>, Option<f32>, Option<f32>),
+) -> lumetric::codec::gray::GrayThresholds {
+    let mut t = codec.thresholds;
+    t.shadow = shadow.unwrap_or(t.shadow);
+    t.contrast = contrast.unwrap_or(t.contrast);
+    t.global_ratio = global.or(t.global_ratio);
+    t
 }
 
 /// Writes the maps of a correspondence into `out` and returns a JSON summary.
@@ -135,12 +142,30 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
 pub fn run(args: &DecodeArgs) -> Result<()> {
     let layout = layout_from_args(args.layout, args.projector)?;
     let t0 = std::time::Instant::now();
-    let (corr, capture) =
-        decode_folder(&args.capture, layout, args.grey, (args.shadow, args.contrast, args.global_ratio))?;
+    let flags = (args.shadow, args.contrast, args.global_ratio);
+    let (mut corr, capture) = decode_folder(&args.capture, layout, args.grey, flags)?;
+    let load_and_decode_s = t0.elapsed().as_secs_f64();
+    let mut best = f64::INFINITY;
+    if args.repeat > 1 {
+        let mut codec = capture.manifest.gray_codec()?;
+        codec.thresholds = decode_thresholds(&codec, flags);
+        for _ in 0..args.repeat {
+            let t = std::time::Instant::now();
+            codec.decode_into(&capture.frames, &capture.kinds, &mut corr)?;
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+    }
     let out = prepare_out_dir(&args.out, &[&args.capture])?;
     let mut summary = write_correspondence(&out, &corr)?;
     summary["capture"] = json!(args.capture.display().to_string());
     summary["frames"] = json!(capture.files.len());
+    summary["load_and_decode_s"] = json!(load_and_decode_s);
+    if best.is_finite() {
+        let (w, h) = corr.size();
+        summary["decode_best_s"] = json!(best);
+        summary["decode_repeats"] = json!(args.repeat);
+        summary["decode_mpx_per_s"] = json!((w * h) as f64 / best / 1e6);
+    }
     summary["elapsed_s"] = json!(t0.elapsed().as_secs_f64());
     // The manifest travels with the maps so `reconstruct` knows what was coded.
     let manifest = capture.manifest.to_toml_string();
