@@ -107,7 +107,7 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
         }
     }
     if let Some(bad) = status.as_slice().iter().find(|&&s| Status::from_code(s).is_none()) {
-        bail!("{}: status code {bad} is not one lumetric writes (0..=5)", status_path.display());
+        bail!("{}: status code {bad} is not one lumetric writes (0..=6)", status_path.display());
     }
     let [pw, ph] = manifest.codec.projector;
     Ok(Correspondence { proj_x, proj_y, status, quality, texture, projector_size: (pw, ph) })

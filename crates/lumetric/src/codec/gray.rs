@@ -185,32 +185,7 @@ impl Codec for GrayCode {
     }
 
     fn pattern(&self, kind: &FrameKind) -> Image<u8> {
-        let (w, h) = (self.width as usize, self.height as usize);
-        match *kind {
-            FrameKind::White => Image::new(w, h, 255),
-            FrameKind::Black => Image::new(w, h, 0),
-            FrameKind::Gray { axis, bit, inverse } => {
-                let on = |v: usize| {
-                    let b = (gray_encode(v as u32) >> bit) & 1 == 1;
-                    if b != inverse {
-                        255
-                    } else {
-                        0
-                    }
-                };
-                match axis {
-                    Axis::X => {
-                        let row: Vec<u8> = (0..w).map(on).collect();
-                        let mut img = Image::new(w, h, 0u8);
-                        for y in 0..h {
-                            img.row_mut(y).copy_from_slice(&row);
-                        }
-                        img
-                    }
-                    Axis::Y => Image::from_fn(w, h, |_, y| on(y)),
-                }
-            }
-        }
+        super::render_pattern(kind, self.width, self.height)
     }
 
     fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError> {
@@ -766,7 +741,7 @@ mod tests {
             .iter()
             .map(|k| {
                 let p = codec.pattern(k);
-                Image::from_fn(131, 67, |x, y| (p[(x * 7, y * 11)] / 2 + rng.gen_range(10..60)).min(255))
+                Image::from_fn(131, 67, |x, y| p[(x * 7, y * 11)] / 2 + rng.gen_range(10..60))
             })
             .collect();
         let stack = FrameStack::U8(frames);

@@ -4,6 +4,7 @@
 //! Everything after decoding (triangulation, clouds, heights) is codec-independent.
 
 pub mod gray;
+pub mod phase;
 
 use serde::{Deserialize, Serialize};
 
@@ -38,6 +39,18 @@ pub enum FrameKind {
         #[serde(default)]
         inverse: bool,
     },
+    /// Step `step` of `steps` of a sinusoid with `periods` fringes across `axis`:
+    /// `I = ½ + ½·cos(φ + 2π·step/steps)`.
+    Phase {
+        /// Axis along which the phase varies.
+        axis: Axis,
+        /// Fringes (periods) across the whole axis.
+        periods: u32,
+        /// Step index, 0-based.
+        step: u32,
+        /// Number of steps N at this frequency.
+        steps: u32,
+    },
 }
 
 /// Per-pixel decoding outcome. Stored as `u8` in [`Correspondence::status`].
@@ -48,7 +61,8 @@ pub enum Status {
     Valid = 0,
     /// White − black below the shadow threshold: the projector does not light it.
     Shadow = 1,
-    /// Some bit's |positive − inverse| below the contrast threshold.
+    /// Some bit's |positive − inverse| below the contrast threshold (Gray), or the
+    /// fringe modulation B below its threshold (phase).
     LowContrast = 2,
     /// A sample at the sensor's maximum in a frame that decides the pixel.
     Saturated = 3,
@@ -56,12 +70,21 @@ pub enum Status {
     OutOfRange = 4,
     /// Global illumination dominates the direct light (inter-reflection, subsurface, specular).
     Global = 5,
+    /// Phase unwrapping: two ladder steps disagree on the fringe order.
+    Unwrap = 6,
 }
 
 impl Status {
     /// Every status, in code order.
-    pub const ALL: [Status; 6] =
-        [Status::Valid, Status::Shadow, Status::LowContrast, Status::Saturated, Status::OutOfRange, Status::Global];
+    pub const ALL: [Status; 7] = [
+        Status::Valid,
+        Status::Shadow,
+        Status::LowContrast,
+        Status::Saturated,
+        Status::OutOfRange,
+        Status::Global,
+        Status::Unwrap,
+    ];
 
     /// From the stored code.
     #[must_use]
@@ -79,6 +102,7 @@ impl Status {
             Status::Saturated => "saturated",
             Status::OutOfRange => "out_of_range",
             Status::Global => "global",
+            Status::Unwrap => "unwrap",
         }
     }
 }
@@ -119,8 +143,8 @@ impl Correspondence {
 
     /// Count of pixels per status, in [`Status::ALL`] order.
     #[must_use]
-    pub fn status_counts(&self) -> [usize; 6] {
-        let mut c = [0usize; 6];
+    pub fn status_counts(&self) -> [usize; 7] {
+        let mut c = [0usize; 7];
         for &s in self.status.as_slice() {
             if let Some(slot) = c.get_mut(usize::from(s)) {
                 *slot += 1;
@@ -155,6 +179,51 @@ pub enum DecodeError {
         /// What is wrong and what was expected.
         why: String,
     },
+}
+
+/// Renders the 8-bit projector image of any frame kind for a `width` × `height`
+/// projector. Phase patterns are `round(127.5 + 127.5·cos(φ(x) + δ))` with the
+/// phase of [`phase::projector_phase`]; Gray patterns are 255 where the bit is 1.
+#[must_use]
+pub fn render_pattern(kind: &FrameKind, width: u32, height: u32) -> Image<u8> {
+    let (w, h) = (width as usize, height as usize);
+    // Patterns vary along one axis: build one line, then repeat it.
+    let line = |axis: Axis, f: &dyn Fn(usize) -> u8| -> Image<u8> {
+        match axis {
+            Axis::X => {
+                let row: Vec<u8> = (0..w).map(f).collect();
+                let mut img = Image::new(w, h, 0u8);
+                for y in 0..h {
+                    img.row_mut(y).copy_from_slice(&row);
+                }
+                img
+            }
+            Axis::Y => {
+                let col: Vec<u8> = (0..h).map(f).collect();
+                Image::from_fn(w, h, |_, y| col[y])
+            }
+        }
+    };
+    match *kind {
+        FrameKind::White => Image::new(w, h, 255),
+        FrameKind::Black => Image::new(w, h, 0),
+        FrameKind::Gray { axis, bit, inverse } => line(axis, &|v| {
+            let b = (gray::gray_encode(v as u32) >> bit) & 1 == 1;
+            if b != inverse {
+                255
+            } else {
+                0
+            }
+        }),
+        FrameKind::Phase { axis, periods, step, steps } => {
+            let size = if axis == Axis::X { width } else { height };
+            line(axis, &|v| {
+                let phi = phase::projector_phase(v as f64, size, periods);
+                let delta = std::f64::consts::TAU * f64::from(step) / f64::from(steps.max(1));
+                (127.5 + 127.5 * (phi + delta).cos()).round().clamp(0.0, 255.0) as u8
+            })
+        }
+    }
 }
 
 /// A structured-light code: the frames to project and how to decode them.

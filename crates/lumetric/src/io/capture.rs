@@ -82,6 +82,10 @@ pub fn describe(kind: &FrameKind) -> String {
             let a = if *axis == crate::codec::Axis::X { "x" } else { "y" };
             format!("gray {a} bit {bit}{}", if *inverse { " inverse" } else { "" })
         }
+        FrameKind::Phase { axis, periods, step, steps } => {
+            let a = if *axis == crate::codec::Axis::X { "x" } else { "y" };
+            format!("phase {a} {periods} periods step {step} of {steps}")
+        }
     }
 }
 

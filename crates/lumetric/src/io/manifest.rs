@@ -121,13 +121,32 @@ pub struct FrameEntry {
     /// For `gray`: whether this is the inverted pattern.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inverse: Option<bool>,
+    /// For `phase`: fringes across the axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub periods: Option<u32>,
+    /// For `phase`: the step index, 0-based.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<u32>,
+    /// For `phase`: the number of steps at this frequency.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<u32>,
 }
 
 impl FrameEntry {
     /// An entry for a frame kind.
     #[must_use]
     pub fn new(file: String, pattern: Option<String>, kind: &FrameKind) -> Self {
-        let mut e = FrameEntry { file, pattern, kind: String::new(), axis: None, bit: None, inverse: None };
+        let mut e = FrameEntry {
+            file,
+            pattern,
+            kind: String::new(),
+            axis: None,
+            bit: None,
+            inverse: None,
+            periods: None,
+            step: None,
+            steps: None,
+        };
         match *kind {
             FrameKind::White => e.kind = "white".into(),
             FrameKind::Black => e.kind = "black".into(),
@@ -137,6 +156,13 @@ impl FrameEntry {
                 e.bit = Some(bit);
                 e.inverse = Some(inverse);
             }
+            FrameKind::Phase { axis, periods, step, steps } => {
+                e.kind = "phase".into();
+                e.axis = Some(axis);
+                e.periods = Some(periods);
+                e.step = Some(step);
+                e.steps = Some(steps);
+            }
         }
         e
     }
@@ -144,37 +170,70 @@ impl FrameEntry {
     /// The frame kind; `index` names the entry in errors.
     pub fn frame_kind(&self, index: usize) -> Result<FrameKind, ManifestError> {
         let field = |f: &str| format!("frame[{index}].{f}");
-        let no = |f: &str, what: &str| -> Result<(), ManifestError> {
-            Err(ManifestError::Field { field: field(f), why: format!("not allowed for kind = \"{what}\"") })
+        let kind = self.kind.as_str();
+        // Which optional fields each kind takes; any other one is an error.
+        let allowed: &[&str] = match kind {
+            "white" | "black" => &[],
+            "gray" => &["axis", "bit", "inverse"],
+            "phase" => &["axis", "periods", "step", "steps"],
+            other => {
+                return Err(ManifestError::Field {
+                    field: field("kind"),
+                    why: format!(
+                        "\"{other}\" is not a frame kind, expected \"white\", \"black\", \"gray\" or \"phase\""
+                    ),
+                })
+            }
         };
-        match self.kind.as_str() {
-            k @ ("white" | "black") => {
-                if self.axis.is_some() {
-                    no("axis", k)?;
-                }
-                if self.bit.is_some() {
-                    no("bit", k)?;
-                }
-                if self.inverse.is_some() {
-                    no("inverse", k)?;
-                }
-                Ok(if k == "white" { FrameKind::White } else { FrameKind::Black })
-            }
-            "gray" => {
-                let axis = self.axis.ok_or_else(|| ManifestError::Field {
-                    field: field("axis"),
-                    why: "missing, expected \"x\" or \"y\" for a gray frame".into(),
-                })?;
-                let bit = self.bit.ok_or_else(|| ManifestError::Field {
-                    field: field("bit"),
-                    why: "missing, expected the bit number (0 = least significant)".into(),
-                })?;
-                Ok(FrameKind::Gray { axis, bit, inverse: self.inverse.unwrap_or(false) })
-            }
-            other => Err(ManifestError::Field {
-                field: field("kind"),
-                why: format!("\"{other}\" is not a frame kind, expected \"white\", \"black\" or \"gray\""),
+        let present = [
+            ("axis", self.axis.is_some()),
+            ("bit", self.bit.is_some()),
+            ("inverse", self.inverse.is_some()),
+            ("periods", self.periods.is_some()),
+            ("step", self.step.is_some()),
+            ("steps", self.steps.is_some()),
+        ];
+        if let Some((name, _)) = present.iter().find(|(n, p)| *p && !allowed.contains(n)) {
+            return Err(ManifestError::Field { field: field(name), why: format!("not allowed for kind = \"{kind}\"") });
+        }
+        let need = |v: Option<u32>, name: &str, what: &str| {
+            v.ok_or_else(|| ManifestError::Field { field: field(name), why: format!("missing, expected {what}") })
+        };
+        let axis = || {
+            self.axis.ok_or_else(|| ManifestError::Field {
+                field: field("axis"),
+                why: format!("missing, expected \"x\" or \"y\" for a {kind} frame"),
+            })
+        };
+        match kind {
+            "white" => Ok(FrameKind::White),
+            "black" => Ok(FrameKind::Black),
+            "gray" => Ok(FrameKind::Gray {
+                axis: axis()?,
+                bit: need(self.bit, "bit", "the bit number (0 = least significant)")?,
+                inverse: self.inverse.unwrap_or(false),
             }),
+            _ => {
+                let periods = need(self.periods, "periods", "the number of fringes across the axis")?;
+                let steps = need(self.steps, "steps", "the number of phase steps (at least 3)")?;
+                let step = need(self.step, "step", "the step index")?;
+                if steps < 3 {
+                    return Err(ManifestError::Field {
+                        field: field("steps"),
+                        why: format!("{steps}, expected at least 3"),
+                    });
+                }
+                if step >= steps {
+                    return Err(ManifestError::Field {
+                        field: field("step"),
+                        why: format!("{step}, expected 0..{steps}"),
+                    });
+                }
+                if periods == 0 {
+                    return Err(ManifestError::Field { field: field("periods"), why: "0, expected at least 1".into() });
+                }
+                Ok(FrameKind::Phase { axis: axis()?, periods, step, steps })
+            }
         }
     }
 }

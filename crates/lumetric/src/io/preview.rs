@@ -65,9 +65,9 @@ pub struct PreviewOptions {
 }
 
 /// Colours for [`crate::codec::Status`] codes in order: valid, shadow, low contrast,
-/// saturated, out of range, global — for [`write_label_png`] of a status image.
-pub const STATUS_PALETTE: [[u8; 3]; 6] =
-    [[60, 170, 80], [20, 20, 20], [120, 120, 120], [240, 40, 200], [240, 160, 0], [40, 120, 240]];
+/// saturated, out of range, global, unwrap — for [`write_label_png`] of a status image.
+pub const STATUS_PALETTE: [[u8; 3]; 7] =
+    [[60, 170, 80], [20, 20, 20], [120, 120, 120], [240, 40, 200], [240, 160, 0], [40, 120, 240], [220, 30, 30]];
 
 /// The 1st and 99th percentiles of the finite values of `map`, `None` if it has none.
 #[must_use]
@@ -316,7 +316,7 @@ mod tests {
         write_label_png(&lp, &labels, &STATUS_PALETTE).unwrap();
         assert_eq!(image::open(&lp).unwrap().to_rgb8().get_pixel(3, 1).0, STATUS_PALETTE[3]);
         let e = write_label_png(&lp, &Image::new(2, 2, 9u8), &STATUS_PALETTE).unwrap_err().to_string();
-        assert!(e.contains("status.png: cannot write: label 9 at (0, 0) has no colour, the palette holds 6"), "{e}");
+        assert!(e.contains("status.png: cannot write: label 9 at (0, 0) has no colour, the palette holds 7"), "{e}");
     }
 
     #[test]
