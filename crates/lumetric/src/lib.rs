@@ -27,6 +27,7 @@
 
 #![deny(missing_docs)]
 
+pub mod calib;
 pub mod cloud;
 pub mod codec;
 pub mod frames;
@@ -34,5 +35,6 @@ pub mod geom;
 pub mod hw;
 pub mod image;
 pub mod io;
+pub mod metrology;
 
 pub use image::{Image, ImageView};

@@ -1,0 +1,1 @@
+//! Calibration: projector response and linearisation.

@@ -1,0 +1,1 @@
+//! Metrology: heights from phase, uncertainty, region measurements.
