@@ -4,8 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
-use lumetric::codec::{Codec, Correspondence, Status};
-use lumetric::io::capture::load_capture;
+use lumetric::codec::phase::PhaseMaps;
+use lumetric::codec::{AnyCodec, Codec, Correspondence, Status};
+use lumetric::io::capture::{load_capture, Capture};
 use lumetric::io::manifest::Layout;
 use lumetric::io::preview::{write_label_png, write_preview, Colormap, PreviewOptions, STATUS_PALETTE};
 use lumetric::io::{write_tiff_f32, ColorPolicy};
@@ -41,6 +42,9 @@ pub struct DecodeArgs {
     /// Minimum |positive − inverse| for every bit, grey levels (default 5, or capture.toml's).
     #[arg(long)]
     pub contrast: Option<f32>,
+    /// Phase: minimum fringe modulation B, grey levels (default 5, or capture.toml's).
+    #[arg(long)]
+    pub min_modulation: Option<f32>,
     /// Flag pixels whose global light on the finest pattern exceeds RATIO × direct light.
     #[arg(long, value_name = "RATIO")]
     pub global_ratio: Option<f32>,
@@ -69,31 +73,66 @@ pub fn layout_from_args(layout: Option<LayoutArg>, projector: Option<(u32, u32)>
     }
 }
 
-/// Loads and decodes a capture folder.
-pub fn decode_folder(
-    dir: &Path,
-    layout: Option<Layout>,
-    grey: bool,
-    thresholds: (Option<f32>, Option<f32>, Option<f32>),
-) -> Result<(Correspondence, lumetric::io::capture::Capture)> {
-    let policy = if grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
-    let capture = load_capture(dir, layout, policy)?;
-    let mut codec = capture.manifest.gray_codec()?;
-    codec.thresholds = decode_thresholds(&codec, thresholds);
-    let corr = codec.decode(&capture.frames, &capture.kinds).with_context(|| format!("{}", dir.display()))?;
-    Ok((corr, capture))
+/// Threshold flags of `decode`: (shadow, contrast, global ratio, min modulation).
+pub type Flags = (Option<f32>, Option<f32>, Option<f32>, Option<f32>);
+
+/// The capture's codec with the command-line thresholds applied.
+fn configured_codec(capture: &Capture, flags: Flags) -> Result<AnyCodec> {
+    let (shadow, contrast, global, modulation) = flags;
+    Ok(match capture.manifest.codec()? {
+        AnyCodec::Gray(mut c) => {
+            c.thresholds.shadow = shadow.unwrap_or(c.thresholds.shadow);
+            c.thresholds.contrast = contrast.unwrap_or(c.thresholds.contrast);
+            c.thresholds.global_ratio = global.or(c.thresholds.global_ratio);
+            AnyCodec::Gray(c)
+        }
+        AnyCodec::Phase(mut c) => {
+            c.thresholds.min_modulation = modulation.unwrap_or(c.thresholds.min_modulation);
+            AnyCodec::Phase(c)
+        }
+    })
 }
 
-/// The codec's thresholds (from capture.toml or the defaults) overridden by the flags given.
-fn decode_thresholds(
-    codec: &lumetric::codec::gray::GrayCode,
-    (shadow, contrast, global): (Option<f32>, Option<f32>, Option<f32>),
-) -> lumetric::codec::gray::GrayThresholds {
-    let mut t = codec.thresholds;
-    t.shadow = shadow.unwrap_or(t.shadow);
-    t.contrast = contrast.unwrap_or(t.contrast);
-    t.global_ratio = global.or(t.global_ratio);
-    t
+/// A decoded capture: the correspondence, and the phase maps of a phase capture.
+pub struct Decoded {
+    /// The correspondence.
+    pub corr: Correspondence,
+    /// Phase maps, for phase captures.
+    pub phase: Option<PhaseMaps>,
+    /// The capture.
+    pub capture: Capture,
+    /// Its configured codec.
+    pub codec: AnyCodec,
+}
+
+/// Loads and decodes a capture folder.
+pub fn decode_folder(dir: &Path, layout: Option<Layout>, grey: bool, flags: Flags) -> Result<Decoded> {
+    let policy = if grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
+    let capture = load_capture(dir, layout, policy)?;
+    let codec = configured_codec(&capture, flags)?;
+    let ctx = || format!("{}", dir.display());
+    let (corr, phase) = match &codec {
+        AnyCodec::Phase(c) => {
+            let maps = c.decode_phase(&capture.frames, &capture.kinds).with_context(ctx)?;
+            (c.correspondence(&maps), Some(maps))
+        }
+        other => (other.decode(&capture.frames, &capture.kinds).with_context(ctx)?, None),
+    };
+    Ok(Decoded { corr, phase, capture, codec })
+}
+
+/// Writes a phase capture's own maps: unwrapped phase, modulation and unwrapping residual.
+fn write_phase_maps(out: &Path, maps: &PhaseMaps) -> Result<()> {
+    write_tiff_f32(&out.join("phase.tiff"), &maps.unwrapped)?;
+    if let Some(b) = maps.modulation.last() {
+        write_tiff_f32(&out.join("modulation.tiff"), b)?;
+        let opts = PreviewOptions { unit: "DN".into(), title: Some("modulation B".into()), ..PreviewOptions::default() };
+        write_preview(&out.join("modulation.png"), b, &opts)?;
+    }
+    write_tiff_f32(&out.join("unwrap_residual.tiff"), &maps.unwrap_residual)?;
+    let opts = PreviewOptions { unit: "rad".into(), title: Some("unwrapped phase".into()), ..PreviewOptions::default() };
+    write_preview(&out.join("phase.png"), &maps.unwrapped, &opts)?;
+    Ok(())
 }
 
 /// Writes the maps of a correspondence into `out` and returns a JSON summary.
@@ -142,21 +181,28 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
 pub fn run(args: &DecodeArgs) -> Result<()> {
     let layout = layout_from_args(args.layout, args.projector)?;
     let t0 = std::time::Instant::now();
-    let flags = (args.shadow, args.contrast, args.global_ratio);
-    let (mut corr, capture) = decode_folder(&args.capture, layout, args.grey, flags)?;
+    let flags = (args.shadow, args.contrast, args.global_ratio, args.min_modulation);
+    let Decoded { mut corr, phase, capture, codec } = decode_folder(&args.capture, layout, args.grey, flags)?;
     let load_and_decode_s = t0.elapsed().as_secs_f64();
     let mut best = f64::INFINITY;
     if args.repeat > 1 {
-        let mut codec = capture.manifest.gray_codec()?;
-        codec.thresholds = decode_thresholds(&codec, flags);
         for _ in 0..args.repeat {
             let t = std::time::Instant::now();
-            codec.decode_into(&capture.frames, &capture.kinds, &mut corr)?;
+            match &codec {
+                AnyCodec::Gray(c) => c.decode_into(&capture.frames, &capture.kinds, &mut corr)?,
+                other => corr = other.decode(&capture.frames, &capture.kinds)?,
+            }
             best = best.min(t.elapsed().as_secs_f64());
         }
     }
     let out = prepare_out_dir(&args.out, &[&args.capture])?;
     let mut summary = write_correspondence(&out, &corr)?;
+    if let Some(maps) = &phase {
+        write_phase_maps(&out, maps)?;
+        summary["files"]["phase"] = json!("phase.tiff");
+        summary["files"]["modulation"] = json!("modulation.tiff");
+    }
+    summary["codec"] = json!(codec.name());
     summary["capture"] = json!(args.capture.display().to_string());
     summary["frames"] = json!(capture.files.len());
     summary["load_and_decode_s"] = json!(load_and_decode_s);

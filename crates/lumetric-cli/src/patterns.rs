@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use lumetric::codec::gray::GrayCode;
-use lumetric::codec::Codec;
+use lumetric::codec::phase::{exponential_ladder, PhaseCode};
+use lumetric::codec::{Axis, Codec, FrameKind};
 use lumetric::io::manifest::Manifest;
 
 use crate::util::{parse_size, prepare_out_dir};
@@ -21,13 +22,31 @@ pub enum AxesArg {
     Y,
 }
 
+/// Which code to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CodecArg {
+    /// Gray code with inverses, white and black.
+    Gray,
+    /// N-step sinusoidal phase over a ladder of fringe counts.
+    Phase,
+}
+
 /// Options of `lumetric patterns`.
 #[derive(Debug, Args)]
 pub struct PatternsArgs {
+    /// The code.
+    #[arg(long, value_enum, default_value = "gray")]
+    pub codec: CodecArg,
+    /// Phase: steps per fringe count (at least 3).
+    #[arg(long, default_value_t = 3)]
+    pub steps: u32,
+    /// Phase: fringe counts across the axis, starting at 1 (default 1, 2, 4, …, 64).
+    #[arg(long, value_delimiter = ',')]
+    pub ladder: Option<Vec<u32>>,
     /// Projector size WxH.
     #[arg(long, value_parser = parse_size, default_value = "1024x768")]
     pub projector: (u32, u32),
-    /// Coded axes.
+    /// Coded axes (phase: x or y).
     #[arg(long, value_enum, default_value = "xy")]
     pub axes: AxesArg,
     /// Output folder: pattern_NN.png and capture.toml.
@@ -37,12 +56,48 @@ pub struct PatternsArgs {
 
 /// Runs `lumetric patterns`.
 pub fn run(args: &PatternsArgs) -> Result<()> {
+    if args.codec == CodecArg::Phase {
+        return run_phase(args);
+    }
     let (w, h) = args.projector;
     let codec = GrayCode::with_axes(w, h, args.axes != AxesArg::Y, args.axes != AxesArg::X)?;
     let out = prepare_out_dir(&args.out, &[])?;
     let kinds = codec.frames();
     let manifest = Manifest::for_gray(&codec, &kinds, true);
-    for (entry, kind) in manifest.frames.iter().zip(&kinds) {
+    write_patterns(&out, &manifest, &kinds, &codec)?;
+    println!("wrote {} Gray-code patterns for a {w}x{h} projector and capture.toml to {}", kinds.len(), out.display());
+    Ok(())
+}
+
+fn run_phase(args: &PatternsArgs) -> Result<()> {
+    let (w, h) = args.projector;
+    let axis = match args.axes {
+        AxesArg::X => Axis::X,
+        AxesArg::Y => Axis::Y,
+        AxesArg::Xy => anyhow::bail!("--codec phase codes one axis: pass --axes x or --axes y"),
+    };
+    let ladder = match &args.ladder {
+        Some(l) => l.clone(),
+        None => exponential_ladder(64)?,
+    };
+    let codec = PhaseCode::new(w, h, axis, args.steps, ladder)?;
+    let out = prepare_out_dir(&args.out, &[])?;
+    let manifest = Manifest::for_phase(&codec, true);
+    let kinds = codec.frames();
+    write_patterns(&out, &manifest, &kinds, &codec)?;
+    println!(
+        "wrote {} phase patterns ({} steps × fringe counts {:?}) for a {w}x{h} projector and capture.toml to {}",
+        kinds.len(),
+        codec.steps(),
+        codec.ladder(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// Writes each listed pattern and the manifest.
+fn write_patterns(out: &std::path::Path, manifest: &Manifest, kinds: &[FrameKind], codec: &dyn Codec) -> Result<()> {
+    for (entry, kind) in manifest.frames.iter().zip(kinds) {
         if let Some(p) = &entry.pattern {
             lumetric::io::write_png_u8(&out.join(p), &codec.pattern(kind))?;
         }
@@ -52,6 +107,5 @@ pub fn run(args: &PatternsArgs) -> Result<()> {
         manifest.to_toml_string()
     );
     lumetric::io::write_atomic(&out.join("capture.toml"), |w| std::io::Write::write_all(w, text.as_bytes()))?;
-    println!("wrote {} Gray-code patterns for a {w}x{h} projector and capture.toml to {}", kinds.len(), out.display());
     Ok(())
 }

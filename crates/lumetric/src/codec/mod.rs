@@ -226,6 +226,42 @@ pub fn render_pattern(kind: &FrameKind, width: u32, height: u32) -> Image<u8> {
     }
 }
 
+/// One of lumetric's codecs, chosen at run time (e.g. from a capture manifest).
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyCodec {
+    /// Gray code.
+    Gray(gray::GrayCode),
+    /// N-step phase shifting with temporal unwrapping.
+    Phase(phase::PhaseCode),
+}
+
+impl AnyCodec {
+    fn inner(&self) -> &dyn Codec {
+        match self {
+            AnyCodec::Gray(c) => c,
+            AnyCodec::Phase(c) => c,
+        }
+    }
+}
+
+impl Codec for AnyCodec {
+    fn name(&self) -> &'static str {
+        self.inner().name()
+    }
+    fn projector_size(&self) -> (u32, u32) {
+        self.inner().projector_size()
+    }
+    fn frames(&self) -> Vec<FrameKind> {
+        self.inner().frames()
+    }
+    fn pattern(&self, kind: &FrameKind) -> Image<u8> {
+        self.inner().pattern(kind)
+    }
+    fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError> {
+        self.inner().decode(frames, kinds)
+    }
+}
+
 /// A structured-light code: the frames to project and how to decode them.
 pub trait Codec: Send + Sync {
     /// Short name, e.g. `"gray"`.

@@ -37,7 +37,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::codec::gray::{GrayCode, GrayThresholds};
-use crate::codec::{Axis, FrameKind};
+use crate::codec::phase::PhaseCode;
+use crate::codec::{AnyCodec, Axis, FrameKind};
 
 /// The manifest format version this library reads and writes.
 pub const MANIFEST_VERSION: u32 = 1;
@@ -62,16 +63,25 @@ pub enum ManifestError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CodecSection {
-    /// Codec name: `"gray"`.
+    /// Codec name: `"gray"` or `"phase"`.
     pub name: String,
     /// Projector `[width, height]` in pixels.
     pub projector: [u32; 2],
     /// Whether projector columns (x) are coded.
     #[serde(default = "yes")]
     pub columns: bool,
-    /// Whether projector rows (y) are coded.
+    /// Whether projector rows (y) are coded (Gray).
     #[serde(default = "yes")]
     pub rows: bool,
+    /// Phase: the axis along which the phase varies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<Axis>,
+    /// Phase: steps per fringe count.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<u32>,
+    /// Phase: fringe counts across the axis, increasing from 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ladder: Option<Vec<u32>>,
 }
 
 fn yes() -> bool {
@@ -99,6 +109,12 @@ pub struct DecodeSection {
     /// Maximum global/direct ratio on the finest pattern.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub global_ratio: Option<f32>,
+    /// Phase: minimum modulation B, grey levels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_modulation: Option<f32>,
+    /// Phase: maximum unwrapping residual, rad.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_unwrap_residual_rad: Option<f32>,
 }
 
 /// One `[[frame]]` entry.
@@ -296,7 +312,15 @@ impl Layout {
         let Layout::OpenCvGrayCode { width, height } = *self;
         Ok(Manifest {
             version: MANIFEST_VERSION,
-            codec: CodecSection { name: "gray".into(), projector: [width, height], columns: true, rows: true },
+            codec: CodecSection {
+                name: "gray".into(),
+                projector: [width, height],
+                columns: true,
+                rows: true,
+                axis: None,
+                steps: None,
+                ladder: None,
+            },
             camera: None,
             decode: None,
             frames: files.iter().zip(&kinds).map(|(f, k)| FrameEntry::new(f.clone(), None, k)).collect(),
@@ -305,34 +329,14 @@ impl Layout {
 }
 
 impl Manifest {
-    /// A manifest for a codec's frames named `frame_NN.png`, with patterns `pattern_NN.png`.
+    /// A manifest for a Gray codec's frames named `frame_NN.png`, with patterns `pattern_NN.png`.
     #[must_use]
     pub fn for_gray(codec: &GrayCode, kinds: &[FrameKind], with_patterns: bool) -> Self {
-        let digits = kinds.len().saturating_sub(1).to_string().len().max(2);
-        let (w, h) = crate::codec::Codec::projector_size(codec);
         let has_axis = |a: Axis| kinds.iter().any(|k| matches!(k, FrameKind::Gray { axis, .. } if *axis == a));
-        Manifest {
-            version: MANIFEST_VERSION,
-            codec: CodecSection {
-                name: "gray".into(),
-                projector: [w, h],
-                columns: has_axis(Axis::X),
-                rows: has_axis(Axis::Y),
-            },
-            camera: None,
-            decode: None,
-            frames: kinds
-                .iter()
-                .enumerate()
-                .map(|(i, k)| {
-                    FrameEntry::new(
-                        format!("frame_{i:0digits$}.png"),
-                        with_patterns.then(|| format!("pattern_{i:0digits$}.png")),
-                        k,
-                    )
-                })
-                .collect(),
-        }
+        let mut m = Self::for_kinds(crate::codec::Codec::projector_size(codec), "gray", kinds, with_patterns);
+        m.codec.columns = has_axis(Axis::X);
+        m.codec.rows = has_axis(Axis::Y);
+        m
     }
 
     /// Parses and validates a manifest; `name` (the file) prefixes every error.
@@ -356,8 +360,8 @@ impl Manifest {
         if self.version != MANIFEST_VERSION {
             return bad("version", format!("{} is not supported, expected {MANIFEST_VERSION}", self.version));
         }
-        if self.codec.name != "gray" {
-            return bad("codec.name", format!("\"{}\" is not a known codec, expected \"gray\"", self.codec.name));
+        if self.codec.name != "gray" && self.codec.name != "phase" {
+            return bad("codec.name", format!("\"{}\" is not a known codec, expected \"gray\" or \"phase\"", self.codec.name));
         }
         let [w, h] = self.codec.projector;
         if w == 0 || h == 0 || w > 65536 || h > 65536 {
@@ -379,6 +383,10 @@ impl Manifest {
                     );
                 }
             }
+            let is_phase = matches!(kind, FrameKind::Phase { .. });
+            if is_phase != (self.codec.name == "phase") && !matches!(kind, FrameKind::White | FrameKind::Black) {
+                return bad(&format!("frame[{i}].kind"), format!("\"{}\" frame in a \"{}\" capture", f.kind, self.codec.name));
+            }
             if f.file.is_empty() {
                 return bad(&format!("frame[{i}].file"), "empty, expected a file name".into());
             }
@@ -392,6 +400,75 @@ impl Manifest {
     /// Frame kinds in capture order (the manifest must be valid).
     pub fn kinds(&self) -> Result<Vec<FrameKind>, ManifestError> {
         self.frames.iter().enumerate().map(|(i, f)| f.frame_kind(i)).collect()
+    }
+
+    /// The codec this manifest describes, with its thresholds.
+    pub fn codec(&self) -> Result<AnyCodec, ManifestError> {
+        match self.codec.name.as_str() {
+            "phase" => Ok(AnyCodec::Phase(self.phase_codec()?)),
+            _ => Ok(AnyCodec::Gray(self.gray_codec()?)),
+        }
+    }
+
+    /// The phase codec this manifest describes, with its thresholds.
+    pub fn phase_codec(&self) -> Result<PhaseCode, ManifestError> {
+        let [w, h] = self.codec.projector;
+        let field = |f: &str, why: &str| ManifestError::Field { field: format!("codec.{f}"), why: why.into() };
+        let axis = self.codec.axis.ok_or_else(|| field("axis", "missing, expected \"x\" or \"y\" for a phase capture"))?;
+        let steps = self.codec.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps"))?;
+        let ladder =
+            self.codec.ladder.clone().ok_or_else(|| field("ladder", "missing, expected the fringe counts, e.g. [1, 2, 4, 8]"))?;
+        let mut codec = PhaseCode::new(w, h, axis, steps, ladder)
+            .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
+        if let Some(d) = self.decode {
+            codec.thresholds.min_modulation = d.min_modulation.unwrap_or(codec.thresholds.min_modulation);
+            codec.thresholds.max_unwrap_residual_rad =
+                d.max_unwrap_residual_rad.unwrap_or(codec.thresholds.max_unwrap_residual_rad);
+        }
+        Ok(codec)
+    }
+
+    /// A manifest for a phase codec's frames named `frame_NN.png`, with patterns `pattern_NN.png`.
+    #[must_use]
+    pub fn for_phase(codec: &PhaseCode, with_patterns: bool) -> Self {
+        let kinds = crate::codec::Codec::frames(codec);
+        let mut m = Self::for_kinds(crate::codec::Codec::projector_size(codec), "phase", &kinds, with_patterns);
+        m.codec.columns = codec.axis() == Axis::X;
+        m.codec.rows = codec.axis() == Axis::Y;
+        m.codec.axis = Some(codec.axis());
+        m.codec.steps = Some(codec.steps());
+        m.codec.ladder = Some(codec.ladder().to_vec());
+        m
+    }
+
+    /// A manifest listing `kinds` as `frame_NN.png` (and `pattern_NN.png`).
+    fn for_kinds(projector: (u32, u32), name: &str, kinds: &[FrameKind], with_patterns: bool) -> Self {
+        let digits = kinds.len().saturating_sub(1).to_string().len().max(2);
+        Manifest {
+            version: MANIFEST_VERSION,
+            codec: CodecSection {
+                name: name.into(),
+                projector: [projector.0, projector.1],
+                columns: true,
+                rows: true,
+                axis: None,
+                steps: None,
+                ladder: None,
+            },
+            camera: None,
+            decode: None,
+            frames: kinds
+                .iter()
+                .enumerate()
+                .map(|(i, k)| {
+                    FrameEntry::new(
+                        format!("frame_{i:0digits$}.png"),
+                        with_patterns.then(|| format!("pattern_{i:0digits$}.png")),
+                        k,
+                    )
+                })
+                .collect(),
+        }
     }
 
     /// The Gray codec this manifest describes, with its thresholds.
