@@ -126,11 +126,13 @@ fn write_phase_maps(out: &Path, maps: &PhaseMaps) -> Result<()> {
     write_tiff_f32(&out.join("phase.tiff"), &maps.unwrapped)?;
     if let Some(b) = maps.modulation.last() {
         write_tiff_f32(&out.join("modulation.tiff"), b)?;
-        let opts = PreviewOptions { unit: "DN".into(), title: Some("modulation B".into()), ..PreviewOptions::default() };
+        let opts =
+            PreviewOptions { unit: "DN".into(), title: Some("modulation B".into()), ..PreviewOptions::default() };
         write_preview(&out.join("modulation.png"), b, &opts)?;
     }
     write_tiff_f32(&out.join("unwrap_residual.tiff"), &maps.unwrap_residual)?;
-    let opts = PreviewOptions { unit: "rad".into(), title: Some("unwrapped phase".into()), ..PreviewOptions::default() };
+    let opts =
+        PreviewOptions { unit: "rad".into(), title: Some("unwrapped phase".into()), ..PreviewOptions::default() };
     write_preview(&out.join("phase.png"), &maps.unwrapped, &opts)?;
     Ok(())
 }

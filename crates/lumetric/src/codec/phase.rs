@@ -27,7 +27,10 @@
 //!   levels): [`Status::LowContrast`];
 //! - some ladder step's rounding residual `|t_k/t_{k−1}·Φ_{k−1} − Φ_k|` exceeds
 //!   `max_unwrap_residual_rad`: the steps disagree on the fringe order,
-//!   [`Status::Unwrap`].
+//!   [`Status::Unwrap`];
+//! - the unwrapped phase lies outside the projector (`|Φ| ≥ t·π`): near the
+//!   projector's edges noise can carry the circular one-period phase across ±π,
+//!   [`Status::OutOfRange`].
 
 use std::f64::consts::{PI, TAU};
 
@@ -263,6 +266,8 @@ impl PhaseCode {
         let ns = self.steps as usize;
         let stepper = PhaseStepper::new(self.steps);
         let t = self.thresholds;
+        // Unwrapped phases of the top count lie in [−t·π, t·π) on the projector.
+        let top_phase = f64::from(*self.ladder.last().unwrap_or(&1)) * PI;
         let mut wrapped: Vec<Image<f32>> = (0..nf).map(|_| Image::new(w, h, 0.0)).collect();
         let mut modulation: Vec<Image<f32>> = (0..nf).map(|_| Image::new(w, h, 0.0)).collect();
         let mut unwrapped = Image::new(w, h, 0.0f32);
@@ -311,12 +316,17 @@ impl PhaseCode {
                         }
                         let (u, worst) = unwrap_ladder(&self.ladder, &phi);
                         rrow[x] = worst as f32;
+                        // The one-period phase is circular: near the projector's edges noise can
+                        // carry it across ±π, which puts the decoded coordinate a whole axis away.
+                        let inside = u >= -top_phase && u < top_phase;
                         let st = if saturated {
                             Status::Saturated
                         } else if low {
                             Status::LowContrast
                         } else if worst > f64::from(t.max_unwrap_residual_rad) {
                             Status::Unwrap
+                        } else if !inside {
+                            Status::OutOfRange
                         } else {
                             Status::Valid
                         };

@@ -361,7 +361,10 @@ impl Manifest {
             return bad("version", format!("{} is not supported, expected {MANIFEST_VERSION}", self.version));
         }
         if self.codec.name != "gray" && self.codec.name != "phase" {
-            return bad("codec.name", format!("\"{}\" is not a known codec, expected \"gray\" or \"phase\"", self.codec.name));
+            return bad(
+                "codec.name",
+                format!("\"{}\" is not a known codec, expected \"gray\" or \"phase\"", self.codec.name),
+            );
         }
         let [w, h] = self.codec.projector;
         if w == 0 || h == 0 || w > 65536 || h > 65536 {
@@ -385,7 +388,10 @@ impl Manifest {
             }
             let is_phase = matches!(kind, FrameKind::Phase { .. });
             if is_phase != (self.codec.name == "phase") && !matches!(kind, FrameKind::White | FrameKind::Black) {
-                return bad(&format!("frame[{i}].kind"), format!("\"{}\" frame in a \"{}\" capture", f.kind, self.codec.name));
+                return bad(
+                    &format!("frame[{i}].kind"),
+                    format!("\"{}\" frame in a \"{}\" capture", f.kind, self.codec.name),
+                );
             }
             if f.file.is_empty() {
                 return bad(&format!("frame[{i}].file"), "empty, expected a file name".into());
@@ -414,10 +420,14 @@ impl Manifest {
     pub fn phase_codec(&self) -> Result<PhaseCode, ManifestError> {
         let [w, h] = self.codec.projector;
         let field = |f: &str, why: &str| ManifestError::Field { field: format!("codec.{f}"), why: why.into() };
-        let axis = self.codec.axis.ok_or_else(|| field("axis", "missing, expected \"x\" or \"y\" for a phase capture"))?;
+        let axis =
+            self.codec.axis.ok_or_else(|| field("axis", "missing, expected \"x\" or \"y\" for a phase capture"))?;
         let steps = self.codec.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps"))?;
-        let ladder =
-            self.codec.ladder.clone().ok_or_else(|| field("ladder", "missing, expected the fringe counts, e.g. [1, 2, 4, 8]"))?;
+        let ladder = self
+            .codec
+            .ladder
+            .clone()
+            .ok_or_else(|| field("ladder", "missing, expected the fringe counts, e.g. [1, 2, 4, 8]"))?;
         let mut codec = PhaseCode::new(w, h, axis, steps, ladder)
             .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
         if let Some(d) = self.decode {
