@@ -18,6 +18,9 @@ struct Score {
 
 /// Scans `rig` with `codec` and compares the decoded column with the truth.
 fn score(rig: &mut VirtualRig, codec: &PhaseCode) -> Score {
+    let mut codec = codec.clone();
+    codec.keep_all_frequencies = true;
+    let codec = &codec;
     let frames = scan(rig, &codec.patterns()).expect("scan");
     let maps = codec.decode_phase(&frames, &codec.frames()).expect("decode");
     let corr = codec.correspondence(&maps);

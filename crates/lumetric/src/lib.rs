@@ -36,5 +36,6 @@ pub mod hw;
 pub mod image;
 pub mod io;
 pub mod metrology;
+mod simd;
 
 pub use image::{Image, ImageView};

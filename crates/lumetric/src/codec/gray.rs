@@ -397,11 +397,7 @@ fn decode_stack<T: Sample>(
         .for_each(|(bi, (((ox, oy), os), (oq, ot)))| {
             let job = Band { frames, plan, t: &t, max_value, size, start: bi * band };
             let out = RowOut { proj_x: ox, proj_y: oy, status: os, quality: oq, texture: ot };
-            if simd::has_avx2() && !simd::portable_forced() {
-                simd::decode_band_avx2(&job, out);
-            } else {
-                decode_band(&job, out);
-            }
+            crate::simd::with_avx2(|| decode_band(&job, out));
         });
 }
 
@@ -416,7 +412,7 @@ struct Band<'a, T> {
     start: usize,
 }
 
-/// Decodes one band. Always inlined, so that [`simd::decode_band_avx2`]
+/// Decodes one band. Always inlined, so that [`crate::simd::with_avx2`]
 /// compiles the same code for AVX2.
 #[inline(always)]
 fn decode_band<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
@@ -459,65 +455,6 @@ fn decode_band<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
         job.size,
         out,
     );
-}
-
-/// Runtime CPU dispatch: the band decoder compiled for AVX2 where the CPU has it.
-///
-/// AVX2 doubles the lanes of every kernel (16 × u16 instead of 8); on the
-/// 2-core test machine it lifts in-memory decoding from ~190 to ~270 Mpx/s
-/// (BENCHMARKS.md). The binary stays portable: the check is made at run time.
-/// This is the crate's only `unsafe`, and it is the standard idiom for it.
-mod simd {
-    use super::{decode_band, Band, RowOut, Sample};
-
-    /// Tests set this to run the portable path on an AVX2 machine too.
-    #[cfg(test)]
-    pub(super) static FORCE_PORTABLE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-    /// Whether a test asked for the portable path.
-    #[inline]
-    pub(super) fn portable_forced() -> bool {
-        #[cfg(test)]
-        {
-            FORCE_PORTABLE.load(std::sync::atomic::Ordering::Relaxed)
-        }
-        #[cfg(not(test))]
-        {
-            false
-        }
-    }
-
-    /// True when the CPU runs AVX2 (cached by the standard library).
-    #[inline]
-    pub(super) fn has_avx2() -> bool {
-        #[cfg(target_arch = "x86_64")]
-        {
-            std::arch::is_x86_feature_detected!("avx2")
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            false
-        }
-    }
-
-    /// [`decode_band`] compiled with AVX2 enabled; call only when [`has_avx2`] is true.
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    pub(super) fn decode_band_avx2<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
-        #[target_feature(enable = "avx2")]
-        fn inner<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
-            decode_band(job, out);
-        }
-        // SAFETY: only called after `has_avx2()` confirmed the CPU supports AVX2,
-        // which is the sole requirement of a `target_feature(enable = "avx2")` function.
-        unsafe { inner(job, out) }
-    }
-
-    /// Without x86_64 there is no AVX2 path; never called since [`has_avx2`] is false.
-    #[cfg(not(target_arch = "x86_64"))]
-    pub(super) fn decode_band_avx2<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
-        decode_band(job, out);
-    }
 }
 
 /// Bands of an optional output; `None` bands for an axis that is not coded.
@@ -746,9 +683,9 @@ mod tests {
             .collect();
         let stack = FrameStack::U8(frames);
         let fast = codec.decode(&stack, &kinds).unwrap();
-        simd::FORCE_PORTABLE.store(true, std::sync::atomic::Ordering::Relaxed);
+        crate::simd::FORCE_PORTABLE.store(true, std::sync::atomic::Ordering::Relaxed);
         let portable = codec.decode(&stack, &kinds).unwrap();
-        simd::FORCE_PORTABLE.store(false, std::sync::atomic::Ordering::Relaxed);
+        crate::simd::FORCE_PORTABLE.store(false, std::sync::atomic::Ordering::Relaxed);
         assert_eq!(fast.status, portable.status);
         assert_eq!(fast.quality, portable.quality);
         let bits =

@@ -141,14 +141,20 @@ pub struct PhaseCode {
     ladder: Vec<u32>,
     /// Decoding thresholds.
     pub thresholds: PhaseThresholds,
+    /// Keep the wrapped phase and modulation of every fringe count in
+    /// [`PhaseMaps`] (7 × 8 bytes per pixel more for a 7-step ladder); by default
+    /// only the top count's modulation is kept.
+    pub keep_all_frequencies: bool,
 }
 
 /// Everything phase decoding measures per camera pixel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhaseMaps {
-    /// Wrapped phase per fringe count of the ladder, rad.
+    /// Wrapped phase per fringe count of the ladder, rad (empty unless
+    /// [`PhaseCode::keep_all_frequencies`]).
     pub wrapped: Vec<Image<f32>>,
-    /// Modulation B per fringe count, grey levels (`I_pp = 2B`).
+    /// Modulation B per fringe count, grey levels (`I_pp = 2B`); only the top
+    /// count's unless [`PhaseCode::keep_all_frequencies`]. The last is the top's.
     pub modulation: Vec<Image<f32>>,
     /// Unwrapped phase of the highest fringe count, rad (NaN where invalid).
     pub unwrapped: Image<f32>,
@@ -194,7 +200,15 @@ impl PhaseCode {
                 });
             }
         }
-        Ok(Self { width, height, axis, steps, ladder, thresholds: PhaseThresholds::default() })
+        Ok(Self {
+            width,
+            height,
+            axis,
+            steps,
+            ladder,
+            thresholds: PhaseThresholds::default(),
+            keep_all_frequencies: false,
+        })
     }
 
     /// The coded axis.
@@ -250,92 +264,68 @@ impl PhaseCode {
     pub fn decode_phase(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<PhaseMaps, DecodeError> {
         let plan = self.plan(kinds, frames.len())?;
         Ok(match frames {
-            FrameStack::U8(f) => self.decode_stack(&plan, f, 255.0),
-            FrameStack::U16(f) => self.decode_stack(&plan, f, 65535.0),
+            FrameStack::U8(f) => self.decode_stack(&plan, f, u8::MAX),
+            FrameStack::U16(f) => self.decode_stack(&plan, f, u16::MAX),
         })
     }
 
-    fn decode_stack<T: Copy + Send + Sync + Into<f32>>(
-        &self,
-        plan: &[Vec<usize>],
-        frames: &[Image<T>],
-        max: f32,
-    ) -> PhaseMaps {
+    fn decode_stack<T: PhaseSample>(&self, plan: &[Vec<usize>], frames: &[Image<T>], max: T) -> PhaseMaps {
         let (w, h) = frames[0].size();
+        let n = w * h;
         let nf = self.ladder.len();
-        let ns = self.steps as usize;
-        let stepper = PhaseStepper::new(self.steps);
-        let t = self.thresholds;
-        // Unwrapped phases of the top count lie in [−t·π, t·π) on the projector.
-        let top_phase = f64::from(*self.ladder.last().unwrap_or(&1)) * PI;
-        let mut wrapped: Vec<Image<f32>> = (0..nf).map(|_| Image::new(w, h, 0.0)).collect();
-        let mut modulation: Vec<Image<f32>> = (0..nf).map(|_| Image::new(w, h, 0.0)).collect();
-        let mut unwrapped = Image::new(w, h, 0.0f32);
-        let mut offset = Image::new(w, h, 0.0f32);
-        let mut status = Image::new(w, h, 0u8);
-        let mut residual = Image::new(w, h, 0.0f32);
-        {
-            // Row views of every per-frequency output, so rows can be filled in parallel.
-            let mut wr: Vec<Vec<&mut [f32]>> =
-                wrapped.iter_mut().map(|m| m.as_mut_slice().chunks_mut(w).collect()).collect();
-            let mut mr: Vec<Vec<&mut [f32]>> =
-                modulation.iter_mut().map(|m| m.as_mut_slice().chunks_mut(w).collect()).collect();
-            let mut rows: Vec<RowOuts<'_>> =
-                (0..h).map(|_| (Vec::with_capacity(nf), Vec::with_capacity(nf))).collect::<Vec<_>>();
-            for k in 0..nf {
-                for (y, (wv, mv)) in wr[k].drain(..).zip(mr[k].drain(..)).enumerate() {
-                    rows[y].0.push(wv);
-                    rows[y].1.push(mv);
+        let keep = self.keep_all_frequencies;
+        let mut maps = PhaseMaps {
+            wrapped: if keep { (0..nf).map(|_| Image::new(w, h, 0.0)).collect() } else { Vec::new() },
+            modulation: (0..if keep { nf } else { 1 }).map(|_| Image::new(w, h, 0.0)).collect(),
+            unwrapped: Image::new(w, h, 0.0),
+            offset: Image::new(w, h, 0.0),
+            status: Image::new(w, h, 0),
+            unwrap_residual: Image::new(w, h, 0.0),
+        };
+        let band = PHASE_BAND_ROWS * w.max(1);
+        let job = PhaseJob {
+            frames,
+            plan,
+            ladder: &self.ladder,
+            stepper: PhaseStepper::new(self.steps),
+            t: self.thresholds,
+            max,
+            top_phase: f32::from(u16::try_from(*self.ladder.last().unwrap_or(&1)).unwrap_or(u16::MAX))
+                * std::f32::consts::PI,
+        };
+        // Per-frequency outputs (only with keep_all_frequencies) split into bands too.
+        let bands = n.div_ceil(band);
+        let mut per_freq: Vec<Vec<(&mut [f32], &mut [f32])>> = (0..bands).map(|_| Vec::new()).collect();
+        let mut top_bands: Vec<Option<&mut [f32]>> = (0..bands).map(|_| None).collect();
+        if keep {
+            for (wk, mk) in maps.wrapped.iter_mut().zip(maps.modulation.iter_mut()) {
+                for (bi, pair) in wk.as_mut_slice().chunks_mut(band).zip(mk.as_mut_slice().chunks_mut(band)).enumerate()
+                {
+                    per_freq[bi].push(pair);
                 }
             }
-            rows.into_par_iter()
-                .zip(unwrapped.as_mut_slice().par_chunks_mut(w))
-                .zip(offset.as_mut_slice().par_chunks_mut(w))
-                .zip(status.as_mut_slice().par_chunks_mut(w).zip(residual.as_mut_slice().par_chunks_mut(w)))
-                .enumerate()
-                .for_each(|(y, ((((mut wrow, mut mrow), urow), orow), (srow, rrow)))| {
-                    let mut samples = vec![0f32; ns];
-                    let mut phi = vec![0f32; nf];
-                    for x in 0..w {
-                        let mut saturated = false;
-                        let mut low = false;
-                        for k in 0..nf {
-                            for (j, s) in samples.iter_mut().enumerate() {
-                                let v: f32 = frames[plan[k][j]].row(y)[x].into();
-                                saturated |= v >= max;
-                                *s = v;
-                            }
-                            let (p, b, a) = stepper.eval(&samples);
-                            wrow[k][x] = p;
-                            mrow[k][x] = b;
-                            phi[k] = p;
-                            low |= b < t.min_modulation;
-                            if k + 1 == nf {
-                                orow[x] = a;
-                            }
-                        }
-                        let (u, worst) = unwrap_ladder(&self.ladder, &phi);
-                        rrow[x] = worst as f32;
-                        // The one-period phase is circular: near the projector's edges noise can
-                        // carry it across ±π, which puts the decoded coordinate a whole axis away.
-                        let inside = u >= -top_phase && u < top_phase;
-                        let st = if saturated {
-                            Status::Saturated
-                        } else if low {
-                            Status::LowContrast
-                        } else if worst > f64::from(t.max_unwrap_residual_rad) {
-                            Status::Unwrap
-                        } else if !inside {
-                            Status::OutOfRange
-                        } else {
-                            Status::Valid
-                        };
-                        srow[x] = st as u8;
-                        urow[x] = if st == Status::Valid { u as f32 } else { f32::NAN };
-                    }
-                });
+        } else {
+            for (slot, m) in top_bands.iter_mut().zip(maps.modulation[0].as_mut_slice().chunks_mut(band)) {
+                *slot = Some(m);
+            }
         }
-        PhaseMaps { wrapped, modulation, unwrapped, offset, status, unwrap_residual: residual }
+        per_freq
+            .into_par_iter()
+            .zip(top_bands)
+            .zip(maps.unwrapped.as_mut_slice().par_chunks_mut(band))
+            .zip(maps.offset.as_mut_slice().par_chunks_mut(band))
+            .zip(
+                maps.status
+                    .as_mut_slice()
+                    .par_chunks_mut(band)
+                    .zip(maps.unwrap_residual.as_mut_slice().par_chunks_mut(band)),
+            )
+            .enumerate()
+            .for_each(|(bi, ((((freq, top), unwrapped), offset), (status, residual)))| {
+                let out = PhaseBandOut { freq, top, unwrapped, offset, status, residual };
+                crate::simd::with_avx2(|| phase_band(&job, bi * band, out));
+            });
+        maps
     }
 
     /// The correspondence of decoded phase maps: the sub-pixel projector coordinate
@@ -364,8 +354,157 @@ impl PhaseCode {
     }
 }
 
-/// One camera row of every per-frequency output: (wrapped phases, modulations).
-type RowOuts<'a> = (Vec<&'a mut [f32]>, Vec<&'a mut [f32]>);
+/// A sample type the phase decoder reads: `u8` or `u16`.
+pub trait PhaseSample: Copy + Send + Sync + PartialOrd + 'static {
+    /// The sample as `f32`.
+    fn to_f32(self) -> f32;
+}
+impl PhaseSample for u8 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+}
+impl PhaseSample for u16 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+}
+
+/// Rows per parallel task.
+const PHASE_BAND_ROWS: usize = 4;
+
+/// `atan2(y, x)` by a minimax polynomial: |error| < 1e-5 rad, branch-free so it
+/// vectorises (the library `atan2` does not). Tested against `f32::atan2`.
+#[must_use]
+#[inline(always)]
+pub fn atan2_fast(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (mx, mn) = (ax.max(ay), ax.min(ay));
+    let a = mn / mx.max(f32::MIN_POSITIVE);
+    let s = a * a;
+    // Odd minimax polynomial for atan on [0, 1].
+    let p = 0.999_977_26
+        + s * (-0.332_623_47 + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 + s * -0.011_721_2))));
+    let mut r = a * p;
+    r = if ay > ax { FRAC_PI_2 - r } else { r };
+    r = if x < 0.0 { PI - r } else { r };
+    r.copysign(y)
+}
+
+/// Everything a band needs but its outputs.
+struct PhaseJob<'a, T> {
+    frames: &'a [Image<T>],
+    plan: &'a [Vec<usize>],
+    ladder: &'a [u32],
+    stepper: PhaseStepper,
+    t: PhaseThresholds,
+    max: T,
+    top_phase: f32,
+}
+
+/// The outputs of one band.
+struct PhaseBandOut<'a> {
+    /// Per fringe count (wrapped, modulation), when all frequencies are kept.
+    freq: Vec<(&'a mut [f32], &'a mut [f32])>,
+    /// The top count's modulation, when only it is kept.
+    top: Option<&'a mut [f32]>,
+    unwrapped: &'a mut [f32],
+    offset: &'a mut [f32],
+    status: &'a mut [u8],
+    residual: &'a mut [f32],
+}
+
+/// Decodes and unwraps one band of pixels starting at `start`.
+///
+/// Each loop runs over the band's pixels with no branch, so it vectorises; the
+/// per-pixel rules are those of [`PhaseStepper::eval`] and [`unwrap_ladder`],
+/// which a test checks it against.
+#[inline(always)]
+fn phase_band<T: PhaseSample>(job: &PhaseJob<'_, T>, start: usize, mut out: PhaseBandOut<'_>) {
+    use std::f32::consts::TAU;
+    let len = out.status.len();
+    let run = |i: usize| &job.frames[i].as_slice()[start..start + len];
+    let (mut s, mut c) = (vec![0f32; len], vec![0f32; len]);
+    let mut u = vec![0f32; len];
+    let mut worst = vec![0f32; len];
+    let mut flags = vec![0u8; len]; // bit 0: saturated, bit 1: low modulation
+    let n = job.stepper.steps() as f32;
+    let scale2 = (2.0 / n) * (2.0 / n);
+    let min_b2 = job.t.min_modulation * job.t.min_modulation;
+    let nf = job.ladder.len();
+    for k in 0..nf {
+        s.fill(0.0);
+        c.fill(0.0);
+        for (j, &fi) in job.plan[k].iter().enumerate() {
+            let (sn, cs) = (job.stepper.sin[j], job.stepper.cos[j]);
+            let f = run(fi);
+            for i in 0..len {
+                let v = f[i].to_f32();
+                s[i] += v * sn;
+                c[i] += v * cs;
+                flags[i] |= u8::from(f[i] >= job.max);
+            }
+        }
+        let ratio = if k == 0 { 0.0 } else { job.ladder[k] as f32 / job.ladder[k - 1] as f32 };
+        for i in 0..len {
+            let b2 = (s[i] * s[i] + c[i] * c[i]) * scale2;
+            flags[i] |= u8::from(b2 < min_b2) << 1;
+            let phi = atan2_fast(-s[i], c[i]);
+            // k == 0: ratio 0 gives e = −φ, m = 0 … but the first phase is taken as is.
+            let e = ratio * u[i] - phi;
+            let m = (e * (1.0 / TAU)).round_ties_even();
+            let next = phi + TAU * m;
+            let r = (e - TAU * m).abs();
+            u[i] = if k == 0 { phi } else { next };
+            worst[i] = if k == 0 { 0.0 } else { worst[i].max(r) };
+        }
+        if let Some((wk, mk)) = out.freq.get_mut(k) {
+            for i in 0..len {
+                wk[i] = atan2_fast(-s[i], c[i]);
+                mk[i] = (2.0 / n) * (s[i] * s[i] + c[i] * c[i]).sqrt();
+            }
+        }
+        if k + 1 == nf {
+            if let Some(top) = out.top.as_deref_mut() {
+                for i in 0..len {
+                    top[i] = (2.0 / n) * (s[i] * s[i] + c[i] * c[i]).sqrt();
+                }
+            }
+            // Offset A of the top count: the mean of its samples.
+            out.offset.fill(0.0);
+            for &fi in &job.plan[k] {
+                let f = run(fi);
+                for i in 0..len {
+                    out.offset[i] += f[i].to_f32();
+                }
+            }
+            for v in out.offset.iter_mut() {
+                *v /= n;
+            }
+        }
+    }
+    let max_r = job.t.max_unwrap_residual_rad;
+    for i in 0..len {
+        let inside = u[i] >= -job.top_phase && u[i] < job.top_phase;
+        let st = if flags[i] & 1 != 0 {
+            Status::Saturated
+        } else if flags[i] & 2 != 0 {
+            Status::LowContrast
+        } else if worst[i] > max_r {
+            Status::Unwrap
+        } else if !inside {
+            Status::OutOfRange
+        } else {
+            Status::Valid
+        } as u8;
+        out.status[i] = st;
+        out.residual[i] = worst[i];
+        out.unwrapped[i] = if st == Status::Valid as u8 { u[i] } else { f32::NAN };
+    }
+}
 
 /// Unwraps one pixel's wrapped phases over the ladder: `(Φ_top, worst |residual|)`.
 #[must_use]
@@ -445,6 +584,87 @@ mod tests {
             let w = u.sin().atan2(u.cos()) as f32;
             prop_assert!((w - wrapped[wrapped.len() - 1]).abs() < 1e-4 || (w.abs() - std::f32::consts::PI).abs() < 1e-4);
         }
+    }
+
+    #[test]
+    fn atan2_fast_matches_the_library() {
+        let mut worst = 0f32;
+        for i in -200..=200 {
+            for j in -200..=200 {
+                let (y, x) = (i as f32 * 0.37, j as f32 * 0.53);
+                let d = atan2_fast(y, x) - y.atan2(x);
+                // ±π are the same angle.
+                let d = if d.abs() > 6.0 { d.abs() - std::f32::consts::TAU } else { d };
+                worst = worst.max(d.abs());
+            }
+        }
+        assert!(worst < 2e-5, "worst error {worst}");
+        assert_eq!(atan2_fast(0.0, 0.0), 0.0);
+    }
+
+    /// The band kernel against the per-pixel oracle (PhaseStepper::eval + unwrap_ladder),
+    /// on noisy frames, on both the AVX2 and the portable path.
+    #[test]
+    fn fast_path_matches_oracle() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut codec = PhaseCode::new(512, 8, Axis::X, 4, vec![1, 2, 4, 16]).unwrap();
+        codec.keep_all_frequencies = true;
+        let kinds = codec.frames();
+        let (w, h) = (97, 13);
+        let frames: Vec<Image<u8>> = codec
+            .patterns()
+            .iter()
+            .map(|p| {
+                Image::from_fn(w, h, |x, y| {
+                    let v = f32::from(p[((x * 5) % 512, y % 8)]) * (0.2 + 0.8 * (x % 7) as f32 / 7.0);
+                    (v + rng.gen_range(0.0..6.0)).min(255.0) as u8
+                })
+            })
+            .collect();
+        let stack = FrameStack::U8(frames.clone());
+        let fast = codec.decode_phase(&stack, &kinds).unwrap();
+        crate::simd::FORCE_PORTABLE.store(true, std::sync::atomic::Ordering::Relaxed);
+        let portable = codec.decode_phase(&stack, &kinds).unwrap();
+        crate::simd::FORCE_PORTABLE.store(false, std::sync::atomic::Ordering::Relaxed);
+        let plan = codec.plan(&kinds, kinds.len()).unwrap();
+        let st = PhaseStepper::new(4);
+        let mut checked = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let mut phis = Vec::new();
+                let mut sat = false;
+                let mut low = false;
+                for (k, steps) in plan.iter().enumerate() {
+                    let samples: Vec<f32> = steps.iter().map(|&i| f32::from(frames[i][(x, y)])).collect();
+                    sat |= samples.iter().any(|&v| v >= 255.0);
+                    let (p, b, _) = st.eval(&samples);
+                    low |= b < codec.thresholds.min_modulation;
+                    phis.push(p);
+                    for maps in [&fast, &portable] {
+                        let d = maps.wrapped[k][(x, y)] - p;
+                        assert!(d.abs() < 3e-5 || (d.abs() - std::f32::consts::TAU).abs() < 3e-5, "wrapped at {x},{y}");
+                        assert!((maps.modulation[k][(x, y)] - b).abs() < 1e-3 * b.max(1.0));
+                    }
+                }
+                let (u, worst) = unwrap_ladder(codec.ladder(), &phis);
+                let valid =
+                    !sat && !low && worst <= f64::from(codec.thresholds.max_unwrap_residual_rad) && u.abs() < 16.0 * PI;
+                // Pixels within 1e-3 rad of a decision boundary may go either way in f32.
+                let near = (worst - f64::from(codec.thresholds.max_unwrap_residual_rad)).abs() < 1e-3;
+                for maps in [&fast, &portable] {
+                    let got = maps.status[(x, y)] == Status::Valid as u8;
+                    if !near {
+                        assert_eq!(got, valid, "status at {x},{y}");
+                    }
+                    if got && valid {
+                        assert!((f64::from(maps.unwrapped[(x, y)]) - u).abs() < 1e-3, "unwrapped at {x},{y}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 200, "only {checked} valid pixels compared");
     }
 
     #[test]
