@@ -194,3 +194,70 @@ mod tests {
         }
     }
 }
+
+/// The inline-QC rig of seed 000, in the camera frame (mm).
+///
+/// - Camera: telecentric, 640×512 px at 10 px/mm (a 64 × 51.2 mm field), looking
+///   along +z at the reference plane z = 500.
+/// - Projector: telecentric, 1024×768 px at 13.21 px/mm, its rays at 30° from the
+///   camera axis (coming in from +x), its central ray through (0, 0, 500).
+///   With vertical fringes of 64 periods across its 1024 px, the height
+///   sensitivity is dz/dφ = W / (2π·t·s·sin 30°) = 1024 / (2π·64·13.21·0.5)
+///   = 0.3855 mm/rad, the seed's 385.5 µm/rad.
+/// - [`QcPart`]: nothing (the reference plane alone, optionally raised by a
+///   z-stage offset), or a white ceramic part on it: a block 2 mm high,
+///   x ∈ [−20, 20], y ∈ [−15, 15], whose half x > 0 is 315 µm higher.
+pub const QC_PROJECTOR_PX_PER_MM: f64 = 1024.0 / (std::f64::consts::TAU * 64.0 * 0.5 * 0.3855);
+
+/// What stands on the QC rig's reference plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum QcPart {
+    /// The flat reference, raised by `stage_mm` toward the camera (a z-stage).
+    Reference {
+        /// Height of the stage above its zero, mm.
+        stage_mm: f64,
+    },
+    /// The ceramic part with its step, on the reference plane at stage zero.
+    Step {
+        /// Height of the lower level above the reference, mm.
+        base_mm: f64,
+        /// The step from the lower to the upper level, mm.
+        step_mm: f64,
+    },
+}
+
+impl QcPart {
+    /// The seed's part: a 2 mm base with a 315 µm step.
+    pub const SEED: QcPart = QcPart::Step { base_mm: 2.0, step_mm: 0.315 };
+}
+
+/// The QC rig (see [`QC_PROJECTOR_PX_PER_MM`]) with `part` on it.
+pub fn qc_rig(part: QcPart, options: SimOptions) -> Result<VirtualRig, SimError> {
+    let mut camera = CameraModel::pinhole(640, 512, 10.0);
+    camera.projection = Projection::Telecentric;
+    let mut projector = CameraModel::pinhole(1024, 768, QC_PROJECTOR_PX_PER_MM);
+    projector.projection = Projection::Telecentric;
+    let target = Vector3::new(0.0, 0.0, 500.0);
+    let dir = Vector3::new(-(30f64.to_radians().sin()), 0.0, 30f64.to_radians().cos());
+    let camera_from_projector = look_at(target - dir * 400.0, target);
+    // A white, matte ceramic: albedo 0.85.
+    let ceramic = Material::diffuse(0.85);
+    let reference = |z: f64| Shape::Plane(Plane { point: Vector3::new(0.0, 0.0, z), normal: Vector3::new(0.0, 0.0, -1.0) });
+    let scene = match part {
+        QcPart::Reference { stage_mm } => Scene::new().with(reference(500.0 - stage_mm), Material::diffuse(0.8))?,
+        QcPart::Step { base_mm, step_mm } => Scene::new()
+            .with(reference(500.0), Material::diffuse(0.8))?
+            .with(
+                Shape::Cuboid(Cuboid::aligned(Vector3::new(-20.0, -15.0, 500.0 - base_mm), Vector3::new(0.0, 15.0, 500.0))),
+                ceramic.clone(),
+            )?
+            .with(
+                Shape::Cuboid(Cuboid::aligned(
+                    Vector3::new(0.0, -15.0, 500.0 - base_mm - step_mm),
+                    Vector3::new(20.0, 15.0, 500.0),
+                )),
+                ceramic,
+            )?,
+    };
+    VirtualRig::new(scene, camera, projector, camera_from_projector.inverse(), options)
+}
