@@ -5,6 +5,7 @@
 
 pub mod gray;
 pub mod phase;
+pub mod sinus_cgc;
 
 use serde::{Deserialize, Serialize};
 
