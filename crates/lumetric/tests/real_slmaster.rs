@@ -135,6 +135,30 @@ fn real_slmaster_hybrid_decode_triangulates_the_relief() {
     println!("fringe-order jumps: {jumps} of {n_valid} valid pixels ({:.4} %)", 100.0 * frac);
     assert!(frac < 1e-3, "{jumps} jumps");
 
+    // The check bites: with the order from the 5 period bits alone (K = K1, no
+    // complementary bit), the blurred period edges give many jumps.
+    let gray: Vec<_> = (12..17).map(|i| frames.frame_f32(i).unwrap()).collect();
+    let naive: Vec<f32> = (0..n)
+        .map(|i| {
+            let a = maps.offset.as_slice()[i];
+            let code = gray.iter().fold(0u32, |c, g| (c << 1) | u32::from(g.as_slice()[i] > a));
+            let k1 = lumetric::codec::gray::gray_decode(code) as f32;
+            (maps.wrapped.as_slice()[i] + std::f32::consts::PI) / std::f32::consts::TAU * 60.0 + 60.0 * k1
+        })
+        .collect();
+    let naive_jumps = (0..n)
+        .filter(|&i| {
+            let (x, y) = (i % w, i / w);
+            let jump = |j: usize| valid(&maps, j) && (naive[i] - naive[j]).abs() > half;
+            valid(&maps, i) && ((x + 1 < w && jump(i + 1)) || (y + 1 < h && jump(i + w)))
+        })
+        .count();
+    println!(
+        "with K = K1 only: {naive_jumps} jumps ({:.3} % of valid pixels)",
+        100.0 * naive_jumps as f64 / n_valid as f64
+    );
+    assert!(naive_jumps > 10 * jumps.max(1), "{naive_jumps} naive jumps");
+
     // Triangulation with the set's own calibration (camera ray ∩ projector column plane).
     let rig = Rig::load_with(&dir.join("caliInfo.yml"), Some((1920, 1080))).expect("caliInfo.yml loads");
     let corr = codec.correspondence(&maps);

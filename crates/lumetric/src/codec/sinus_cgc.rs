@@ -622,6 +622,37 @@ mod tests {
         assert_eq!(SinusCgc::new(1920, 1080, 60, 12, 5).unwrap(), SinusCgc::slmaster());
     }
 
+    proptest::proptest! {
+        #[test]
+        fn the_rule_tolerates_gray_edges_off_by_less_than_a_quarter_period(x in 0u32..1920, e in -14i32..15) {
+            // The Gray code seen at x + e (an edge misplaced by e px), the phase at x.
+            let xe = (x as i32 + e).clamp(0, 1919) as u32;
+            let code = gray_encode(xe / 30);
+            let k1 = gray_decode(code >> 1) as i32;
+            let k2 = gray_decode(code).div_ceil(2) as i32;
+            let phi = TAU * f64::from(x % 60) / 60.0 - PI;
+            let xp = coordinate(phi, fringe_order(phi as f32, k1, k2), 60);
+            proptest::prop_assert!((xp - f64::from(x)).abs() < 1e-6, "x {} e {}: {}", x, e, xp);
+        }
+    }
+
+    #[test]
+    fn sixteen_bit_frames_decode_like_eight_bit() {
+        let codec = SinusCgc::new(240, 2, 12, 4, 5).unwrap();
+        let kinds = codec.frames();
+        let FrameStack::U8(f) = seen(&codec) else { unreachable!() };
+        let f16 = FrameStack::U16(f.iter().map(|i| i.map(|&v| u16::from(v) * 256)).collect());
+        let mut c16 = codec.clone();
+        c16.thresholds.min_modulation *= 256.0;
+        let a = codec.decode_maps(&FrameStack::U8(f), &kinds).unwrap();
+        let b = c16.decode_maps(&f16, &kinds).unwrap();
+        assert_eq!(a.status, b.status);
+        assert_eq!(a.order, b.order);
+        for (p, q) in a.proj_x.as_slice().iter().zip(b.proj_x.as_slice()) {
+            assert!((p - q).abs() < 1e-3);
+        }
+    }
+
     #[test]
     fn the_order_rule_and_coordinate() {
         assert_eq!(fringe_order(-3.0, 4, 7), 7);
