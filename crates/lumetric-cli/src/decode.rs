@@ -20,6 +20,9 @@ pub enum LayoutArg {
     /// OpenCV structured_light GrayCodePattern: column bits then row bits, each MSB
     /// first as (positive, inverse), then white, then black; files in natural order.
     OpencvGraycode,
+    /// SLMaster's monocular sinus + complementary Gray code set: 12 phase steps of
+    /// 60 px fringes on a 1920x1080 projector, then 6 Gray frames (0.bmp … 17.bmp).
+    SlmasterSinusCgc,
 }
 
 /// Options of `lumetric decode`.
@@ -70,6 +73,7 @@ pub fn layout_from_args(layout: Option<LayoutArg>, projector: Option<(u32, u32)>
             )?;
             Ok(Some(Layout::OpenCvGrayCode { width, height }))
         }
+        Some(LayoutArg::SlmasterSinusCgc) => Ok(Some(Layout::SlmasterSinusCgc)),
     }
 }
 
@@ -89,6 +93,10 @@ fn configured_codec(capture: &Capture, flags: Flags) -> Result<AnyCodec> {
         AnyCodec::Phase(mut c) => {
             c.thresholds.min_modulation = modulation.unwrap_or(c.thresholds.min_modulation);
             AnyCodec::Phase(c)
+        }
+        AnyCodec::SinusCgc(mut c) => {
+            c.thresholds.min_modulation = modulation.unwrap_or(c.thresholds.min_modulation);
+            AnyCodec::SinusCgc(c)
         }
     })
 }

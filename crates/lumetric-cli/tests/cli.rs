@@ -180,3 +180,30 @@ fn every_subcommand_has_help() {
         assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"), "{sub} --help prints no usage");
     }
 }
+
+#[test]
+fn real_slmaster_decodes_and_reconstructs_from_the_command_line() {
+    let data = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/slmaster-mono-sinus-cgc/data/monocularCamera"
+    ));
+    if !data.is_dir() {
+        eprintln!("skipping: {} is absent", data.display());
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("temp");
+    let dec = tmp.path().join("dec");
+    let out = lumetric(&["decode", s(&data.join("L")), "--layout", "slmaster-sinus-cgc", "--out", s(&dec), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rec = tmp.path().join("rec");
+    let out = lumetric(&["reconstruct", s(&dec), "--rig", s(&data.join("caliInfo.yml")), "--out", s(&rec)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rec.join("reconstruct.json")).expect("summary")).expect("json");
+    assert!(summary["points"].as_u64().expect("points") > 200_000);
+    let depth = lumetric::io::read_tiff_f32(&rec.join("depth.tiff")).expect("depth");
+    let mut z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
+    z.sort_by(f32::total_cmp);
+    let median = z[z.len() / 2];
+    assert!((650.0..850.0).contains(&median), "median depth {median} mm");
+}

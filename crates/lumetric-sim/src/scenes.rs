@@ -242,13 +242,17 @@ pub fn qc_rig(part: QcPart, options: SimOptions) -> Result<VirtualRig, SimError>
     let camera_from_projector = look_at(target - dir * 400.0, target);
     // A white, matte ceramic: albedo 0.85.
     let ceramic = Material::diffuse(0.85);
-    let reference = |z: f64| Shape::Plane(Plane { point: Vector3::new(0.0, 0.0, z), normal: Vector3::new(0.0, 0.0, -1.0) });
+    let reference =
+        |z: f64| Shape::Plane(Plane { point: Vector3::new(0.0, 0.0, z), normal: Vector3::new(0.0, 0.0, -1.0) });
     let scene = match part {
         QcPart::Reference { stage_mm } => Scene::new().with(reference(500.0 - stage_mm), Material::diffuse(0.8))?,
         QcPart::Step { base_mm, step_mm } => Scene::new()
             .with(reference(500.0), Material::diffuse(0.8))?
             .with(
-                Shape::Cuboid(Cuboid::aligned(Vector3::new(-20.0, -15.0, 500.0 - base_mm), Vector3::new(0.0, 15.0, 500.0))),
+                Shape::Cuboid(Cuboid::aligned(
+                    Vector3::new(-20.0, -15.0, 500.0 - base_mm),
+                    Vector3::new(0.0, 15.0, 500.0),
+                )),
                 ceramic.clone(),
             )?
             .with(

@@ -234,6 +234,8 @@ pub enum AnyCodec {
     Gray(gray::GrayCode),
     /// N-step phase shifting with temporal unwrapping.
     Phase(phase::PhaseCode),
+    /// Phase shifting with complementary Gray-code fringe orders (SLMaster).
+    SinusCgc(sinus_cgc::SinusCgc),
 }
 
 impl AnyCodec {
@@ -241,6 +243,7 @@ impl AnyCodec {
         match self {
             AnyCodec::Gray(c) => c,
             AnyCodec::Phase(c) => c,
+            AnyCodec::SinusCgc(c) => c,
         }
     }
 }

@@ -38,6 +38,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::codec::gray::{GrayCode, GrayThresholds};
 use crate::codec::phase::PhaseCode;
+use crate::codec::sinus_cgc::SinusCgc;
 use crate::codec::{AnyCodec, Axis, FrameKind};
 
 /// The manifest format version this library reads and writes.
@@ -82,6 +83,12 @@ pub struct CodecSection {
     /// Phase: fringe counts across the axis, increasing from 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ladder: Option<Vec<u32>>,
+    /// Sinus-cgc: fringe period in projector pixels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period_px: Option<u32>,
+    /// Sinus-cgc: Gray bits over the periods (the complementary bit comes on top).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gray_bits: Option<u32>,
 }
 
 fn yes() -> bool {
@@ -285,6 +292,10 @@ pub enum Layout {
         /// Projector height.
         height: u32,
     },
+    /// SLMaster's `SinusCompleGrayCode` monocular set: 12 phase steps of 32
+    /// periods of 60 px on a 1920×1080 projector, then 5 Gray bits and the
+    /// complementary bit; files in natural order (`0.bmp` … `17.bmp`).
+    SlmasterSinusCgc,
 }
 
 impl Layout {
@@ -293,38 +304,40 @@ impl Layout {
     pub fn kinds(&self) -> Vec<FrameKind> {
         match *self {
             Layout::OpenCvGrayCode { width, height } => GrayCode::opencv_layout(width, height),
+            Layout::SlmasterSinusCgc => SinusCgc::slmaster().layout_kinds(),
         }
     }
 
     /// A manifest for `files` (already in capture order).
     pub fn manifest(&self, files: &[String]) -> Result<Manifest, ManifestError> {
         let kinds = self.kinds();
+        let name = match self {
+            Layout::OpenCvGrayCode { .. } => "opencv-graycode for this projector",
+            Layout::SlmasterSinusCgc => "slmaster-sinus-cgc",
+        };
         if files.len() != kinds.len() {
             return Err(ManifestError::Field {
                 field: "layout".into(),
-                why: format!(
-                    "opencv-graycode for this projector needs {} frames, the folder has {}",
-                    kinds.len(),
-                    files.len()
-                ),
+                why: format!("{name} needs {} frames, the folder has {}", kinds.len(), files.len()),
             });
         }
-        let Layout::OpenCvGrayCode { width, height } = *self;
-        Ok(Manifest {
-            version: MANIFEST_VERSION,
-            codec: CodecSection {
-                name: "gray".into(),
-                projector: [width, height],
-                columns: true,
-                rows: true,
-                axis: None,
-                steps: None,
-                ladder: None,
-            },
-            camera: None,
-            decode: None,
-            frames: files.iter().zip(&kinds).map(|(f, k)| FrameEntry::new(f.clone(), None, k)).collect(),
-        })
+        let mut m = match *self {
+            Layout::OpenCvGrayCode { width, height } => Manifest::for_kinds((width, height), "gray", &kinds, false),
+            Layout::SlmasterSinusCgc => {
+                let c = SinusCgc::slmaster();
+                let mut m = Manifest::for_kinds(crate::codec::Codec::projector_size(&c), "sinus-cgc", &kinds, false);
+                m.codec.rows = false;
+                m.codec.axis = Some(Axis::X);
+                m.codec.steps = Some(c.steps());
+                m.codec.period_px = Some(c.period_px());
+                m.codec.gray_bits = Some(c.gray_bits());
+                m
+            }
+        };
+        for (entry, f) in m.frames.iter_mut().zip(files) {
+            entry.file = f.clone();
+        }
+        Ok(m)
     }
 }
 
@@ -360,10 +373,10 @@ impl Manifest {
         if self.version != MANIFEST_VERSION {
             return bad("version", format!("{} is not supported, expected {MANIFEST_VERSION}", self.version));
         }
-        if self.codec.name != "gray" && self.codec.name != "phase" {
+        if !["gray", "phase", "sinus-cgc"].contains(&self.codec.name.as_str()) {
             return bad(
                 "codec.name",
-                format!("\"{}\" is not a known codec, expected \"gray\" or \"phase\"", self.codec.name),
+                format!("\"{}\" is not a known codec, expected \"gray\", \"phase\" or \"sinus-cgc\"", self.codec.name),
             );
         }
         let [w, h] = self.codec.projector;
@@ -376,7 +389,8 @@ impl Manifest {
         let mut seen = std::collections::HashMap::new();
         for (i, f) in self.frames.iter().enumerate() {
             let kind = f.frame_kind(i)?;
-            if let FrameKind::Gray { axis, bit, .. } = kind {
+            let mixed = self.codec.name == "sinus-cgc";
+            if let (FrameKind::Gray { axis, bit, .. }, false) = (kind, mixed) {
                 let size = if axis == Axis::X { w } else { h };
                 let n = crate::codec::gray::bits_for(size);
                 if bit >= n {
@@ -387,7 +401,10 @@ impl Manifest {
                 }
             }
             let is_phase = matches!(kind, FrameKind::Phase { .. });
-            if is_phase != (self.codec.name == "phase") && !matches!(kind, FrameKind::White | FrameKind::Black) {
+            if !mixed
+                && is_phase != (self.codec.name == "phase")
+                && !matches!(kind, FrameKind::White | FrameKind::Black)
+            {
                 return bad(
                     &format!("frame[{i}].kind"),
                     format!("\"{}\" frame in a \"{}\" capture", f.kind, self.codec.name),
@@ -412,6 +429,26 @@ impl Manifest {
     pub fn codec(&self) -> Result<AnyCodec, ManifestError> {
         match self.codec.name.as_str() {
             "phase" => Ok(AnyCodec::Phase(self.phase_codec()?)),
+            "sinus-cgc" => {
+                let [w, h] = self.codec.projector;
+                let field = |f: &str, why: &str| ManifestError::Field { field: format!("codec.{f}"), why: why.into() };
+                let period = self
+                    .codec
+                    .period_px
+                    .ok_or_else(|| field("period_px", "missing, expected the fringe period in projector px"))?;
+                let steps =
+                    self.codec.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps"))?;
+                let bits = self
+                    .codec
+                    .gray_bits
+                    .ok_or_else(|| field("gray_bits", "missing, expected the Gray bits over the periods"))?;
+                let mut c = SinusCgc::new(w, h, period, steps, bits)
+                    .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
+                if let Some(m) = self.decode.and_then(|d| d.min_modulation) {
+                    c.thresholds.min_modulation = m;
+                }
+                Ok(AnyCodec::SinusCgc(c))
+            }
             _ => Ok(AnyCodec::Gray(self.gray_codec()?)),
         }
     }
@@ -464,6 +501,8 @@ impl Manifest {
                 axis: None,
                 steps: None,
                 ladder: None,
+                period_px: None,
+                gray_bits: None,
             },
             camera: None,
             decode: None,
