@@ -476,9 +476,8 @@ fn phase_band<T: PhaseSample>(job: &PhaseJob<'_, T>, start: usize, mut out: Phas
             // Offset A of the top count: the mean of its samples.
             out.offset.fill(0.0);
             for &fi in &job.plan[k] {
-                let f = run(fi);
-                for i in 0..len {
-                    out.offset[i] += f[i].to_f32();
+                for (o, &v) in out.offset.iter_mut().zip(run(fi)) {
+                    *o += v.to_f32();
                 }
             }
             for v in out.offset.iter_mut() {
