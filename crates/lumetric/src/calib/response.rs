@@ -158,6 +158,10 @@ pub fn measure_response(
 
 /// As [`measure_response`], projecting `lut.table[v]` for each wanted level
 /// `v` when a LUT is given: the response of the linearised system.
+///
+/// Capture order: the highest level, then the lowest (they decide which pixels
+/// count), then the others in rising order; `repeats` frames each, so
+/// `levels.len() · repeats` frames in all.
 pub fn measure_response_through(
     rig: &mut dyn ProCam,
     levels: &[u8],
