@@ -1,5 +1,6 @@
 //! `lumetric`: structured light and multi-view imaging to trusted 3D measurements.
 
+mod calibrate;
 mod decode;
 mod demo;
 mod patterns;
@@ -23,7 +24,10 @@ struct Cli {
 enum Command {
     /// Run the built-in Gray-code scan on the virtual rig and score it against ground truth.
     Demo(demo::DemoArgs),
-    /// Write Gray-code projector patterns and the capture.toml that describes them.
+    /// Calibrate the projector: response and linearisation LUT.
+    #[command(subcommand)]
+    Calibrate(calibrate::CalibrateCommand),
+    /// Write Gray-code or phase projector patterns and the capture.toml that describes them.
     Patterns(patterns::PatternsArgs),
     /// Decode a capture folder into projector-coordinate maps (float TIFF + previews).
     Decode(decode::DecodeArgs),
@@ -37,6 +41,7 @@ fn run() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match &cli.command {
         Command::Patterns(a) => patterns::run(a),
+        Command::Calibrate(c) => calibrate::run(c),
         Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Reconstruct(a) => reconstruct::run(a),

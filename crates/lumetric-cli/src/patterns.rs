@@ -52,6 +52,10 @@ pub struct PatternsArgs {
     /// Output folder: pattern_NN.png and capture.toml.
     #[arg(long)]
     pub out: PathBuf,
+    /// Write every pattern through this projector linearisation LUT (from
+    /// `lumetric calibrate response`).
+    #[arg(long)]
+    pub lut: Option<PathBuf>,
 }
 
 /// Runs `lumetric patterns`.
@@ -64,7 +68,7 @@ pub fn run(args: &PatternsArgs) -> Result<()> {
     let out = prepare_out_dir(&args.out, &[])?;
     let kinds = codec.frames();
     let manifest = Manifest::for_gray(&codec, &kinds, true);
-    write_patterns(&out, &manifest, &kinds, &codec)?;
+    write_patterns(&out, &manifest, &kinds, &codec, args.lut.as_deref())?;
     println!("wrote {} Gray-code patterns for a {w}x{h} projector and capture.toml to {}", kinds.len(), out.display());
     Ok(())
 }
@@ -84,7 +88,7 @@ fn run_phase(args: &PatternsArgs) -> Result<()> {
     let out = prepare_out_dir(&args.out, &[])?;
     let manifest = Manifest::for_phase(&codec, true);
     let kinds = codec.frames();
-    write_patterns(&out, &manifest, &kinds, &codec)?;
+    write_patterns(&out, &manifest, &kinds, &codec, args.lut.as_deref())?;
     println!(
         "wrote {} phase patterns ({} steps × fringe counts {:?}) for a {w}x{h} projector and capture.toml to {}",
         kinds.len(),
@@ -96,10 +100,22 @@ fn run_phase(args: &PatternsArgs) -> Result<()> {
 }
 
 /// Writes each listed pattern and the manifest.
-fn write_patterns(out: &std::path::Path, manifest: &Manifest, kinds: &[FrameKind], codec: &dyn Codec) -> Result<()> {
+fn write_patterns(
+    out: &std::path::Path,
+    manifest: &Manifest,
+    kinds: &[FrameKind],
+    codec: &dyn Codec,
+    lut: Option<&std::path::Path>,
+) -> Result<()> {
+    let lut = lut.map(lumetric::calib::Lut::load).transpose()?;
     for (entry, kind) in manifest.frames.iter().zip(kinds) {
         if let Some(p) = &entry.pattern {
-            lumetric::io::write_png_u8(&out.join(p), &codec.pattern(kind))?;
+            let pattern = codec.pattern(kind);
+            let pattern = match &lut {
+                Some(l) => l.apply(&pattern),
+                None => pattern,
+            };
+            lumetric::io::write_png_u8(&out.join(p), &pattern)?;
         }
     }
     let text = format!(

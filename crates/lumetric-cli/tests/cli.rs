@@ -207,3 +207,53 @@ fn real_slmaster_decodes_and_reconstructs_from_the_command_line() {
     let median = z[z.len() / 2];
     assert!((650.0..850.0).contains(&median), "median depth {median} mm");
 }
+
+#[test]
+fn calibrate_response_from_recorded_levels_linearises_a_gamma_projector() {
+    let tmp = tempfile::tempdir().expect("temp");
+    let frames = tmp.path().join("levels");
+    std::fs::create_dir_all(&frames).expect("mkdir");
+    // A camera seeing a gamma-2.2 projector with a 2 % black level, 8 DN offset, 200 DN span.
+    let seen = |v: u32| 8.0 + 200.0 * (0.02 + 0.98 * (v as f64 / 255.0).powf(2.2));
+    for v in (0..=255u32).step_by(15) {
+        let img = lumetric::Image::new(64, 48, seen(v).round() as u8);
+        lumetric::io::write_png_u8(&frames.join(format!("level_{v:03}.png")), &img).expect("write");
+    }
+    let out = tmp.path().join("cal");
+    let res = lumetric(&["calibrate", "response", s(&frames), "--out", s(&out)]);
+    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+    let lut = lumetric::calib::Lut::load(&out.join("lut.toml")).expect("lut");
+    // Through the LUT the perceived level is linear in the requested level.
+    let (lo, hi) = (seen(u32::from(lut.map(0))), seen(u32::from(lut.map(255))));
+    for v in [32u8, 64, 128, 192] {
+        let want = lo + (hi - lo) * f64::from(v) / 255.0;
+        let got = seen(u32::from(lut.map(v)));
+        assert!((got - want).abs() < 0.03 * (hi - lo), "level {v}: {got} vs {want}");
+    }
+    // Patterns written through the LUT.
+    let pat = tmp.path().join("pat");
+    let res = lumetric(&[
+        "patterns",
+        "--codec",
+        "phase",
+        "--axes",
+        "x",
+        "--projector",
+        "256x64",
+        "--ladder",
+        "1,2,4",
+        "--lut",
+        s(&out.join("lut.toml")),
+        "--out",
+        s(&pat),
+    ]);
+    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+    assert!(pat.join("pattern_08.png").is_file());
+    // Too few levels is a clear error.
+    let few = tmp.path().join("few");
+    std::fs::create_dir_all(&few).expect("mkdir");
+    std::fs::copy(frames.join("level_000.png"), few.join("level_000.png")).expect("copy");
+    let res = lumetric(&["calibrate", "response", s(&few), "--out", s(&tmp.path().join("never"))]);
+    assert!(!res.status.success());
+    assert!(String::from_utf8_lossy(&res.stderr).contains("expected at least 8 uniform levels"));
+}

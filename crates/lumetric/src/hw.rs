@@ -51,3 +51,57 @@ pub fn scan(rig: &mut dyn ProCam, patterns: &[Image<u8>]) -> Result<FrameStack, 
     }
     Ok(FrameStack::from_frames(frames, &[])?)
 }
+
+/// Replays camera frames of uniform projector levels captured earlier (e.g.
+/// `level_128.png` for a projector showing grey 128 everywhere) as a [`ProCam`],
+/// so that response calibration runs the same on recorded frames as on devices.
+#[derive(Debug, Clone)]
+pub struct UniformLevelReplay {
+    projector: (u32, u32),
+    frames: std::collections::BTreeMap<u8, Frame>,
+}
+
+impl UniformLevelReplay {
+    /// Frames keyed by the uniform level shown when each was taken.
+    pub fn new(projector: (u32, u32), frames: std::collections::BTreeMap<u8, Frame>) -> Result<Self, HwError> {
+        let Some(first) = frames.values().next() else {
+            return Err(HwError::Device("no frame to replay".into()));
+        };
+        let size = first.size();
+        if let Some((level, f)) = frames.iter().find(|(_, f)| f.size() != size) {
+            let (w, h) = f.size();
+            return Err(HwError::Device(format!(
+                "the frame of level {level} is {w}x{h}, the others are {}x{}",
+                size.0, size.1
+            )));
+        }
+        Ok(Self { projector, frames })
+    }
+
+    /// The levels that have a frame.
+    #[must_use]
+    pub fn levels(&self) -> Vec<u8> {
+        self.frames.keys().copied().collect()
+    }
+}
+
+impl ProCam for UniformLevelReplay {
+    fn projector_size(&self) -> (u32, u32) {
+        self.projector
+    }
+
+    fn camera_size(&self) -> (u32, u32) {
+        let (w, h) = self.frames.values().next().map_or((0, 0), Frame::size);
+        (w as u32, h as u32)
+    }
+
+    fn capture(&mut self, pattern: &Image<u8>) -> Result<Frame, HwError> {
+        let level = pattern.as_slice().first().copied().unwrap_or(0);
+        if pattern.as_slice().iter().any(|&v| v != level) {
+            return Err(HwError::Device(
+                "replay holds frames of uniform levels only, the pattern is not uniform".into(),
+            ));
+        }
+        self.frames.get(&level).cloned().ok_or_else(|| HwError::Device(format!("no recorded frame for level {level}")))
+    }
+}

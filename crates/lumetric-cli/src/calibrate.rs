@@ -1,0 +1,117 @@
+//! `lumetric calibrate`: projector response (linearisation LUT).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use lumetric::calib::{
+    default_levels, measure_response, measure_response_through, perceived_modulation_vs_frequency,
+    recommend_ladder_top, residual_nonlinearity, Lut,
+};
+use lumetric::codec::Axis;
+use lumetric::hw::{ProCam, UniformLevelReplay};
+use serde_json::json;
+
+use crate::util::{parse_size, prepare_out_dir, write_json};
+
+/// `lumetric calibrate` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum CalibrateCommand {
+    /// Measure the projector's response to uniform grey levels and write the linearising LUT.
+    Response(ResponseArgs),
+}
+
+/// Options of `lumetric calibrate response`.
+#[derive(Debug, Args)]
+pub struct ResponseArgs {
+    /// Folder of camera frames of uniform projector levels, named by the level:
+    /// `level_000.png`, `level_005.png`, … `level_255.png` (any subset, at least 8).
+    pub frames: Option<PathBuf>,
+    /// Measure on the virtual rig instead (gamma 2.2, 2 % black level).
+    #[arg(long)]
+    pub simulate: bool,
+    /// Projector size WxH of the frames' projector (folder mode).
+    #[arg(long, value_parser = parse_size, default_value = "1024x768")]
+    pub projector: (u32, u32),
+    /// Output folder: lut.toml and response.json.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs `lumetric calibrate …`.
+pub fn run(cmd: &CalibrateCommand) -> Result<()> {
+    match cmd {
+        CalibrateCommand::Response(a) => response(a),
+    }
+}
+
+fn replay_from_folder(dir: &std::path::Path, projector: (u32, u32)) -> Result<UniformLevelReplay> {
+    let names = lumetric::io::capture::list_images(dir)?;
+    let mut frames = BTreeMap::new();
+    for n in &names {
+        let stem = std::path::Path::new(n).file_stem().and_then(|s| s.to_str()).unwrap_or("");
+        let Some(level) = stem.strip_prefix("level_") else { continue };
+        let level: u8 = level
+            .parse()
+            .with_context(|| format!("{}: the level in the name is not 0..=255", dir.join(n).display()))?;
+        frames.insert(level, lumetric::io::read_frame(&dir.join(n))?);
+    }
+    if frames.len() < 8 {
+        bail!(
+            "{}: {} level_NNN frames, expected at least 8 uniform levels from dark to white",
+            dir.display(),
+            frames.len()
+        );
+    }
+    Ok(UniformLevelReplay::new(projector, frames)?)
+}
+
+fn response(args: &ResponseArgs) -> Result<()> {
+    let out = prepare_out_dir(&args.out, &args.frames.iter().map(PathBuf::as_path).collect::<Vec<_>>())?;
+    let (mut rig, levels): (Box<dyn ProCam>, Vec<u8>) = match (&args.frames, args.simulate) {
+        (Some(_), true) => bail!("pass either a frames folder or --simulate, not both"),
+        (None, false) => bail!("pass a folder of level_NNN frames, or --simulate for the virtual rig"),
+        (Some(dir), false) => {
+            let replay = replay_from_folder(dir, args.projector)?;
+            let levels = replay.levels();
+            (Box::new(replay), levels)
+        }
+        (None, true) => (Box::new(lumetric_sim::scenes::small_demo_rig()?), default_levels()),
+    };
+    let repeats = if args.simulate { 4 } else { 1 };
+    let curve = measure_response(rig.as_mut(), &levels, None, repeats)?;
+    let lut = Lut::linearising(&curve)?;
+    let before = residual_nonlinearity(&curve)?;
+    lut.save(&out.join("lut.toml"))?;
+    let (lo, hi) = lut.perceivable_range();
+    let mut report = json!({
+        "levels": curve.levels,
+        "perceived_dn": curve.perceived,
+        "perceivable_range": [lo, hi],
+        "nonlinearity_rms_dn": before.rms_dn,
+        "nonlinearity_rms_fraction": before.rms_fraction,
+        "lut": "lut.toml",
+    });
+    let mut summary = format!(
+        "perceivable projector levels {lo}..{hi}; non-linearity without LUT {:.2} DN RMS ({:.2} % of the range)",
+        before.rms_dn,
+        100.0 * before.rms_fraction
+    );
+    if args.simulate {
+        // On a device the LUT can be checked at once: measure again through it.
+        let through = measure_response_through(rig.as_mut(), &levels, Some(&lut), None, repeats)?;
+        let after = residual_nonlinearity(&through)?;
+        report["nonlinearity_with_lut_rms_dn"] = json!(after.rms_dn);
+        summary.push_str(&format!(", through the LUT {:.3} DN", after.rms_dn));
+        let periods = [1, 2, 4, 8, 16, 32, 64];
+        let mtf = perceived_modulation_vs_frequency(rig.as_mut(), Axis::X, &periods, 3, Some(&lut), None)?;
+        let top = recommend_ladder_top(&mtf);
+        report["mtf_periods_ipp_dn"] = json!(mtf);
+        report["recommended_ladder_top"] = json!(top);
+        summary.push_str(&format!("; recommended ladder top {top} periods"));
+    }
+    write_json(&out.join("response.json"), &report)?;
+    println!("{summary}; lut.toml and response.json in {}", out.display());
+    Ok(())
+}
