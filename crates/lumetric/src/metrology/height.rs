@@ -1,0 +1,419 @@
+//! Height from phase against a flat reference, and the calibration of the
+//! sensitivity dz/dφ from captures of that reference at known heights.
+//!
+//! z = (Φ_object − Φ_reference) · dz/dφ and σ_z = σ_φ · |dz/dφ|. As in the
+//! seed, the reference phase is taken as noiseless: it is captured once, can be
+//! averaged over as many captures as wanted, or fitted. When it is not, pass
+//! [`combine_sigma`] of the object's and the reference's σ_φ maps as the σ_φ.
+
+use serde::Serialize;
+
+use super::{fmt_length, MetrologyError};
+use crate::image::Image;
+
+/// The sensitivity dz/dφ, mm/rad.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Sensitivity {
+    /// One value for the whole field (telecentric optics).
+    Global(f64),
+    /// One value per pixel; NaN where unknown.
+    PerPixel(Image<f32>),
+}
+
+/// A height map with its per-pixel standard uncertainty.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightMap {
+    /// Height above the reference plane, mm; NaN where either phase is invalid.
+    pub height_mm: Image<f32>,
+    /// Standard uncertainty σ_z of each height, mm; NaN where unknown (no σ_φ given).
+    pub sigma_mm: Image<f32>,
+}
+
+/// Heights from the unwrapped object and reference phases (rad).
+///
+/// `sigma_phase` is σ_φ per pixel (rad), e.g. from
+/// [`super::uncertainty::sigma_phase_map`]; without it `sigma_mm` is all NaN.
+/// The reference is taken as noiseless (see the module notes). All images must
+/// have the object phase's size; NaN in any input gives NaN at that pixel.
+pub fn height_from_phase(
+    object: &Image<f32>,
+    reference: &Image<f32>,
+    sensitivity: &Sensitivity,
+    sigma_phase: Option<&Image<f32>>,
+) -> Result<HeightMap, MetrologyError> {
+    let size = object.size();
+    if reference.size() != size {
+        return Err(MetrologyError::size("the reference phase", reference.size(), "the object phase", size));
+    }
+    if let Some(s) = sigma_phase {
+        if s.size() != size {
+            return Err(MetrologyError::size("the σ_φ map", s.size(), "the object phase", size));
+        }
+    }
+    let global = match sensitivity {
+        Sensitivity::Global(g) => {
+            if !(g.is_finite() && *g != 0.0) {
+                return Err(MetrologyError::param("sensitivity dz/dφ", format!("{g} mm/rad"), "finite and non-zero"));
+            }
+            Some(*g)
+        }
+        Sensitivity::PerPixel(m) => {
+            if m.size() != size {
+                return Err(MetrologyError::size("the sensitivity map", m.size(), "the object phase", size));
+            }
+            None
+        }
+    };
+    let dz = |p: usize| match (global, sensitivity) {
+        (Some(g), _) => g,
+        (None, Sensitivity::PerPixel(m)) => f64::from(m.as_slice()[p]),
+        (None, Sensitivity::Global(g)) => *g,
+    };
+    let (o, r) = (object.as_slice(), reference.as_slice());
+    let height: Vec<f32> = (0..o.len()).map(|p| ((f64::from(o[p]) - f64::from(r[p])) * dz(p)) as f32).collect();
+    let sigma: Vec<f32> = match sigma_phase {
+        Some(s) => s.as_slice().iter().enumerate().map(|(p, &sp)| (f64::from(sp) * dz(p).abs()) as f32).collect(),
+        None => vec![f32::NAN; o.len()],
+    };
+    let wrap = |v: Vec<f32>| {
+        Image::from_vec(size.0, size.1, v).map_err(|e| MetrologyError::param("height buffer", e, "width·height"))
+    };
+    Ok(HeightMap { height_mm: wrap(height)?, sigma_mm: wrap(sigma)? })
+}
+
+/// The per-pixel root-sum-square √(a² + b²) of two σ maps of the same size,
+/// e.g. the object's and the reference's σ_φ when the reference is not averaged.
+pub fn combine_sigma(a: &Image<f32>, b: &Image<f32>) -> Result<Image<f32>, MetrologyError> {
+    if a.size() != b.size() {
+        return Err(MetrologyError::size("the second σ map", b.size(), "the first", a.size()));
+    }
+    let v = a.as_slice().iter().zip(b.as_slice()).map(|(x, y)| x.hypot(*y)).collect();
+    Image::from_vec(a.width(), a.height(), v).map_err(|e| MetrologyError::param("σ buffer", e, "width·height"))
+}
+
+/// The calibrated sensitivity dz/dφ with its residuals.
+///
+/// The model is Φ = c + z/(dz/dφ) per pixel: the stage heights are known far
+/// better than the phase is measured, so the phase is the noisy variable and
+/// the fit regresses Φ on z (regressing z on Φ would bias the slope low by the
+/// phase noise). Reported as z = a + (dz/dφ)·Φ, with a = −c·dz/dφ.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SensitivityFit {
+    /// Per-pixel dz/dφ, mm/rad; NaN where fewer than 2 distinct heights have a finite phase.
+    #[serde(skip)]
+    pub slope_mm_per_rad: Image<f32>,
+    /// Per-pixel intercept a of z = a + (dz/dφ)·Φ, mm.
+    #[serde(skip)]
+    pub intercept_mm: Image<f32>,
+    /// Per-pixel RMS of the height residuals of the per-pixel fit, mm.
+    #[serde(skip)]
+    pub residual_rms_mm: Image<f32>,
+    /// Points (finite phases) used per pixel.
+    #[serde(skip)]
+    pub points: Image<u32>,
+    /// Global dz/dφ, mm/rad: one slope pooled over every valid pixel, each with its own intercept.
+    pub global_slope_mm_per_rad: f64,
+    /// Median of the per-pixel slopes, mm/rad (robust to a few bad pixels).
+    pub median_slope_mm_per_rad: f64,
+    /// RMS of the height residuals of the global fit over all points used, mm.
+    pub global_residual_rms_mm: f64,
+    /// RMS of the per-pixel fits' residuals over all points used, mm.
+    pub residual_rms_overall_mm: f64,
+    /// Pixels with a fitted slope.
+    pub valid_pixels: usize,
+    /// Points (pixel × height) used in the fits.
+    pub points_used: usize,
+    /// Stage heights of the captures, mm.
+    pub heights_mm: Vec<f64>,
+}
+
+impl SensitivityFit {
+    /// The global slope as a [`Sensitivity`] (telecentric optics).
+    #[must_use]
+    pub fn global(&self) -> Sensitivity {
+        Sensitivity::Global(self.global_slope_mm_per_rad)
+    }
+
+    /// The per-pixel slopes as a [`Sensitivity`].
+    #[must_use]
+    pub fn per_pixel(&self) -> Sensitivity {
+        Sensitivity::PerPixel(self.slope_mm_per_rad.clone())
+    }
+
+    /// One readable paragraph with units.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        format!(
+            "Sensitivity dz/dφ = {:.2} µm/rad (pooled over {} pixels, {} points from {} heights; median of \
+             per-pixel slopes {:.2} µm/rad). Height residual RMS: {} with one global slope, {} per pixel.",
+            self.global_slope_mm_per_rad * 1000.0,
+            self.valid_pixels,
+            self.points_used,
+            self.heights_mm.len(),
+            self.median_slope_mm_per_rad * 1000.0,
+            fmt_length(self.global_residual_rms_mm),
+            fmt_length(self.residual_rms_overall_mm)
+        )
+    }
+}
+
+/// Fits dz/dφ from unwrapped phases (rad) of the flat reference captured at the
+/// stage heights `heights_mm` (one phase image per height, all the same size).
+///
+/// NaN phases are left out pixel by pixel; a pixel needs finite phases at two or
+/// more distinct heights and a phase that changes with height to get a slope.
+pub fn calibrate_sensitivity(phases: &[Image<f32>], heights_mm: &[f64]) -> Result<SensitivityFit, MetrologyError> {
+    if heights_mm.len() < 2 {
+        return Err(MetrologyError::Count {
+            what: "calibration heights".into(),
+            got: heights_mm.len(),
+            want: "at least 2".into(),
+        });
+    }
+    if phases.len() != heights_mm.len() {
+        return Err(MetrologyError::Count {
+            what: "calibration phase images".into(),
+            got: phases.len(),
+            want: format!("{}, one per height", heights_mm.len()),
+        });
+    }
+    if let Some((i, z)) = heights_mm.iter().enumerate().find(|(_, z)| !z.is_finite()) {
+        return Err(MetrologyError::param(&format!("heights_mm[{i}]"), z, "a finite height in mm"));
+    }
+    if heights_mm.iter().all(|&z| z == heights_mm[0]) {
+        return Err(MetrologyError::param("heights_mm", format!("{heights_mm:?}"), "at least two different heights"));
+    }
+    let size = phases[0].size();
+    for (i, p) in phases.iter().enumerate().skip(1) {
+        if p.size() != size {
+            return Err(MetrologyError::size(format!("phase image {i}"), p.size(), "phase image 0", size));
+        }
+    }
+    let n_px = size.0 * size.1;
+    let mut slope = vec![f32::NAN; n_px];
+    let mut intercept = vec![f32::NAN; n_px];
+    let mut rms = vec![f32::NAN; n_px];
+    let mut points = vec![0u32; n_px];
+    // Pooled (within-pixel) sums for the global slope k = Σ(Φ−Φ̄)(z−z̄) / Σ(z−z̄)².
+    let (mut pool_pz, mut pool_zz) = (0f64, 0f64);
+    let (mut res2_pixel, mut used) = (0f64, 0usize);
+    let mut valid = Vec::new();
+    let mut zs = Vec::with_capacity(heights_mm.len());
+    let mut ps = Vec::with_capacity(heights_mm.len());
+    for p in 0..n_px {
+        zs.clear();
+        ps.clear();
+        for (img, &z) in phases.iter().zip(heights_mm) {
+            let v = f64::from(img.as_slice()[p]);
+            if v.is_finite() {
+                zs.push(z);
+                ps.push(v);
+            }
+        }
+        points[p] = zs.len() as u32;
+        if zs.len() < 2 {
+            continue;
+        }
+        let n = zs.len() as f64;
+        let zm = zs.iter().sum::<f64>() / n;
+        let pm = ps.iter().sum::<f64>() / n;
+        let szz: f64 = zs.iter().map(|z| (z - zm).powi(2)).sum();
+        let spz: f64 = zs.iter().zip(&ps).map(|(z, f)| (z - zm) * (f - pm)).sum();
+        if szz <= 0.0 || spz == 0.0 {
+            continue;
+        }
+        let k = spz / szz; // rad/mm
+        let s = 1.0 / k;
+        // Height residual of a point: the phase residual converted by dz/dφ.
+        let r2: f64 = zs.iter().zip(&ps).map(|(z, f)| ((f - pm - k * (z - zm)) * s).powi(2)).sum();
+        slope[p] = s as f32;
+        intercept[p] = (zm - s * pm) as f32;
+        rms[p] = (r2 / n).sqrt() as f32;
+        res2_pixel += r2;
+        used += zs.len();
+        pool_pz += spz;
+        pool_zz += szz;
+        valid.push(p);
+    }
+    if valid.is_empty() {
+        return Err(MetrologyError::Count {
+            what: "pixels with a finite phase at two distinct heights that changes with height".into(),
+            got: 0,
+            want: "at least 1".into(),
+        });
+    }
+    let k_global = pool_pz / pool_zz;
+    let s_global = 1.0 / k_global;
+    // Global residuals: each pixel keeps its own intercept, the slope is shared.
+    let mut res2_global = 0f64;
+    for &p in &valid {
+        let (mut zsum, mut psum, mut n) = (0f64, 0f64, 0f64);
+        for (img, &z) in phases.iter().zip(heights_mm) {
+            let v = f64::from(img.as_slice()[p]);
+            if v.is_finite() {
+                zsum += z;
+                psum += v;
+                n += 1.0;
+            }
+        }
+        let (zm, pm) = (zsum / n, psum / n);
+        for (img, &z) in phases.iter().zip(heights_mm) {
+            let v = f64::from(img.as_slice()[p]);
+            if v.is_finite() {
+                res2_global += ((v - pm - k_global * (z - zm)) * s_global).powi(2);
+            }
+        }
+    }
+    let mut sorted: Vec<f64> = valid.iter().map(|&p| f64::from(slope[p])).collect();
+    sorted.sort_by(f64::total_cmp);
+    let m = sorted.len();
+    let median = if m % 2 == 1 { sorted[m / 2] } else { 0.5 * (sorted[m / 2 - 1] + sorted[m / 2]) };
+    let img = |v: Vec<f32>| {
+        Image::from_vec(size.0, size.1, v).map_err(|e| MetrologyError::param("fit buffer", e, "width·height"))
+    };
+    Ok(SensitivityFit {
+        slope_mm_per_rad: img(slope)?,
+        intercept_mm: img(intercept)?,
+        residual_rms_mm: img(rms)?,
+        points: Image::from_vec(size.0, size.1, points)
+            .map_err(|e| MetrologyError::param("fit buffer", e, "width·height"))?,
+        global_slope_mm_per_rad: s_global,
+        median_slope_mm_per_rad: median,
+        global_residual_rms_mm: (res2_global / used as f64).sqrt(),
+        residual_rms_overall_mm: (res2_pixel / used as f64).sqrt(),
+        valid_pixels: valid.len(),
+        points_used: used,
+        heights_mm: heights_mm.to_vec(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrology::rng::SplitMix;
+
+    const DZ: f64 = 0.3855; // the seed's 385.5 µm/rad
+
+    #[test]
+    fn height_is_phase_difference_times_sensitivity() {
+        let reference = Image::from_fn(4, 3, |x, _| x as f32 * 0.5);
+        let object = Image::from_fn(4, 3, |x, y| x as f32 * 0.5 + if x >= 2 { 0.817 } else { 0.0 } + y as f32 * 0.0);
+        let sigma = Image::new(4, 3, 0.03f32);
+        let m = height_from_phase(&object, &reference, &Sensitivity::Global(DZ), Some(&sigma)).unwrap();
+        assert!((f64::from(m.height_mm[(3, 1)]) - 0.817 * DZ).abs() < 1e-6);
+        assert!(m.height_mm[(0, 1)].abs() < 1e-7);
+        assert!((f64::from(m.sigma_mm[(1, 2)]) - 0.03 * DZ).abs() < 1e-7);
+        // A negative sensitivity flips the height but not σ.
+        let n = height_from_phase(&object, &reference, &Sensitivity::Global(-DZ), Some(&sigma)).unwrap();
+        assert!((n.height_mm[(3, 1)] + m.height_mm[(3, 1)]).abs() < 1e-7);
+        assert_eq!(n.sigma_mm, m.sigma_mm);
+        let none = height_from_phase(&object, &reference, &Sensitivity::Global(DZ), None).unwrap();
+        assert!(none.sigma_mm.as_slice().iter().all(|v| v.is_nan()));
+    }
+
+    #[test]
+    fn per_pixel_sensitivity_and_nan_propagate() {
+        let mut object = Image::new(3, 1, 1.0f32);
+        object[(1, 0)] = f32::NAN;
+        let reference = Image::new(3, 1, 0.0f32);
+        let mut s = Image::from_vec(3, 1, vec![0.1, 0.2, 0.3]).unwrap();
+        s[(2, 0)] = f32::NAN;
+        let m = height_from_phase(&object, &reference, &Sensitivity::PerPixel(s), None).unwrap();
+        assert!((m.height_mm[(0, 0)] - 0.1).abs() < 1e-7);
+        assert!(m.height_mm[(1, 0)].is_nan() && m.height_mm[(2, 0)].is_nan());
+    }
+
+    #[test]
+    fn height_rejects_mismatched_sizes_and_bad_sensitivity() {
+        let a = Image::new(4, 3, 0.0f32);
+        let b = Image::new(5, 3, 0.0f32);
+        let e = height_from_phase(&a, &b, &Sensitivity::Global(DZ), None).unwrap_err();
+        assert_eq!(e.to_string(), "the reference phase is 5x3, the object phase is 4x3");
+        let e = height_from_phase(&a, &a, &Sensitivity::Global(DZ), Some(&b)).unwrap_err();
+        assert!(e.to_string().starts_with("the σ_φ map is 5x3"), "{e}");
+        let e = height_from_phase(&a, &a, &Sensitivity::PerPixel(b), None).unwrap_err();
+        assert!(e.to_string().starts_with("the sensitivity map is 5x3"), "{e}");
+        assert!(height_from_phase(&a, &a, &Sensitivity::Global(0.0), None).is_err());
+        assert!(height_from_phase(&a, &a, &Sensitivity::Global(f64::NAN), None).is_err());
+    }
+
+    #[test]
+    fn combine_sigma_is_root_sum_square() {
+        let a = Image::new(2, 2, 3.0f32);
+        let b = Image::new(2, 2, 4.0f32);
+        assert!(combine_sigma(&a, &b).unwrap().as_slice().iter().all(|&v| (v - 5.0).abs() < 1e-6));
+        assert!(combine_sigma(&a, &Image::new(1, 2, 0.0)).is_err());
+    }
+
+    /// Reference phases at stage heights: Φ = c(x, y) + z/dz, with phase noise.
+    fn stack(heights: &[f64], dz: impl Fn(usize, usize) -> f64, noise: f64) -> Vec<Image<f32>> {
+        let mut rng = SplitMix::new(11);
+        heights
+            .iter()
+            .map(|&z| Image::from_fn(16, 8, |x, y| (0.3 * x as f64 - 2.0 + z / dz(x, y) + noise * rng.normal()) as f32))
+            .collect()
+    }
+
+    #[test]
+    fn calibration_recovers_a_global_and_a_per_pixel_sensitivity() {
+        let heights: Vec<f64> = (0..6).map(|i| -0.5 + 0.2 * f64::from(i)).collect();
+        let fit = calibrate_sensitivity(&stack(&heights, |_, _| DZ, 0.0), &heights).unwrap();
+        assert!((fit.global_slope_mm_per_rad - DZ).abs() < 1e-5, "{}", fit.describe());
+        assert!((fit.median_slope_mm_per_rad - DZ).abs() < 1e-5);
+        assert!(fit.global_residual_rms_mm < 1e-5);
+        assert_eq!((fit.valid_pixels, fit.points_used), (128, 768));
+        // z = a + s·Φ reproduces the heights.
+        let phi = stack(&heights, |_, _| DZ, 0.0);
+        let (a, s) = (f64::from(fit.intercept_mm[(5, 3)]), f64::from(fit.slope_mm_per_rad[(5, 3)]));
+        assert!((a + s * f64::from(phi[4][(5, 3)]) - heights[4]).abs() < 1e-5);
+
+        // A sensitivity varying across the field, with phase noise of 0.01 rad.
+        let var = |x: usize, _y: usize| DZ * (1.0 + 0.01 * x as f64);
+        let noisy = stack(&heights, var, 0.01);
+        let fit = calibrate_sensitivity(&noisy, &heights).unwrap();
+        for x in [0, 7, 15] {
+            let got = f64::from(fit.slope_mm_per_rad[(x, 4)]);
+            assert!((got - var(x, 4)).abs() < 0.02 * var(x, 4), "x {x}: {got}");
+        }
+        // The per-pixel residuals are the phase noise in mm; the global fit adds the slope spread.
+        let per_pixel = fit.residual_rms_overall_mm;
+        assert!(per_pixel > 0.002 && per_pixel < 0.005, "{per_pixel}");
+        assert!(fit.global_residual_rms_mm > per_pixel);
+        assert!(matches!(fit.per_pixel(), Sensitivity::PerPixel(_)));
+        assert_eq!(fit.global(), Sensitivity::Global(fit.global_slope_mm_per_rad));
+        assert!(fit.describe().contains("µm/rad"));
+        assert!(serde_json::to_string(&fit).unwrap().contains("global_slope_mm_per_rad"));
+    }
+
+    #[test]
+    fn calibration_skips_nan_pixels() {
+        let heights = [0.0, 0.1, 0.2];
+        let mut phases = stack(&heights, |_, _| DZ, 0.0);
+        phases[0][(0, 0)] = f32::NAN;
+        phases[1][(1, 0)] = f32::NAN;
+        phases[2][(1, 0)] = f32::NAN;
+        let fit = calibrate_sensitivity(&phases, &heights).unwrap();
+        assert_eq!(fit.points[(0, 0)], 2);
+        assert!((f64::from(fit.slope_mm_per_rad[(0, 0)]) - DZ).abs() < 1e-4);
+        assert!(fit.slope_mm_per_rad[(1, 0)].is_nan());
+        assert_eq!(fit.valid_pixels, 127);
+    }
+
+    #[test]
+    fn calibration_rejects_bad_input() {
+        let one = stack(&[0.0], |_, _| DZ, 0.0);
+        let e = calibrate_sensitivity(&one, &[0.0]).unwrap_err();
+        assert_eq!(e.to_string(), "calibration heights: got 1, expected at least 2");
+        let two = stack(&[0.0, 0.1], |_, _| DZ, 0.0);
+        let e = calibrate_sensitivity(&two, &[0.0, 0.1, 0.2]).unwrap_err();
+        assert_eq!(e.to_string(), "calibration phase images: got 2, expected 3, one per height");
+        let e = calibrate_sensitivity(&two, &[0.1, 0.1]).unwrap_err();
+        assert!(e.to_string().contains("at least two different heights"), "{e}");
+        assert!(calibrate_sensitivity(&two, &[0.0, f64::NAN]).is_err());
+        let mixed = vec![two[0].clone(), Image::new(3, 3, 0.0)];
+        let e = calibrate_sensitivity(&mixed, &[0.0, 0.1]).unwrap_err();
+        assert_eq!(e.to_string(), "phase image 1 is 3x3, phase image 0 is 16x8");
+        let flat = vec![Image::new(2, 2, 1.0f32); 2];
+        assert!(calibrate_sensitivity(&flat, &[0.0, 0.1]).is_err(), "phase that does not change");
+    }
+}
