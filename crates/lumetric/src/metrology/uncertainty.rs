@@ -10,9 +10,11 @@
 //! and rounding to integer grey levels of step q adds q²/12 to σ_I²
 //! ([`sigma_phase_exact`], the default). The seed's regression estimator
 //! σ̂ = √3 · σ_I / I_pp ([`sigma_phase_seed`]) is 6 % above the exact value for
-//! N = 3 and ignores quantisation. Both are first-order: once σ_φ approaches a
-//! few tenths of a radian (low I_pp, large σ_I) the wrapped error is no longer
-//! Gaussian and the measured spread falls below the linear prediction.
+//! N = 3 and ignores quantisation (so it under-states σ_φ by up to 65 % when
+//! σ_I ≪ 1 grey level). Both are first-order: once σ_φ exceeds about 0.2 rad
+//! (I_pp of a few grey levels) the phase error grows heavy tails and the
+//! measured spread rises above the linear prediction, by 10–20 % at I_pp = 5
+//! with σ_I ≥ 1 (`examples/estimator_table.rs` prints the table).
 
 use serde::Serialize;
 
