@@ -547,6 +547,59 @@ mod tests {
         assert!(json.contains("\"delta_mm\""));
     }
 
+    /// The seed's worked example: σ(I) ≈ 1.5, I_pp ≈ 90, dz/dφ = 385.5 µm/rad → σ̂(Z) ≈ 11.5 µm
+    /// per pixel, σ̂(ΔZ) = √2·σ̂(Z) ≈ 16 µm between two pixels, ±3σ ≈ ±48 µm.
+    #[test]
+    fn the_seeds_worked_example_chains_through_height_and_step() {
+        use crate::metrology::uncertainty::{sigma_phase_map, Estimator};
+        use crate::metrology::{height_from_phase, Sensitivity};
+        let modulation = Image::new(8, 2, 45.0f32); // I_pp = 90
+        let reference = Image::new(8, 2, 0.0f32);
+        let object = Image::from_fn(8, 2, |x, _| if x >= 4 { (0.28178 / 0.3855) as f32 } else { 0.0 });
+        let (p1, p2) = (Region::Pixel { x: 1, y: 0 }, Region::Pixel { x: 6, y: 1 });
+        let run = |est| {
+            let sp = sigma_phase_map(&modulation, 3, 1.5, 0.0, est);
+            let map = height_from_phase(&object, &reference, &Sensitivity::Global(0.3855), Some(&sp)).unwrap();
+            (map.sigma_mm[(0, 0)], step_height(&map, &p1, &p2, 3.0).unwrap())
+        };
+        let (sz, m) = run(Estimator::Seed);
+        // √3·1.5/90 = 0.0289 rad → 11.13 µm; the seed rounds σ̂ to 0.03 rad first and writes 11.5 µm.
+        assert!((f64::from(sz) - 0.0115).abs() < 0.0005, "σ(Z) {sz}");
+        assert!((m.sigma_mm - 0.016).abs() < 0.0005, "σ(ΔZ) {}", m.sigma_mm);
+        assert!((3.0 * m.sigma_mm - 0.048).abs() < 0.0015);
+        assert!((m.delta_mm - 0.28178).abs() < 1e-5, "ΔZ {}", m.delta_mm);
+        // The exact estimator is 6 % tighter (quantisation ignored here, as in the seed).
+        let (_, e) = run(Estimator::Exact);
+        assert!((e.sigma_mm / m.sigma_mm - 2.0 * (2f64 / 3.0).sqrt() / 3f64.sqrt()).abs() < 1e-4);
+        assert!(m.describe().contains("281.8 µm"), "{}", m.describe());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn a_polygon_around_a_rect_selects_the_rect(x in 0usize..20, y in 0usize..10, w in 1usize..20, h in 1usize..10) {
+            let rect = Region::Rect { x, y, w, h };
+            let (x0, y0, x1, y1) = (x as f64 - 0.4, y as f64 - 0.4, (x + w) as f64 - 0.6, (y + h) as f64 - 0.6);
+            let poly = Region::Polygon(vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)]);
+            let mut a = rect.pixels(40, 20).unwrap();
+            let mut b = poly.pixels(40, 20).unwrap();
+            a.sort_unstable();
+            b.sort_unstable();
+            proptest::prop_assert_eq!(a.len(), w * h);
+            proptest::prop_assert_eq!(a, b);
+        }
+
+        #[test]
+        fn a_noiseless_step_measures_exactly(step in -2.0f64..2.0, base in -1.0f64..1.0) {
+            let map = HeightMap {
+                height_mm: Image::from_fn(40, 20, |x, _| (base + if x >= 20 { step } else { 0.0 }) as f32),
+                sigma_mm: Image::new(40, 20, 0.001f32),
+            };
+            let m = step_height(&map, &Region::Rect { x: 0, y: 0, w: 20, h: 20 }, &Region::Rect { x: 20, y: 0, w: 20, h: 20 }, 3.0).unwrap();
+            proptest::prop_assert!((m.delta_mm - step).abs() < 1e-5);
+            proptest::prop_assert!((m.sigma_mm - 0.001 * (2.0f64 / 400.0).sqrt()).abs() < 1e-9);
+        }
+    }
+
     fn meas(delta: f64, sigma: f64) -> StepMeasurement {
         let r = RegionStats {
             region: "pixel (0, 0)".into(),
