@@ -29,6 +29,32 @@ pub struct HeightMap {
     pub sigma_mm: Image<f32>,
 }
 
+impl HeightMap {
+    /// One readable sentence with units: valid pixels, height range, median σ_z.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        let mut z: Vec<f32> = self.height_mm.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
+        let mut s: Vec<f32> = self.sigma_mm.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
+        z.sort_by(f32::total_cmp);
+        s.sort_by(f32::total_cmp);
+        let (w, h) = self.height_mm.size();
+        if z.is_empty() {
+            return format!("Height map {w}x{h}: no valid pixel.");
+        }
+        let sigma = match s.get(s.len() / 2) {
+            Some(m) => format!("median σ_z {}", fmt_length(f64::from(*m))),
+            None => "σ_z unknown".to_owned(),
+        };
+        format!(
+            "Height map {w}x{h}: {} valid pixels ({:.1} %), heights from {} to {}, {sigma}.",
+            z.len(),
+            100.0 * z.len() as f64 / (w * h).max(1) as f64,
+            fmt_length(f64::from(z[0])),
+            fmt_length(f64::from(z[z.len() - 1]))
+        )
+    }
+}
+
 /// Heights from the unwrapped object and reference phases (rad).
 ///
 /// `sigma_phase` is σ_φ per pixel (rad), e.g. from
@@ -307,7 +333,10 @@ mod tests {
         let n = height_from_phase(&object, &reference, &Sensitivity::Global(-DZ), Some(&sigma)).unwrap();
         assert!((n.height_mm[(3, 1)] + m.height_mm[(3, 1)]).abs() < 1e-7);
         assert_eq!(n.sigma_mm, m.sigma_mm);
+        let d = m.describe();
+        assert!(d.contains("12 valid pixels") && d.contains("median σ_z 11.6 µm"), "{d}");
         let none = height_from_phase(&object, &reference, &Sensitivity::Global(DZ), None).unwrap();
+        assert!(none.describe().contains("σ_z unknown"), "{}", none.describe());
         assert!(none.sigma_mm.as_slice().iter().all(|v| v.is_nan()));
     }
 

@@ -25,12 +25,14 @@ mod rng;
 pub mod uncertainty;
 
 pub use error::MetrologyError;
-pub use height::{calibrate_sensitivity, height_from_phase, HeightMap, Sensitivity, SensitivityFit};
+pub use height::{calibrate_sensitivity, combine_sigma, height_from_phase, HeightMap, Sensitivity, SensitivityFit};
 pub use measure::{
-    region_stats, series_stats, step_height, verdict, Region, RegionStats, SeriesStats, StepMeasurement, Verdict,
+    region_stats, region_stats_with, series_stats, step_height, step_height_with, verdict, Outcome, Region,
+    RegionStats, SeriesStats, StepMeasurement, Verdict,
 };
 pub use uncertainty::{
-    intensity_noise, sigma_phase_exact, sigma_phase_map, sigma_phase_seed, Estimator, NoiseEstimate,
+    intensity_noise, sigma_phase_exact, sigma_phase_map, sigma_phase_seed, summary, validate_estimator, Estimator,
+    NoiseEstimate, ValidationRow, ValidationSummary,
 };
 
 /// Formats a length given in mm: µm below 1 mm, mm from there on.
