@@ -33,6 +33,7 @@
 #![deny(missing_docs)]
 
 pub mod eval;
+pub mod qc;
 pub mod rig;
 pub mod scene;
 pub mod scenes;
