@@ -20,6 +20,8 @@ use crate::util::{parse_size, prepare_out_dir, write_json};
 pub enum CalibrateCommand {
     /// Measure the projector's response to uniform grey levels and write the linearising LUT.
     Response(ResponseArgs),
+    /// Fit the height sensitivity dz/dφ from phase captures of the reference at known z-stage heights.
+    Sensitivity(crate::inspect::SensitivityArgs),
 }
 
 /// Options of `lumetric calibrate response`.
@@ -43,6 +45,7 @@ pub struct ResponseArgs {
 pub fn run(cmd: &CalibrateCommand) -> Result<()> {
     match cmd {
         CalibrateCommand::Response(a) => response(a),
+        CalibrateCommand::Sensitivity(a) => crate::inspect::sensitivity(a),
     }
 }
 

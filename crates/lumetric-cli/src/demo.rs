@@ -33,10 +33,20 @@ pub struct DemoArgs {
     /// Print report.json to standard output instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Run the phase-shifting inspection of seed 000 instead: a telecentric rig
+    /// (dz/dφ = 385.5 µm/rad) and a ceramic part with a 315 µm step, scanned 100 times.
+    #[arg(long)]
+    pub phase: bool,
+    /// With --phase: repeated scans.
+    #[arg(long, default_value_t = 100)]
+    pub repeats: usize,
 }
 
 /// Runs `lumetric demo`.
 pub fn run(args: &DemoArgs) -> Result<()> {
+    if args.phase {
+        return crate::inspect::phase_demo(args);
+    }
     let t0 = Instant::now();
     let out = prepare_out_dir(&args.out, &[])?;
     let pb = step("ray casting the demo scene (1280x1024 camera, 1024x768 projector)");

@@ -3,6 +3,7 @@
 mod calibrate;
 mod decode;
 mod demo;
+mod inspect;
 mod patterns;
 mod reconstruct;
 mod simulate;
@@ -31,6 +32,10 @@ enum Command {
     Patterns(patterns::PatternsArgs),
     /// Decode a capture folder into projector-coordinate maps (float TIFF + previews).
     Decode(decode::DecodeArgs),
+    /// Height above a flat reference from two phase captures, with a σ map.
+    Height(inspect::HeightArgs),
+    /// Step height between two regions of height maps, with its confidence interval and verdict.
+    Measure(inspect::MeasureArgs),
     /// Triangulate decoded maps with a calibrated rig into a point cloud, mesh and depth map.
     Reconstruct(reconstruct::ReconstructArgs),
     /// Simulate a Gray-code capture of a built-in scene (frames, capture.toml, rig.toml, truth).
@@ -45,6 +50,8 @@ fn run() -> anyhow::Result<()> {
         Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Reconstruct(a) => reconstruct::run(a),
+        Command::Height(a) => inspect::height(a),
+        Command::Measure(a) => inspect::measure(a),
         Command::Simulate(a) => simulate::run(a),
     }
 }
