@@ -24,7 +24,11 @@ fn write_height(out: &Path, map: &HeightMap) -> Result<()> {
     write_tiff_f32(&out.join("height.tiff"), &map.height_mm)?;
     write_tiff_f32(&out.join("sigma.tiff"), &map.sigma_mm)?;
     let um = |m: &Image<f32>| m.map(|&v| v * 1000.0);
-    let h = PreviewOptions { unit: "um".into(), title: Some("height above the reference".into()), ..PreviewOptions::default() };
+    let h = PreviewOptions {
+        unit: "um".into(),
+        title: Some("height above the reference".into()),
+        ..PreviewOptions::default()
+    };
     write_preview(&out.join("height.png"), &um(&map.height_mm), &h)?;
     let s = PreviewOptions {
         unit: "um".into(),
@@ -59,7 +63,10 @@ pub fn phase_demo(args: &crate::demo::DemoArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("lumetric demo --phase: inline inspection of a ceramic part with a {:.0} µm step (virtual QC rig)", r.true_step_um);
+    println!(
+        "lumetric demo --phase: inline inspection of a ceramic part with a {:.0} µm step (virtual QC rig)",
+        r.true_step_um
+    );
     println!(
         "  projector linearised over levels {}..{}; dz/dφ calibrated {:.1} µm/rad (design {:.1}); σ(I) {:.2} DN; I_pp {:.0}/{:.0} DN",
         r.perceivable_range.0,
@@ -94,9 +101,12 @@ pub struct HeightArgs {
     /// Phase capture of the flat reference.
     #[arg(long)]
     pub reference: PathBuf,
-    /// Height sensitivity dz/dφ, µm/rad (one value, for telecentric optics).
-    #[arg(long, conflicts_with = "sensitivity_map")]
+    /// Height sensitivity dz/dφ, µm/rad, signed (one value, for telecentric optics).
+    #[arg(long, allow_hyphen_values = true, conflicts_with_all = ["sensitivity_map", "sensitivity_fit"])]
     pub sensitivity_um_per_rad: Option<f64>,
+    /// The sensitivity.json of `lumetric calibrate sensitivity`: its pooled global dz/dφ.
+    #[arg(long, conflicts_with = "sensitivity_map")]
+    pub sensitivity_fit: Option<PathBuf>,
     /// Per-pixel dz/dφ map in mm/rad (float TIFF from `lumetric calibrate sensitivity`).
     #[arg(long)]
     pub sensitivity_map: Option<PathBuf>,
@@ -109,6 +119,10 @@ pub struct HeightArgs {
     /// Use the seed's regression σ̂ = √3·σ_I/I_pp instead of the exact N-step propagation.
     #[arg(long)]
     pub seed_estimator: bool,
+    /// Take the reference phase as noiseless (it is the mean of many scans, as in
+    /// the seed); by default its own σ_φ is added in quadrature.
+    #[arg(long)]
+    pub reference_noiseless: bool,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -126,23 +140,38 @@ fn phase_of(dir: &Path) -> Result<(PhaseMaps, u32)> {
 pub fn height(args: &HeightArgs) -> Result<()> {
     let (obj, steps) = phase_of(&args.object)?;
     let (reference, _) = phase_of(&args.reference)?;
-    let sensitivity = match (&args.sensitivity_um_per_rad, &args.sensitivity_map) {
-        (Some(s), None) => Sensitivity::Global(s / 1000.0),
-        (None, Some(p)) => Sensitivity::PerPixel(read_tiff_f32(p)?),
-        _ => bail!("pass --sensitivity-um-per-rad or --sensitivity-map (from `lumetric calibrate sensitivity`)"),
+    let sensitivity = match (&args.sensitivity_um_per_rad, &args.sensitivity_map, &args.sensitivity_fit) {
+        (Some(s), None, None) => Sensitivity::Global(s / 1000.0),
+        (None, Some(p), None) => Sensitivity::PerPixel(read_tiff_f32(p)?),
+        (None, None, Some(p)) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
+            let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
+            let slope = v["global_slope_mm_per_rad"]
+                .as_f64()
+                .with_context(|| format!("{}: no global_slope_mm_per_rad, expected the file `lumetric calibrate sensitivity` writes", p.display()))?;
+            Sensitivity::Global(slope)
+        }
+        _ => bail!("pass one of --sensitivity-um-per-rad, --sensitivity-fit or --sensitivity-map (from `lumetric calibrate sensitivity`)"),
     };
     let sigma_i = match &args.noise_frames {
         Some(dir) => {
             let names = lumetric::io::capture::list_images(dir)?;
-            let frames: Vec<Image<f32>> =
-                names.iter().map(|n| lumetric::io::read_frame(&dir.join(n)).map(|f| f.to_f32())).collect::<Result<_, _>>()?;
+            let frames: Vec<Image<f32>> = names
+                .iter()
+                .map(|n| lumetric::io::read_frame(&dir.join(n)).map(|f| f.to_f32()))
+                .collect::<Result<_, _>>()?;
             intensity_noise(&frames).with_context(|| format!("{}", dir.display()))?.sigma_dn
         }
         None => args.sigma_i,
     };
     let estimator = if args.seed_estimator { Estimator::Seed } else { Estimator::Exact };
     let top = obj.modulation.last().context("no modulation map")?;
-    let sphi = sigma_phase_map(top, steps, sigma_i, 1.0, estimator);
+    let mut sphi = sigma_phase_map(top, steps, sigma_i, 1.0, estimator);
+    if !args.reference_noiseless {
+        let rtop = reference.modulation.last().context("no reference modulation map")?;
+        let rphi = sigma_phase_map(rtop, steps, sigma_i, 1.0, estimator);
+        sphi = lumetric::metrology::combine_sigma(&sphi, &rphi)?;
+    }
     let map = height_from_phase(&obj.unwrapped, &reference.unwrapped, &sensitivity, Some(&sphi))?;
     let out = prepare_out_dir(&args.out, &[&args.object, &args.reference])?;
     write_height(&out, &map)?;
@@ -175,9 +204,14 @@ pub struct SensitivityArgs {
 /// Runs `lumetric calibrate sensitivity`.
 pub fn sensitivity(args: &SensitivityArgs) -> Result<()> {
     if args.captures.len() != args.heights_mm.len() {
-        bail!("{} captures but {} --heights-mm values, expected one height per capture", args.captures.len(), args.heights_mm.len());
+        bail!(
+            "{} captures but {} --heights-mm values, expected one height per capture",
+            args.captures.len(),
+            args.heights_mm.len()
+        );
     }
-    let phases: Vec<Image<f32>> = args.captures.iter().map(|c| phase_of(c).map(|p| p.0.unwrapped)).collect::<Result<_>>()?;
+    let phases: Vec<Image<f32>> =
+        args.captures.iter().map(|c| phase_of(c).map(|p| p.0.unwrapped)).collect::<Result<_>>()?;
     let fit = calibrate_sensitivity(&phases, &args.heights_mm)?;
     let inputs: Vec<&Path> = args.captures.iter().map(PathBuf::as_path).collect();
     let out = prepare_out_dir(&args.out, &inputs)?;
@@ -234,7 +268,10 @@ pub fn measure(args: &MeasureArgs) -> Result<()> {
     let (a, b) = (region(&args.a, "a")?, region(&args.b, "b")?);
     let mut results = Vec::new();
     for dir in &args.heights {
-        let map = HeightMap { height_mm: read_tiff_f32(&dir.join("height.tiff"))?, sigma_mm: read_tiff_f32(&dir.join("sigma.tiff"))? };
+        let map = HeightMap {
+            height_mm: read_tiff_f32(&dir.join("height.tiff"))?,
+            sigma_mm: read_tiff_f32(&dir.join("sigma.tiff"))?,
+        };
         let m = step_height(&map, &a, &b, args.k).with_context(|| format!("{}", dir.display()))?;
         results.push(m);
     }

@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use lumetric::codec::gray::GrayCode;
-use lumetric::codec::Codec;
+use lumetric::codec::phase::{exponential_ladder, PhaseCode};
+use lumetric::codec::{AnyCodec, Axis, Codec};
 use lumetric::frames::FrameStack;
 use lumetric::io::manifest::{CameraSection, Manifest};
 
@@ -19,6 +20,10 @@ pub enum SceneArg {
     Demo,
     /// The same scene at 320x256 camera pixels (fast).
     Small,
+    /// Seed 000's QC rig (telecentric, dz/dφ = 385.5 µm/rad for 64 fringes) with the 315 µm step part.
+    QcPart,
+    /// The QC rig's flat reference, raised by --stage-mm.
+    QcReference,
 }
 
 /// Options of `lumetric simulate`.
@@ -36,23 +41,47 @@ pub struct SimulateArgs {
     /// Render without noise.
     #[arg(long)]
     pub noiseless: bool,
+    /// Code: Gray (columns and rows) or phase (3 steps, fringe counts 1, 2, 4, …, 64, columns).
+    #[arg(long, value_enum, default_value = "gray")]
+    pub codec: crate::patterns::CodecArg,
+    /// For --scene qc-reference: the z-stage height, mm.
+    #[arg(long, default_value_t = 0.0)]
+    pub stage_mm: f64,
+    /// Projector linearisation LUT to write the patterns through.
+    #[arg(long)]
+    pub lut: Option<PathBuf>,
 }
 
 /// Runs `lumetric simulate`.
 pub fn run(args: &SimulateArgs) -> Result<()> {
     let out = prepare_out_dir(&args.out, &[])?;
-    let pb = step("simulating a Gray-code capture");
+    let pb = step("simulating a capture");
     let base = if args.noiseless { lumetric_sim::SimOptions::noiseless() } else { lumetric_sim::SimOptions::default() };
     let opts = lumetric_sim::SimOptions { seed: args.seed, ..base };
+    use lumetric_sim::scenes::{qc_rig, QcPart};
     let mut rig = match args.scene {
         SceneArg::Demo => lumetric_sim::scenes::demo_rig_with(opts)?,
         SceneArg::Small => lumetric_sim::scenes::small_demo_rig_with(opts)?,
+        SceneArg::QcPart => qc_rig(QcPart::SEED, opts)?,
+        SceneArg::QcReference => qc_rig(QcPart::Reference { stage_mm: args.stage_mm }, opts)?,
     };
     let (pw, ph) = lumetric::hw::ProCam::projector_size(&rig);
-    let codec = GrayCode::new(pw, ph)?;
-    let kinds = codec.frames();
-    let frames = lumetric::hw::scan(&mut rig, &codec.patterns())?;
-    let mut manifest = Manifest::for_gray(&codec, &kinds, false);
+    let (codec, mut manifest): (AnyCodec, Manifest) = match args.codec {
+        crate::patterns::CodecArg::Gray => {
+            let c = GrayCode::new(pw, ph)?;
+            let m = Manifest::for_gray(&c, &c.frames(), false);
+            (AnyCodec::Gray(c), m)
+        }
+        crate::patterns::CodecArg::Phase => {
+            let c = PhaseCode::new(pw, ph, Axis::X, 3, exponential_ladder(64)?)?;
+            let m = Manifest::for_phase(&c, false);
+            (AnyCodec::Phase(c), m)
+        }
+    };
+    let lut = args.lut.as_deref().map(lumetric::calib::Lut::load).transpose()?;
+    let patterns: Vec<_> =
+        codec.patterns().iter().map(|p| lut.as_ref().map_or_else(|| p.clone(), |l| l.apply(p))).collect();
+    let frames = lumetric::hw::scan(&mut rig, &patterns)?;
     let (cw, ch) = frames.size();
     manifest.camera = Some(CameraSection { size: [cw as u32, ch as u32] });
     for (i, entry) in manifest.frames.iter().enumerate() {

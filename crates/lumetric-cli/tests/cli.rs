@@ -257,3 +257,107 @@ fn calibrate_response_from_recorded_levels_linearises_a_gamma_projector() {
     assert!(!res.status.success());
     assert!(String::from_utf8_lossy(&res.stderr).contains("expected at least 8 uniform levels"));
 }
+
+#[test]
+fn height_pipeline_measures_the_315_um_step_from_the_command_line() {
+    let tmp = tempfile::tempdir().expect("temp");
+    let p = |n: &str| tmp.path().join(n);
+    let ok = |out: Output| {
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        out
+    };
+    ok(lumetric(&["calibrate", "response", "--simulate", "--out", s(&p("cal"))]));
+    let lut = p("cal").join("lut.toml");
+    for (i, z) in ["0", "1", "2"].iter().enumerate() {
+        let seed = (i + 3).to_string();
+        ok(lumetric(&[
+            "simulate",
+            "--codec",
+            "phase",
+            "--scene",
+            "qc-reference",
+            "--stage-mm",
+            z,
+            "--seed",
+            &seed,
+            "--lut",
+            s(&lut),
+            "--out",
+            s(&p(&format!("ref{z}"))),
+        ]));
+    }
+    ok(lumetric(&[
+        "calibrate",
+        "sensitivity",
+        s(&p("ref0")),
+        s(&p("ref1")),
+        s(&p("ref2")),
+        "--heights-mm",
+        "0,1,2",
+        "--out",
+        s(&p("sens")),
+    ]));
+    let fit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("sens").join("sensitivity.json")).expect("read"))
+            .expect("json");
+    let slope_um = 1000.0 * fit["global_slope_mm_per_rad"].as_f64().expect("slope");
+    assert!((slope_um.abs() - 385.5).abs() < 2.0, "dz/dphi {slope_um} µm/rad");
+    ok(lumetric(&[
+        "simulate",
+        "--codec",
+        "phase",
+        "--scene",
+        "qc-part",
+        "--seed",
+        "11",
+        "--lut",
+        s(&lut),
+        "--out",
+        s(&p("part")),
+    ]));
+    ok(lumetric(&[
+        "height",
+        s(&p("part")),
+        "--reference",
+        s(&p("ref0")),
+        "--sensitivity-fit",
+        s(&p("sens").join("sensitivity.json")),
+        "--sigma-i",
+        "1.75",
+        "--out",
+        s(&p("h")),
+    ]));
+    for f in ["height.tiff", "height.png", "sigma.tiff", "sigma.png"] {
+        assert!(p("h").join(f).is_file(), "{f}");
+    }
+    let out = ok(lumetric(&[
+        "measure",
+        s(&p("h")),
+        "--a",
+        "210,246,21,21",
+        "--b",
+        "410,246,21,21",
+        "--nominal-um",
+        "315",
+        "--tolerance-um",
+        "20",
+        "--json",
+    ]));
+    let m: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let delta_um = 1000.0 * m["measurements"][0]["delta_mm"].as_f64().expect("delta");
+    let sigma_um = 1000.0 * m["measurements"][0]["sigma_mm"].as_f64().expect("sigma");
+    assert!((delta_um - 315.0).abs() < 3.0 * sigma_um + 3.0, "step {delta_um} ± {sigma_um} µm");
+    assert_eq!(m["verdicts"][0]["outcome"], "Pass");
+    // A reference of another kind is a clear error.
+    let bad = lumetric(&[
+        "height",
+        s(&p("part")),
+        "--reference",
+        s(&p("cal")),
+        "--sensitivity-um-per-rad",
+        "385.5",
+        "--out",
+        s(&p("x")),
+    ]);
+    assert!(!bad.status.success());
+}

@@ -23,8 +23,8 @@ use lumetric::codec::{Axis, Codec, Status};
 use lumetric::hw::scan;
 use lumetric::image::Image;
 use lumetric::metrology::{
-    calibrate_sensitivity, height_from_phase, series_stats, step_height, HeightMap, Region, SensitivityFit, SeriesStats,
-    Sensitivity,
+    calibrate_sensitivity, height_from_phase, series_stats, step_height, HeightMap, Region, Sensitivity,
+    SensitivityFit, SeriesStats,
 };
 use serde::Serialize;
 
@@ -361,6 +361,7 @@ pub fn run_step_inspection(cfg: &InspectionConfig) -> Result<Inspection, Inspect
         series,
         elapsed_s: t0.elapsed().as_secs_f64(),
     };
-    let height = height.unwrap_or_else(|| HeightMap { height_mm: Image::new(0, 0, 0.0), sigma_mm: Image::new(0, 0, 0.0) });
+    let height =
+        height.unwrap_or_else(|| HeightMap { height_mm: Image::new(0, 0, 0.0), sigma_mm: Image::new(0, 0, 0.0) });
     Ok(Inspection { report, height, sensitivity, lut })
 }
