@@ -81,7 +81,7 @@ pub fn phase_demo(args: &crate::demo::DemoArgs) -> Result<()> {
         "  one scan, pixel P2 − P1: σ̂ = {:.1} µm (seed's √3 estimator {:.1} µm), so ΔZ ± {:.1} µm at 3σ",
         r.sigma_step_um, r.sigma_step_seed_um, r.predicted_3sigma_um
     );
-    println!("  {}", r.series.describe().replace("mm", "mm"));
+    println!("  {}", r.series.describe());
     println!(
         "  {:.1} % of the {} scans within ±3σ̂ of the truth; unwrapping errors {:.4} %; 3σ < 1 µm from {} px regions",
         100.0 * r.within_3sigma_fraction,
