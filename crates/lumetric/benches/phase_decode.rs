@@ -40,8 +40,12 @@ fn bench(c: &mut Criterion) {
         let kinds = codec.frames();
         let frames = capture(&codec, w, h);
         group.throughput(Throughput::Elements((w * h) as u64));
-        group.bench_function(format!("3x7_{w}x{h}"), |b| {
+        group.bench_function(format!("3x7_{w}x{h}_fresh_output"), |b| {
             b.iter(|| codec.decode_phase(&frames, &kinds).expect("decodes"))
+        });
+        let mut out = codec.decode_phase(&frames, &kinds).expect("decodes");
+        group.bench_function(format!("3x7_{w}x{h}_reused_output"), |b| {
+            b.iter(|| codec.decode_phase_into(&frames, &kinds, &mut out).expect("decodes"))
         });
     }
     group.finish();

@@ -262,27 +262,55 @@ impl PhaseCode {
 
     /// Decodes the phase maps of a capture whose frame `i` is of kind `kinds[i]`.
     pub fn decode_phase(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<PhaseMaps, DecodeError> {
-        let plan = self.plan(kinds, frames.len())?;
-        Ok(match frames {
-            FrameStack::U8(f) => self.decode_stack(&plan, f, u8::MAX),
-            FrameStack::U16(f) => self.decode_stack(&plan, f, u16::MAX),
-        })
+        let mut maps = PhaseMaps {
+            wrapped: Vec::new(),
+            modulation: Vec::new(),
+            unwrapped: Image::new(0, 0, 0.0),
+            offset: Image::new(0, 0, 0.0),
+            status: Image::new(0, 0, 0),
+            unwrap_residual: Image::new(0, 0, 0.0),
+        };
+        self.decode_phase_into(frames, kinds, &mut maps)?;
+        Ok(maps)
     }
 
-    fn decode_stack<T: PhaseSample>(&self, plan: &[Vec<usize>], frames: &[Image<T>], max: T) -> PhaseMaps {
+    /// As [`PhaseCode::decode_phase`], into the buffers of `out` (reused when
+    /// their sizes fit): a gauge decoding scan after scan allocates nothing.
+    pub fn decode_phase_into(
+        &self,
+        frames: &FrameStack,
+        kinds: &[FrameKind],
+        out: &mut PhaseMaps,
+    ) -> Result<(), DecodeError> {
+        let plan = self.plan(kinds, frames.len())?;
+        match frames {
+            FrameStack::U8(f) => self.decode_stack(&plan, f, u8::MAX, out),
+            FrameStack::U16(f) => self.decode_stack(&plan, f, u16::MAX, out),
+        }
+        Ok(())
+    }
+
+    fn decode_stack<T: PhaseSample>(&self, plan: &[Vec<usize>], frames: &[Image<T>], max: T, maps: &mut PhaseMaps) {
         let (w, h) = frames[0].size();
         let n = w * h;
         let nf = self.ladder.len();
         let keep = self.keep_all_frequencies;
-        let mut maps = PhaseMaps {
-            wrapped: if keep { (0..nf).map(|_| Image::new(w, h, 0.0)).collect() } else { Vec::new() },
-            modulation: (0..if keep { nf } else { 1 }).map(|_| Image::new(w, h, 0.0)).collect(),
-            unwrapped: Image::new(w, h, 0.0),
-            offset: Image::new(w, h, 0.0),
-            status: Image::new(w, h, 0),
-            unwrap_residual: Image::new(w, h, 0.0),
+        let fit = |v: &mut Vec<Image<f32>>, count: usize| {
+            if v.len() != count || v.iter().any(|m| m.size() != (w, h)) {
+                *v = (0..count).map(|_| Image::new(w, h, 0.0)).collect();
+            }
         };
-        let band = PHASE_BAND_ROWS * w.max(1);
+        fit(&mut maps.wrapped, if keep { nf } else { 0 });
+        fit(&mut maps.modulation, if keep { nf } else { 1 });
+        for m in [&mut maps.unwrapped, &mut maps.offset, &mut maps.unwrap_residual] {
+            if m.size() != (w, h) {
+                *m = Image::new(w, h, 0.0);
+            }
+        }
+        if maps.status.size() != (w, h) {
+            maps.status = Image::new(w, h, 0);
+        }
+        let band = PHASE_BAND_PX;
         let job = PhaseJob {
             frames,
             plan,
@@ -321,11 +349,13 @@ impl PhaseCode {
                     .zip(maps.unwrap_residual.as_mut_slice().par_chunks_mut(band)),
             )
             .enumerate()
-            .for_each(|(bi, ((((freq, top), unwrapped), offset), (status, residual)))| {
-                let out = PhaseBandOut { freq, top, unwrapped, offset, status, residual };
-                crate::simd::with_avx2(|| phase_band(&job, bi * band, out));
-            });
-        maps
+            .for_each_init(
+                PhaseScratch::default,
+                |scratch, (bi, ((((freq, top), unwrapped), offset), (status, residual)))| {
+                    let out = PhaseBandOut { freq, top, unwrapped, offset, status, residual };
+                    crate::simd::with_avx2(|| phase_band(&job, bi * band, out, scratch));
+                },
+            );
     }
 
     /// The correspondence of decoded phase maps: the sub-pixel projector coordinate
@@ -372,8 +402,20 @@ impl PhaseSample for u16 {
     }
 }
 
-/// Rows per parallel task.
-const PHASE_BAND_ROWS: usize = 4;
+/// Pixels per parallel task: the band's scratch (17 bytes a pixel, ~280 KB) stays in L2;
+/// measured best of 2048, 8192 and 16384 on the 2-core machine.
+/// The images have no row padding, so a band need not align with rows.
+const PHASE_BAND_PX: usize = 16384;
+
+/// Per-thread scratch of [`phase_band`], reused from band to band.
+#[derive(Default)]
+struct PhaseScratch {
+    s: Vec<f32>,
+    c: Vec<f32>,
+    u: Vec<f32>,
+    worst: Vec<f32>,
+    flags: Vec<u8>,
+}
 
 /// `atan2(y, x)` by a minimax polynomial: |error| < 1e-5 rad, branch-free so it
 /// vectorises (the library `atan2` does not). Tested against `f32::atan2`.
@@ -423,14 +465,23 @@ struct PhaseBandOut<'a> {
 /// per-pixel rules are those of [`PhaseStepper::eval`] and [`unwrap_ladder`],
 /// which a test checks it against.
 #[inline(always)]
-fn phase_band<T: PhaseSample>(job: &PhaseJob<'_, T>, start: usize, mut out: PhaseBandOut<'_>) {
+fn phase_band<T: PhaseSample>(
+    job: &PhaseJob<'_, T>,
+    start: usize,
+    mut out: PhaseBandOut<'_>,
+    scratch: &mut PhaseScratch,
+) {
     use std::f32::consts::TAU;
     let len = out.status.len();
     let run = |i: usize| &job.frames[i].as_slice()[start..start + len];
-    let (mut s, mut c) = (vec![0f32; len], vec![0f32; len]);
-    let mut u = vec![0f32; len];
-    let mut worst = vec![0f32; len];
-    let mut flags = vec![0u8; len]; // bit 0: saturated, bit 1: low modulation
+    for v in [&mut scratch.s, &mut scratch.c, &mut scratch.u, &mut scratch.worst] {
+        v.clear();
+        v.resize(len, 0.0);
+    }
+    scratch.flags.clear();
+    scratch.flags.resize(len, 0); // bit 0: saturated, bit 1: low modulation
+    let PhaseScratch { s, c, u, worst, flags } = scratch;
+    let (s, c, u, worst, flags) = (&mut s[..], &mut c[..], &mut u[..], &mut worst[..], &mut flags[..]);
     let n = job.stepper.steps() as f32;
     let scale2 = (2.0 / n) * (2.0 / n);
     let min_b2 = job.t.min_modulation * job.t.min_modulation;
@@ -440,26 +491,29 @@ fn phase_band<T: PhaseSample>(job: &PhaseJob<'_, T>, start: usize, mut out: Phas
         c.fill(0.0);
         for (j, &fi) in job.plan[k].iter().enumerate() {
             let (sn, cs) = (job.stepper.sin[j], job.stepper.cos[j]);
-            let f = run(fi);
-            for i in 0..len {
-                let v = f[i].to_f32();
-                s[i] += v * sn;
-                c[i] += v * cs;
-                flags[i] |= u8::from(f[i] >= job.max);
+            let max = job.max;
+            // Zipped iterators: no bounds checks, so the loop vectorises.
+            for (((sv, cv), fl), &v) in s.iter_mut().zip(c.iter_mut()).zip(flags.iter_mut()).zip(run(fi)) {
+                let x = v.to_f32();
+                *sv += x * sn;
+                *cv += x * cs;
+                *fl |= u8::from(v >= max);
             }
         }
         let ratio = if k == 0 { 0.0 } else { job.ladder[k] as f32 / job.ladder[k - 1] as f32 };
-        for i in 0..len {
-            let b2 = (s[i] * s[i] + c[i] * c[i]) * scale2;
-            flags[i] |= u8::from(b2 < min_b2) << 1;
-            let phi = atan2_fast(-s[i], c[i]);
-            // k == 0: ratio 0 gives e = −φ, m = 0 … but the first phase is taken as is.
-            let e = ratio * u[i] - phi;
+        let first = k == 0;
+        for ((((&sv, &cv), fl), uv), wv) in
+            s.iter().zip(c.iter()).zip(flags.iter_mut()).zip(u.iter_mut()).zip(worst.iter_mut())
+        {
+            let b2 = (sv * sv + cv * cv) * scale2;
+            *fl |= u8::from(b2 < min_b2) << 1;
+            let phi = atan2_fast(-sv, cv);
+            let e = ratio * *uv - phi;
             let m = (e * (1.0 / TAU)).round_ties_even();
             let next = phi + TAU * m;
             let r = (e - TAU * m).abs();
-            u[i] = if k == 0 { phi } else { next };
-            worst[i] = if k == 0 { 0.0 } else { worst[i].max(r) };
+            *uv = if first { phi } else { next };
+            *wv = if first { 0.0 } else { wv.max(r) };
         }
         if let Some((wk, mk)) = out.freq.get_mut(k) {
             for i in 0..len {
@@ -486,22 +540,30 @@ fn phase_band<T: PhaseSample>(job: &PhaseJob<'_, T>, start: usize, mut out: Phas
         }
     }
     let max_r = job.t.max_unwrap_residual_rad;
-    for i in 0..len {
-        let inside = u[i] >= -job.top_phase && u[i] < job.top_phase;
-        let st = if flags[i] & 1 != 0 {
+    let top = job.top_phase;
+    for (((((&uv, &wv), &fl), st), res), un) in u
+        .iter()
+        .zip(worst.iter())
+        .zip(flags.iter())
+        .zip(out.status.iter_mut())
+        .zip(out.residual.iter_mut())
+        .zip(out.unwrapped.iter_mut())
+    {
+        let inside = uv >= -top && uv < top;
+        let code = if fl & 1 != 0 {
             Status::Saturated
-        } else if flags[i] & 2 != 0 {
+        } else if fl & 2 != 0 {
             Status::LowContrast
-        } else if worst[i] > max_r {
+        } else if wv > max_r {
             Status::Unwrap
         } else if !inside {
             Status::OutOfRange
         } else {
             Status::Valid
         } as u8;
-        out.status[i] = st;
-        out.residual[i] = worst[i];
-        out.unwrapped[i] = if st == Status::Valid as u8 { u[i] } else { f32::NAN };
+        *st = code;
+        *res = wv;
+        *un = if code == Status::Valid as u8 { uv } else { f32::NAN };
     }
 }
 
