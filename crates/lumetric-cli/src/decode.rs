@@ -196,11 +196,15 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
     let load_and_decode_s = t0.elapsed().as_secs_f64();
     let mut best = f64::INFINITY;
     if args.repeat > 1 {
+        // Decode the frames already in memory again, into reused buffers where the
+        // codec offers that (as a scanner decoding capture after capture would).
+        let mut maps = phase.clone();
         for _ in 0..args.repeat {
             let t = std::time::Instant::now();
-            match &codec {
-                AnyCodec::Gray(c) => c.decode_into(&capture.frames, &capture.kinds, &mut corr)?,
-                other => corr = other.decode(&capture.frames, &capture.kinds)?,
+            match (&codec, maps.as_mut()) {
+                (AnyCodec::Gray(c), _) => c.decode_into(&capture.frames, &capture.kinds, &mut corr)?,
+                (AnyCodec::Phase(c), Some(m)) => c.decode_phase_into(&capture.frames, &capture.kinds, m)?,
+                (other, _) => corr = other.decode(&capture.frames, &capture.kinds)?,
             }
             best = best.min(t.elapsed().as_secs_f64());
         }
