@@ -13,9 +13,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-/// lumetric: coded light → correspondences → metric point clouds, meshes and maps.
+/// lumetric: coded light → correspondences → metric point clouds, meshes, and height maps with uncertainty.
 #[derive(Debug, Parser)]
-#[command(name = "lumetric", version, about, long_about = None)]
+#[command(name = "lumetric", version, about = "lumetric: coded light → metric point clouds, meshes, and height maps with uncertainty", long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -23,9 +23,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the built-in Gray-code scan on the virtual rig and score it against ground truth.
+    /// Run the built-in Gray-code scan (or, with --phase, the step-height inspection) on the virtual rig.
     Demo(demo::DemoArgs),
-    /// Calibrate the projector: response and linearisation LUT.
+    /// Calibrate: projector response and linearisation LUT, height sensitivity dz/dφ.
     #[command(subcommand)]
     Calibrate(calibrate::CalibrateCommand),
     /// Write Gray-code or phase projector patterns and the capture.toml that describes them.
@@ -38,7 +38,7 @@ enum Command {
     Measure(inspect::MeasureArgs),
     /// Triangulate decoded maps with a calibrated rig into a point cloud, mesh and depth map.
     Reconstruct(reconstruct::ReconstructArgs),
-    /// Simulate a Gray-code capture of a built-in scene (frames, capture.toml, rig.toml, truth).
+    /// Simulate a Gray-code or phase capture of a built-in scene (frames, capture.toml, rig.toml, truth).
     Simulate(simulate::SimulateArgs),
 }
 
