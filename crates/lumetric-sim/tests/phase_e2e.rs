@@ -141,3 +141,34 @@ fn forward_exponential_ladder_outlasts_a_short_ladder_in_noise() {
     assert!(onset[1].is_finite(), "the short ladder should fail within the sweep");
     assert!(onset[0].is_nan() || onset[0] > onset[1], "exponential onset {} vs short {}", onset[0], onset[1]);
 }
+
+/// The phase correspondence goes through the same triangulation as Gray code,
+/// and beats Gray code's column quantisation by far.
+#[test]
+fn phase_correspondence_triangulates_below_the_gray_quantisation() {
+    use lumetric::geom::triangulate::{triangulate, Method, TriangulateOptions};
+    let mut rig = lumetric_sim::scenes::demo_rig_with(SimOptions { gamma: 1.0, ..SimOptions::default() }).expect("rig");
+    let codec = PhaseCode::new(1024, 768, Axis::X, 3, exponential_ladder(64).expect("ladder")).expect("codec");
+    let frames = scan(&mut rig, &codec.patterns()).expect("scan");
+    let corr = codec.decode(&frames, &codec.frames()).expect("decode");
+    let calib = lumetric_sim::eval::true_rig(&rig);
+    let opts = TriangulateOptions { method: Method::Column, ..TriangulateOptions::default() };
+    let points = triangulate(&corr, &calib, &opts).expect("triangulate");
+    let truth = rig.ground_truth();
+    let mut errs: Vec<f64> = Vec::new();
+    for (i, p) in points.points.as_slice().iter().enumerate() {
+        if p[0].is_finite() && truth.lit.as_slice()[i] {
+            let t = truth.points.as_slice()[i];
+            errs.push((0..3).map(|k| f64::from(p[k] - t[k]).powi(2)).sum::<f64>().sqrt());
+        }
+    }
+    errs.sort_by(f64::total_cmp);
+    let median = errs[errs.len() / 2];
+    eprintln!(
+        "phase triangulation: {} points, median error {median:.4} mm (Gray quantisation RMS ≈ 0.97 mm)",
+        errs.len()
+    );
+    assert!(errs.len() > 1_000_000);
+    // 0.06 px of column noise at ~3 mm of depth per column: ~0.13 mm.
+    assert!(median < 0.25, "median point error {median} mm");
+}
