@@ -397,7 +397,7 @@ fn decode_stack<T: Sample>(
         .for_each(|(bi, (((ox, oy), os), (oq, ot)))| {
             let job = Band { frames, plan, t: &t, max_value, size, start: bi * band };
             let out = RowOut { proj_x: ox, proj_y: oy, status: os, quality: oq, texture: ot };
-            crate::simd::with_avx2(|| decode_band(&job, out));
+            decode_band_dispatch(&job, out);
         });
 }
 
@@ -412,8 +412,13 @@ struct Band<'a, T> {
     start: usize,
 }
 
-/// Decodes one band. Always inlined, so that [`crate::simd::with_avx2`]
-/// compiles the same code for AVX2.
+crate::simd::avx2_dispatch! {
+    /// [`decode_band`], on AVX2 where the CPU has it.
+    fn decode_band_dispatch / decode_band_avx2 <T: Sample> (job: &Band<'_, T>, out: RowOut<'_>) => decode_band
+}
+
+/// Decodes one band. Always inlined, so that `decode_band_avx2` compiles the
+/// same code for AVX2.
 #[inline(always)]
 fn decode_band<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
     let (frames, plan) = (job.frames, job.plan);

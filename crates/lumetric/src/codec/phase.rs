@@ -353,7 +353,7 @@ impl PhaseCode {
                 PhaseScratch::default,
                 |scratch, (bi, ((((freq, top), unwrapped), offset), (status, residual)))| {
                     let out = PhaseBandOut { freq, top, unwrapped, offset, status, residual };
-                    crate::simd::with_avx2(|| phase_band(&job, bi * band, out, scratch));
+                    phase_band_dispatch(&job, bi * band, out, scratch);
                 },
             );
     }
@@ -436,6 +436,66 @@ pub fn atan2_fast(y: f32, x: f32) -> f32 {
     r.copysign(y)
 }
 
+/// One unwrapping step for one pixel: `(Φ_k, |residual|)` from the wrapped `phi`,
+/// the previous unwrapped phase and the ladder ratio (the f32 lane form of
+/// [`unwrap_step`]).
+#[inline(always)]
+fn unwrap_lane(phi: f32, prev: f32, ratio: f32) -> (f32, f32) {
+    use std::f32::consts::TAU;
+    let e = ratio * prev - phi;
+    let m = (e * (1.0 / TAU)).round_ties_even();
+    (phi + TAU * m, (e - TAU * m).abs())
+}
+
+/// Constants of one fringe count for [`fused3`].
+struct FusedSteps<T> {
+    sin: [f32; 3],
+    cos: [f32; 3],
+    max: T,
+    scale2: f32,
+    min_b2: f32,
+    ratio: f32,
+    first: bool,
+}
+
+/// Three-step sums, wrapped phase, modulation test and unwrapping in one pass;
+/// `STORE` keeps S and C for the outputs that need them.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn fused3<T: PhaseSample, const STORE: bool>(
+    st: &FusedSteps<T>,
+    r: [&[T]; 3],
+    s: &mut [f32],
+    c: &mut [f32],
+    u: &mut [f32],
+    worst: &mut [f32],
+    flags: &mut [u8],
+) {
+    let it = r[0]
+        .iter()
+        .zip(r[1])
+        .zip(r[2])
+        .zip(s.iter_mut().zip(c.iter_mut()))
+        .zip(u.iter_mut().zip(worst.iter_mut()))
+        .zip(flags.iter_mut());
+    for (((((&a, &b), &d), (sv, cv)), (uv, wv)), fl) in it {
+        let (x0, x1, x2) = (a.to_f32(), b.to_f32(), d.to_f32());
+        let sum_s = x0 * st.sin[0] + x1 * st.sin[1] + x2 * st.sin[2];
+        let sum_c = x0 * st.cos[0] + x1 * st.cos[1] + x2 * st.cos[2];
+        if STORE {
+            *sv = sum_s;
+            *cv = sum_c;
+        }
+        let sat = u8::from(a >= st.max) | u8::from(b >= st.max) | u8::from(d >= st.max);
+        let b2 = (sum_s * sum_s + sum_c * sum_c) * st.scale2;
+        *fl |= sat | (u8::from(b2 < st.min_b2) << 1);
+        let phi = atan2_fast(-sum_s, sum_c);
+        let (next, res) = unwrap_lane(phi, *uv, st.ratio);
+        *uv = if st.first { phi } else { next };
+        *wv = if st.first { 0.0 } else { wv.max(res) };
+    }
+}
+
 /// Everything a band needs but its outputs.
 struct PhaseJob<'a, T> {
     frames: &'a [Image<T>],
@@ -459,6 +519,13 @@ struct PhaseBandOut<'a> {
     residual: &'a mut [f32],
 }
 
+crate::simd::avx2_dispatch! {
+    /// [`phase_band`], on AVX2 where the CPU has it.
+    fn phase_band_dispatch / phase_band_avx2 <T: PhaseSample> (
+        job: &PhaseJob<'_, T>, start: usize, out: PhaseBandOut<'_>, scratch: &mut PhaseScratch,
+    ) => phase_band
+}
+
 /// Decodes and unwraps one band of pixels starting at `start`.
 ///
 /// Each loop runs over the band's pixels with no branch, so it vectorises; the
@@ -471,7 +538,6 @@ fn phase_band<T: PhaseSample>(
     mut out: PhaseBandOut<'_>,
     scratch: &mut PhaseScratch,
 ) {
-    use std::f32::consts::TAU;
     let len = out.status.len();
     let run = |i: usize| &job.frames[i].as_slice()[start..start + len];
     for v in [&mut scratch.s, &mut scratch.c, &mut scratch.u, &mut scratch.worst] {
@@ -487,33 +553,50 @@ fn phase_band<T: PhaseSample>(
     let min_b2 = job.t.min_modulation * job.t.min_modulation;
     let nf = job.ladder.len();
     for k in 0..nf {
-        s.fill(0.0);
-        c.fill(0.0);
-        for (j, &fi) in job.plan[k].iter().enumerate() {
-            let (sn, cs) = (job.stepper.sin[j], job.stepper.cos[j]);
-            let max = job.max;
-            // Zipped iterators: no bounds checks, so the loop vectorises.
-            for (((sv, cv), fl), &v) in s.iter_mut().zip(c.iter_mut()).zip(flags.iter_mut()).zip(run(fi)) {
-                let x = v.to_f32();
-                *sv += x * sn;
-                *cv += x * cs;
-                *fl |= u8::from(v >= max);
-            }
-        }
         let ratio = if k == 0 { 0.0 } else { job.ladder[k] as f32 / job.ladder[k - 1] as f32 };
         let first = k == 0;
-        for ((((&sv, &cv), fl), uv), wv) in
-            s.iter().zip(c.iter()).zip(flags.iter_mut()).zip(u.iter_mut()).zip(worst.iter_mut())
-        {
-            let b2 = (sv * sv + cv * cv) * scale2;
-            *fl |= u8::from(b2 < min_b2) << 1;
-            let phi = atan2_fast(-sv, cv);
-            let e = ratio * *uv - phi;
-            let m = (e * (1.0 / TAU)).round_ties_even();
-            let next = phi + TAU * m;
-            let r = (e - TAU * m).abs();
-            *uv = if first { phi } else { next };
-            *wv = if first { 0.0 } else { wv.max(r) };
+        let need_sums = k + 1 == nf || out.freq.get(k).is_some();
+        if job.plan[k].len() == 3 {
+            // Three steps (the seed's): sums, phase and unwrapping in one pass over
+            // the three frames, with no scratch traffic for S and C unless kept.
+            let r = [run(job.plan[k][0]), run(job.plan[k][1]), run(job.plan[k][2])];
+            let st = FusedSteps {
+                sin: [job.stepper.sin[0], job.stepper.sin[1], job.stepper.sin[2]],
+                cos: [job.stepper.cos[0], job.stepper.cos[1], job.stepper.cos[2]],
+                max: job.max,
+                scale2,
+                min_b2,
+                ratio,
+                first,
+            };
+            if need_sums {
+                fused3::<T, true>(&st, r, s, c, u, worst, flags);
+            } else {
+                fused3::<T, false>(&st, r, s, c, u, worst, flags);
+            }
+        } else {
+            s.fill(0.0);
+            c.fill(0.0);
+            for (j, &fi) in job.plan[k].iter().enumerate() {
+                let (sn, cs) = (job.stepper.sin[j], job.stepper.cos[j]);
+                let max = job.max;
+                // Zipped iterators: no bounds checks, so the loop vectorises.
+                for (((sv, cv), fl), &v) in s.iter_mut().zip(c.iter_mut()).zip(flags.iter_mut()).zip(run(fi)) {
+                    let x = v.to_f32();
+                    *sv += x * sn;
+                    *cv += x * cs;
+                    *fl |= u8::from(v >= max);
+                }
+            }
+            for ((((&sv, &cv), fl), uv), wv) in
+                s.iter().zip(c.iter()).zip(flags.iter_mut()).zip(u.iter_mut()).zip(worst.iter_mut())
+            {
+                let b2 = (sv * sv + cv * cv) * scale2;
+                *fl |= u8::from(b2 < min_b2) << 1;
+                let (next, r) = unwrap_lane(atan2_fast(-sv, cv), *uv, ratio);
+                *uv = if first { atan2_fast(-sv, cv) } else { next };
+                *wv = if first { 0.0 } else { wv.max(r) };
+            }
         }
         if let Some((wk, mk)) = out.freq.get_mut(k) {
             for i in 0..len {
@@ -667,9 +750,16 @@ mod tests {
     /// on noisy frames, on both the AVX2 and the portable path.
     #[test]
     fn fast_path_matches_oracle() {
+        // 3 steps take the fused kernel, 4 the general one.
+        for steps in [3u32, 4] {
+            fast_path_matches_oracle_for(steps);
+        }
+    }
+
+    fn fast_path_matches_oracle_for(steps: u32) {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let mut codec = PhaseCode::new(512, 8, Axis::X, 4, vec![1, 2, 4, 16]).unwrap();
+        let mut codec = PhaseCode::new(512, 8, Axis::X, steps, vec![1, 2, 4, 16]).unwrap();
         codec.keep_all_frequencies = true;
         let kinds = codec.frames();
         let (w, h) = (97, 13);
@@ -689,7 +779,7 @@ mod tests {
         let portable = codec.decode_phase(&stack, &kinds).unwrap();
         crate::simd::FORCE_PORTABLE.store(false, std::sync::atomic::Ordering::Relaxed);
         let plan = codec.plan(&kinds, kinds.len()).unwrap();
-        let st = PhaseStepper::new(4);
+        let st = PhaseStepper::new(steps);
         let mut checked = 0;
         for y in 0..h {
             for x in 0..w {
