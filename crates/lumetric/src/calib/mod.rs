@@ -25,6 +25,7 @@
 //!
 //! The response must be measured again for every kind of surface.
 
+pub mod chessboard;
 pub mod lut;
 pub mod mtf;
 pub mod response;

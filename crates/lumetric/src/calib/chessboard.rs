@@ -1,0 +1,306 @@
+//! Chessboard detection: sub-pixel inner corners in a documented order.
+//!
+//! Detection runs the `calib-targets` chessboard detector (ChESS corners,
+//! topological grid labelling, the saddle-point refiner for sub-pixel
+//! positions, a three-configuration sweep). Its positions use the lumetric
+//! convention already: pixel centres at integer coordinates (as OpenCV).
+//!
+//! # Corner order
+//!
+//! `inner = (cols, rows)` counts inner corners (OpenCV's `patternSize`, e.g.
+//! `(9, 7)`). The result is row-major, `cols * rows` points, index
+//! `r * cols + c`:
+//!
+//! - the **column** axis (`c = 0..cols`) runs along the board side that has
+//!   `cols` inner corners, the **row** axis (`r = 0..rows`) along the other;
+//! - the grid is image-handed: turning from the column direction to the row
+//!   direction is a clockwise turn in the image (as from image x to image y),
+//!   so the order never mirrors the board;
+//! - of the orientations that remain (two for a non-square board, 180° apart;
+//!   four for a square one) the origin `(r 0, c 0)` is the corner nearest the
+//!   image top-left pixel `(0, 0)`.
+//!
+//! A plain chessboard has no mark telling its 180° orientations apart, so the
+//! same physical corner keeps index 0 between views only while the board is
+//! not turned by more than about 90° in the image; that is the usual hand-held
+//! calibration sequence. OpenCV's order can differ from this one by a cyclic
+//! shift or a reversal of the four extreme corners.
+
+use calib_targets::chessboard::ChessboardParams;
+use calib_targets::detect::{default_chess_config, detect_chessboard_best, DetectError, ImageRefiner};
+
+use crate::frames::Frame;
+use crate::image::Image;
+
+/// Why no chessboard could be reported.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ChessboardError {
+    /// The requested pattern has fewer than 2 inner corners along a side.
+    #[error("chessboard pattern {cols}x{rows} inner corners is too small, expected at least 2x2")]
+    Pattern {
+        /// Inner corners per row asked for.
+        cols: usize,
+        /// Inner corners per column asked for.
+        rows: usize,
+    },
+    /// The image cannot hold a board (empty or too large for the detector).
+    #[error("{width}x{height} image cannot be searched for a chessboard: {why}")]
+    Image {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+        /// What went wrong.
+        why: String,
+    },
+    /// No board was found at all.
+    #[error("no chessboard found in the {width}x{height} image, expected {cols}x{rows} inner corners")]
+    NotFound {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+        /// Inner corners per row expected.
+        cols: usize,
+        /// Inner corners per column expected.
+        rows: usize,
+    },
+    /// A grid was found, but not the complete `cols` × `rows` one.
+    #[error(
+        "chessboard in the {width}x{height} image has {found} corners spanning {span_u}x{span_v}, \
+         expected {cols}x{rows} = {} inner corners",
+        cols * rows
+    )]
+    WrongCount {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+        /// Corners labelled.
+        found: usize,
+        /// Extent of the labelled grid along its first axis.
+        span_u: usize,
+        /// Extent of the labelled grid along its second axis.
+        span_v: usize,
+        /// Inner corners per row expected.
+        cols: usize,
+        /// Inner corners per column expected.
+        rows: usize,
+    },
+}
+
+/// Detects a chessboard of `inner = (cols, rows)` inner corners in a camera
+/// frame; see [`detect_chessboard_u8`]. 16-bit frames are scaled to 8 bits by
+/// their largest sample.
+pub fn detect_chessboard(frame: &Frame, inner: (usize, usize)) -> Result<Vec<[f64; 2]>, ChessboardError> {
+    match frame {
+        Frame::U8(img) => detect_chessboard_u8(img, inner),
+        Frame::U16(img) => {
+            let max = img.as_slice().iter().copied().max().unwrap_or(0).max(1);
+            let scale = 255.0 / f32::from(max);
+            let img8 = img.map(|&v| (f32::from(v) * scale).round().clamp(0.0, 255.0) as u8);
+            detect_chessboard_u8(&img8, inner)
+        }
+    }
+}
+
+/// Detects a chessboard of `inner = (cols, rows)` inner corners in an 8-bit
+/// grey image.
+///
+/// Returns the `cols * rows` sub-pixel corners, row-major, in the order the
+/// [module documentation](self) defines, pixel centres at integers. A board
+/// not found, or found incomplete, is an error naming the image size and the
+/// expected count.
+pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Vec<[f64; 2]>, ChessboardError> {
+    let (cols, rows) = inner;
+    let (width, height) = img.size();
+    if cols < 2 || rows < 2 {
+        return Err(ChessboardError::Pattern { cols, rows });
+    }
+    let image_err = |why: String| ChessboardError::Image { width, height, why };
+    let w = u32::try_from(width).map_err(|_| image_err("width does not fit u32".into()))?;
+    let h = u32::try_from(height).map_err(|_| image_err("height does not fit u32".into()))?;
+    if width == 0 || height == 0 {
+        return Err(image_err("the image is empty".into()));
+    }
+    let gray = calib_targets::image::GrayImage::from_raw(w, h, img.as_slice().to_vec())
+        .ok_or_else(|| image_err("buffer does not match the size".into()))?;
+    let chess_cfg = default_chess_config().with_refiner(ImageRefiner::saddle_point());
+    let det = match detect_chessboard_best(&gray, &chess_cfg, &ChessboardParams::sweep_default()) {
+        Ok(d) => d,
+        Err(DetectError::NoDetection { .. }) => {
+            return Err(ChessboardError::NotFound { width, height, cols, rows });
+        }
+        Err(e) => return Err(image_err(e.to_string())),
+    };
+    let labelled: Vec<(i64, i64, [f64; 2])> = det
+        .corners
+        .iter()
+        .map(|c| (i64::from(c.grid.u), i64::from(c.grid.v), [f64::from(c.position.x), f64::from(c.position.y)]))
+        .collect();
+    order_grid(&labelled, inner).ok_or_else(|| {
+        let span = |f: fn(&(i64, i64, [f64; 2])) -> i64| {
+            let lo = labelled.iter().map(f).min().unwrap_or(0);
+            let hi = labelled.iter().map(f).max().unwrap_or(-1);
+            usize::try_from(hi - lo + 1).unwrap_or(0)
+        };
+        ChessboardError::WrongCount {
+            width,
+            height,
+            found: labelled.len(),
+            span_u: span(|t| t.0),
+            span_v: span(|t| t.1),
+            cols,
+            rows,
+        }
+    })
+}
+
+/// Puts labelled corners `(u, v, position)` (u, v: grid labels with image-handed
+/// axes) into the documented row-major order, or `None` unless they form the
+/// complete `cols` × `rows` grid with every label once.
+fn order_grid(labelled: &[(i64, i64, [f64; 2])], (cols, rows): (usize, usize)) -> Option<Vec<[f64; 2]>> {
+    let n = cols * rows;
+    if labelled.len() != n {
+        return None;
+    }
+    let u0 = labelled.iter().map(|t| t.0).min()?;
+    let v0 = labelled.iter().map(|t| t.1).min()?;
+    let eu = usize::try_from(labelled.iter().map(|t| t.0).max()? - u0 + 1).ok()?;
+    let ev = usize::try_from(labelled.iter().map(|t| t.1).max()? - v0 + 1).ok()?;
+    let (ci, ri) = (cols as i64 - 1, rows as i64 - 1);
+    // The four rotations of the label grid onto (c, r); rotations keep the
+    // handedness, reflections would mirror it. Each maps (u, v) -> (c, r).
+    type Map = fn(i64, i64, i64, i64) -> (i64, i64);
+    let rotations: [(bool, Map); 4] = [
+        (false, |u, v, _, _| (u, v)),
+        (false, |u, v, ci, ri| (ci - u, ri - v)),
+        (true, |u, v, _, ri| (v, ri - u)),
+        (true, |u, v, ci, _| (ci - v, u)),
+    ];
+    let mut best: Option<(f64, Vec<[f64; 2]>)> = None;
+    for (swap, map) in rotations {
+        let fits = if swap { (eu, ev) == (rows, cols) } else { (eu, ev) == (cols, rows) };
+        if !fits {
+            continue;
+        }
+        let mut grid: Vec<Option<[f64; 2]>> = vec![None; n];
+        for &(u, v, p) in labelled {
+            let (c, r) = map(u - u0, v - v0, ci, ri);
+            let slot = &mut grid[usize::try_from(r * cols as i64 + c).ok()?];
+            if slot.replace(p).is_some() {
+                return None;
+            }
+        }
+        let grid: Vec<[f64; 2]> = grid.into_iter().collect::<Option<_>>()?;
+        let d = grid[0][0].hypot(grid[0][1]);
+        if best.as_ref().is_none_or(|(bd, _)| d < *bd) {
+            best = Some((d, grid));
+        }
+    }
+    best.map(|(_, g)| g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Renders a `(cols+1) x (rows+1)`-square board, squares of `sq` px,
+    /// rotated by `angle` about the image centre, with 4x4 supersampling.
+    fn render(cols: usize, rows: usize, sq: f64, angle: f64, w: usize, h: usize) -> (Image<u8>, Vec<[f64; 2]>) {
+        let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+        let (s, c) = angle.sin_cos();
+        let bw = (cols + 1) as f64 * sq;
+        let bh = (rows + 1) as f64 * sq;
+        // board coords (bx, by) from the board's top-left, image = centre + R (b - half)
+        let to_img = |bx: f64, by: f64| {
+            let (x, y) = (bx - bw / 2.0, by - bh / 2.0);
+            [cx + c * x - s * y, cy + s * x + c * y]
+        };
+        let img = Image::from_fn(w, h, |px, py| {
+            let mut acc = 0.0f64;
+            for sy in 0..4 {
+                for sx in 0..4 {
+                    let x = px as f64 + (sx as f64 + 0.5) / 4.0 - 0.5 - cx;
+                    let y = py as f64 + (sy as f64 + 0.5) / 4.0 - 0.5 - cy;
+                    let bx = c * x + s * y + bw / 2.0;
+                    let by = -s * x + c * y + bh / 2.0;
+                    let inside = (0.0..bw).contains(&bx) && (0.0..bh).contains(&by);
+                    let black = inside && ((bx / sq).floor() as i64 + (by / sq).floor() as i64) % 2 == 0;
+                    acc += if black { 20.0 } else { 230.0 };
+                }
+            }
+            (acc / 16.0).round() as u8
+        });
+        let mut truth = Vec::new();
+        for r in 0..rows {
+            for cc in 0..cols {
+                truth.push(to_img((cc + 1) as f64 * sq, (r + 1) as f64 * sq));
+            }
+        }
+        (img, truth)
+    }
+
+    fn max_dev(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+        a.iter().zip(b).map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1])).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn synthetic_board_subpixel_and_ordered() {
+        let (img, truth) = render(9, 7, 28.0, 0.12, 420, 340);
+        let got = detect_chessboard_u8(&img, (9, 7)).expect("board");
+        assert_eq!(got.len(), 63);
+        let d = max_dev(&got, &truth);
+        assert!(d < 0.15, "max deviation {d} px");
+    }
+
+    #[test]
+    fn rotated_quarter_turn_keeps_columns_on_long_side() {
+        // Turned by ~90°: the 9-corner side now runs down the image.
+        let (img, truth) = render(9, 7, 28.0, 1.45, 360, 400);
+        let got = detect_chessboard_u8(&img, (9, 7)).expect("board");
+        // Truth order after a quarter turn starts elsewhere; compare as sets
+        // and check the documented origin / handedness.
+        for t in &truth {
+            let near = got.iter().map(|p| (p[0] - t[0]).hypot(p[1] - t[1])).fold(f64::MAX, f64::min);
+            assert!(near < 0.15, "corner {t:?} missed by {near}");
+        }
+        let origin_d = got[0][0].hypot(got[0][1]);
+        // of the two handedness-keeping orientations (180° apart) the origin is nearer (0, 0)
+        assert!(origin_d <= got[62][0].hypot(got[62][1]), "origin is not the nearer of corners 0 and 62");
+        // column step along the 9-side, row step along the 7-side, clockwise turn
+        let cdir = [got[1][0] - got[0][0], got[1][1] - got[0][1]];
+        let rdir = [got[9][0] - got[0][0], got[9][1] - got[0][1]];
+        assert!(cdir[0] * rdir[1] - cdir[1] * rdir[0] > 0.0, "order is mirrored");
+    }
+
+    #[test]
+    fn wrong_pattern_and_blank_image_are_errors() {
+        let (img, _) = render(9, 7, 28.0, 0.1, 420, 340);
+        let e = detect_chessboard_u8(&img, (8, 7)).unwrap_err();
+        assert!(matches!(e, ChessboardError::WrongCount { found: 63, .. }), "{e}");
+        assert!(e.to_string().contains("420x340") && e.to_string().contains("56"), "{e}");
+        let blank = Image::new(200, 100, 128u8);
+        let e = detect_chessboard_u8(&blank, (9, 7)).unwrap_err();
+        assert!(matches!(e, ChessboardError::NotFound { .. }), "{e}");
+        assert!(e.to_string().contains("200x100") && e.to_string().contains("9x7"), "{e}");
+        assert!(matches!(detect_chessboard_u8(&img, (1, 7)), Err(ChessboardError::Pattern { .. })));
+    }
+
+    #[test]
+    fn order_grid_rejects_duplicates_and_picks_top_left_origin() {
+        let mut pts = Vec::new();
+        for v in 0..3 {
+            for u in 0..2 {
+                pts.push((u, v, [100.0 - 10.0 * u as f64, 50.0 + 10.0 * v as f64]));
+            }
+        }
+        // (cols, rows) = (3, 2): labels span 2x3, so the quarter-turn maps apply.
+        let g = order_grid(&pts, (3, 2)).expect("grid");
+        assert_eq!(g.len(), 6);
+        let d0 = g[0][0].hypot(g[0][1]);
+        assert!(g.iter().all(|p| p[0].hypot(p[1]) >= d0));
+        pts[1].0 = 0;
+        assert!(order_grid(&pts, (3, 2)).is_none());
+    }
+}
