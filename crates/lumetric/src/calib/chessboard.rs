@@ -251,7 +251,16 @@ mod tests {
         let got = detect_chessboard_u8(&img, (9, 7)).expect("board");
         assert_eq!(got.len(), 63);
         let d = max_dev(&got, &truth);
-        assert!(d < 0.15, "max deviation {d} px");
+        eprintln!("synthetic 9x7 board: max corner deviation {d:.4} px");
+        assert!(d < 0.1, "max deviation {d} px");
+    }
+
+    #[test]
+    fn sixteen_bit_frame_gives_the_same_corners() {
+        let (img, _) = render(9, 7, 28.0, 0.3, 420, 340);
+        let a = detect_chessboard(&Frame::U8(img.clone()), (9, 7)).expect("8-bit");
+        let b = detect_chessboard(&Frame::U16(img.map(|&v| u16::from(v) * 16)), (9, 7)).expect("16-bit");
+        assert!(max_dev(&a, &b) < 0.05, "8- and 16-bit corners differ by {}", max_dev(&a, &b));
     }
 
     #[test]
