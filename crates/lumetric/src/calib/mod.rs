@@ -26,6 +26,7 @@
 //! The response must be measured again for every kind of surface.
 
 pub mod camera;
+pub mod chessboard;
 pub mod lut;
 pub mod mtf;
 pub mod response;
