@@ -220,13 +220,6 @@ fn square(c: (usize, usize), side: usize) -> Region {
     Region::Rect { x: c.0 - half, y: c.1 - half, w: side, h: side }
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    (m, var.sqrt())
-}
-
 /// Runs the whole inspection (see the module docs).
 pub fn run_step_inspection(cfg: &InspectionConfig) -> Result<Inspection, InspectionError> {
     let t0 = std::time::Instant::now();
@@ -320,22 +313,24 @@ pub fn run_step_inspection(cfg: &InspectionConfig) -> Result<Inspection, Inspect
     let sigma_step_mm = sigmas_mm.iter().sum::<f64>() / n;
     let series = series_stats(&steps_mm, sigma_step_mm, Some(step_mm))?;
     let within = steps_mm.iter().zip(&sigmas_mm).filter(|(d, s)| (*d - step_mm).abs() <= cfg.k * *s).count() as f64 / n;
-    let (mean, sd) = mean_std(&steps_mm);
+    // series_stats reports 3σ; the report scales the sample σ by k.
+    let (mean, sd) = (series.mean_mm, series.experimental_3sigma_mm / 3.0);
     let regions: Vec<RegionRow> = cfg
         .region_sides
         .iter()
         .enumerate()
         .map(|(i, &side)| {
-            let (m, s) = mean_std(&region_steps[i]);
-            RegionRow {
+            let predicted_mm = region_sigmas[i].iter().sum::<f64>() / n;
+            let st = series_stats(&region_steps[i], predicted_mm, None)?;
+            Ok(RegionRow {
                 side_px: side,
                 pixels_per_side: side * side,
-                mean_um: 1e3 * m,
-                experimental_3sigma_um: 1e3 * cfg.k * s,
-                predicted_3sigma_um: 1e3 * cfg.k * region_sigmas[i].iter().sum::<f64>() / n,
-            }
+                mean_um: 1e3 * st.mean_mm,
+                experimental_3sigma_um: 1e3 * cfg.k * st.experimental_3sigma_mm / 3.0,
+                predicted_3sigma_um: 1e3 * cfg.k * predicted_mm,
+            })
         })
-        .collect();
+        .collect::<Result<_, InspectionError>>()?;
     let side_for_1um_px = regions.iter().find(|r| r.experimental_3sigma_um < 1.0).map(|r| r.side_px);
     let design = 1024.0 / (std::f64::consts::TAU * f64::from(top) * crate::scenes::QC_PROJECTOR_PX_PER_MM * 0.5);
     let report = InspectionReport {

@@ -593,8 +593,9 @@ fn phase_band<T: PhaseSample>(
             {
                 let b2 = (sv * sv + cv * cv) * scale2;
                 *fl |= u8::from(b2 < min_b2) << 1;
-                let (next, r) = unwrap_lane(atan2_fast(-sv, cv), *uv, ratio);
-                *uv = if first { atan2_fast(-sv, cv) } else { next };
+                let phi = atan2_fast(-sv, cv);
+                let (next, r) = unwrap_lane(phi, *uv, ratio);
+                *uv = if first { phi } else { next };
                 *wv = if first { 0.0 } else { wv.max(r) };
             }
         }
