@@ -34,6 +34,7 @@ pub mod frames;
 pub mod geom;
 pub mod hw;
 pub mod image;
+pub mod integral;
 pub mod io;
 pub mod metrology;
 mod simd;
