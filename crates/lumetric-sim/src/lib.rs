@@ -32,6 +32,7 @@
 
 #![deny(missing_docs)]
 
+pub mod board;
 pub mod eval;
 pub mod qc;
 pub mod rig;
