@@ -164,6 +164,18 @@ pub enum CalibrationError {
         /// What went wrong.
         why: String,
     },
+    /// Stereo calibration: the camera and projector view lists differ in length.
+    #[error("{camera} camera views and {projector} projector views, expected one projector view per camera view")]
+    ViewCounts {
+        /// Camera views given.
+        camera: usize,
+        /// Projector views given.
+        projector: usize,
+    },
+    /// Stereo calibration: the projector's own calibration failed (the view
+    /// and point indices are those of the projector views).
+    #[error("projector: {0}")]
+    Projector(Box<CalibrationError>),
 }
 
 /// Calibrates a pinhole camera with Brown–Conrady distortion from views of a

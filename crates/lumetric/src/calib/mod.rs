@@ -29,7 +29,9 @@ pub mod camera;
 pub mod chessboard;
 pub mod lut;
 pub mod mtf;
+pub mod projector;
 pub mod response;
+pub mod stereo;
 
 use std::path::PathBuf;
 
