@@ -335,7 +335,9 @@ mod tests {
         // A correspondence without proj_y: every corner None.
         let mut c = corr.clone();
         c.proj_y = None;
-        assert!(projector_corners(&c, &corners, &ProjectorCornerOptions::default()).iter().all(|r| r.projector.is_none()));
+        assert!(projector_corners(&c, &corners, &ProjectorCornerOptions::default())
+            .iter()
+            .all(|r| r.projector.is_none()));
     }
 
     #[test]

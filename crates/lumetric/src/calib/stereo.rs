@@ -39,7 +39,9 @@
 
 use nalgebra::{DMatrix, DVector, Rotation3, SymmetricEigen, Vector3};
 
-use super::camera::{calibrate_camera, BoardView, CameraCalibOptions, CameraCalibration, CalibrationError, IntrinsicsStdErr};
+use super::camera::{
+    calibrate_camera, BoardView, CalibrationError, CameraCalibOptions, CameraCalibration, IntrinsicsStdErr,
+};
 use crate::geom::camera::{CameraModel, Distortion, Pose, Projection};
 use crate::geom::rig::Rig;
 
@@ -93,8 +95,10 @@ pub struct StereoCalibration {
     pub initial_camera: CameraCalibration,
     /// The projector calibrated on its own (its poses are `projector_from_board`).
     pub initial_projector: CameraCalibration,
-    /// Standard errors of the camera intrinsics from the joint refinement's
-    /// `(JᵀJ)⁻¹σ²`, σ² the residual variance per coordinate over both devices.
+    /// Standard errors of the camera intrinsics from the joint refinement:
+    /// `A⁻¹(σc²JcᵀJc + σp²JpᵀJp)A⁻¹`, `A = JᵀJ`, `Jc`/`Jp` the camera/projector
+    /// rows of the Jacobian and σc², σp² each device's residual variance per
+    /// coordinate (the devices' corner noise differs).
     pub camera_std_errors: IntrinsicsStdErr,
     /// Standard errors of the projector intrinsics, as for the camera.
     pub projector_std_errors: IntrinsicsStdErr,
@@ -127,12 +131,8 @@ pub fn calibrate_stereo(
     let initial_camera = calibrate_camera(camera_views, camera_size.0, camera_size.1, &opts.camera)?;
     let initial_projector = calibrate_camera(projector_views, projector_size.0, projector_size.1, &opts.projector)
         .map_err(|e| CalibrationError::Projector(Box::new(e)))?;
-    let relative: Vec<Pose> = initial_projector
-        .poses
-        .iter()
-        .zip(&initial_camera.poses)
-        .map(|(p, c)| p.compose(&c.inverse()))
-        .collect();
+    let relative: Vec<Pose> =
+        initial_projector.poses.iter().zip(&initial_camera.poses).map(|(p, c)| p.compose(&c.inverse())).collect();
     let pfc = robust_mean_pose(&relative);
 
     let n_views = camera_views.len();
@@ -273,9 +273,7 @@ impl Joint<'_> {
         let cfb = get_pose(&p[N_SHARED + N_POSE * vi..N_SHARED + N_POSE * (vi + 1)]);
         let pfb = pfc.compose(&cfb);
         let mut k = 0;
-        for (device, pose, view) in
-            [(&cam, &cfb, &self.camera_views[vi]), (&proj, &pfb, &self.projector_views[vi])]
-        {
+        for (device, pose, view) in [(&cam, &cfb, &self.camera_views[vi]), (&proj, &pfb, &self.projector_views[vi])] {
             for (o, m) in view.object.iter().zip(&view.image) {
                 let Some(px) = device.project(&pose.transform_point(&Vector3::new(o[0], o[1], 0.0))) else {
                     return false;
@@ -304,8 +302,18 @@ impl Joint<'_> {
 
     /// `JᵀJ` and `Jᵀr` by central differences, view by view.
     fn normal_equations(&self, params: &DVector<f64>, r: &DVector<f64>) -> Option<(DMatrix<f64>, DVector<f64>)> {
+        self.split_normal_equations(params, r).map(|(c, p, g)| (c + p, g))
+    }
+
+    /// `JᵀJ` of the camera rows, of the projector rows, and `Jᵀr`.
+    fn split_normal_equations(
+        &self,
+        params: &DVector<f64>,
+        r: &DVector<f64>,
+    ) -> Option<(DMatrix<f64>, DMatrix<f64>, DVector<f64>)> {
         let np = params.len();
-        let mut jtj = DMatrix::zeros(np, np);
+        let mut jtj_cam = DMatrix::zeros(np, np);
+        let mut jtj_proj = DMatrix::zeros(np, np);
         let mut jtr = DVector::zeros(np);
         let mut o = 0;
         let mut p = params.clone();
@@ -328,17 +336,20 @@ impl Joint<'_> {
                     jv[(k, c)] = (plus[k] - minus[k]) / (2.0 * h);
                 }
             }
-            let a = jv.transpose() * &jv;
+            let nc = 2 * self.camera_views[vi].object.len();
+            let (jc, jp) = (jv.rows(0, nc), jv.rows(nc, len - nc));
+            let (ac, ap) = (jc.transpose() * jc, jp.transpose() * jp);
             let g = jv.transpose() * r.rows(o, len);
             for (ai, &pi) in idx.iter().enumerate() {
                 jtr[pi] += g[ai];
                 for (bi, &pj) in idx.iter().enumerate() {
-                    jtj[(pi, pj)] += a[(ai, bi)];
+                    jtj_cam[(pi, pj)] += ac[(ai, bi)];
+                    jtj_proj[(pi, pj)] += ap[(ai, bi)];
                 }
             }
             o += len;
         }
-        Some((jtj, jtr))
+        Some((jtj_cam, jtj_proj, jtr))
     }
 
     fn levenberg_marquardt(
@@ -433,13 +444,31 @@ impl Joint<'_> {
             n_proj += npj;
             o += 2 * (nc + npj);
         }
+        // The devices' noise differs: sandwich covariance A⁻¹(σc²JcᵀJc + σp²JpᵀJp)A⁻¹
+        // with A = JᵀJ and each device's residual variance (degrees of freedom
+        // shared out in proportion to the residual counts).
         let n_active = active.iter().filter(|&&a| a).count();
-        let dof = (2 * (n_cam + n_proj)).saturating_sub(n_active).max(1);
-        let sigma2 = (ss_cam + ss_proj) / dof as f64;
-        let cov = jtj.clone().try_inverse();
+        let n_res = 2 * (n_cam + n_proj);
+        let inflate = n_res as f64 / n_res.saturating_sub(n_active).max(1) as f64;
+        let sigma2_cam = ss_cam / (2 * n_cam) as f64 * inflate;
+        let sigma2_proj = ss_proj / (2 * n_proj) as f64 * inflate;
+        let mask = |mut m: DMatrix<f64>| {
+            for (i, &a) in active.iter().enumerate() {
+                if !a {
+                    m.row_mut(i).fill(0.0);
+                    m.column_mut(i).fill(0.0);
+                }
+            }
+            m
+        };
+        let cov = self.split_normal_equations(p, &r).and_then(|(jc, jp, _)| {
+            let a_inv = jtj.clone().try_inverse()?;
+            let meat = mask(jc) * sigma2_cam + mask(jp) * sigma2_proj;
+            Some(&a_inv * meat * &a_inv)
+        });
         let se = |o: usize| {
             let s = |i: usize| match (&cov, active[o + i]) {
-                (Some(c), true) => (c[(o + i, o + i)] * sigma2).max(0.0).sqrt(),
+                (Some(c), true) => c[(o + i, o + i)].max(0.0).sqrt(),
                 (None, true) => f64::NAN,
                 _ => 0.0,
             };
@@ -551,8 +580,9 @@ mod tests {
         v
     }
 
-    /// Ten board poses at 400–700 mm, tilted 20–35°, each with at least 40
-    /// corners seen by both devices; the camera and projector views.
+    /// Ten board poses at 400–700 mm, tilted 20–35°, spread over the camera
+    /// image, each with at least 30 corners in the camera and 20 in the
+    /// projector; the truth poses and the camera and projector views.
     fn scene(rng: &mut ChaCha8Rng, sigma_c: f64, sigma_p: f64) -> (Vec<Pose>, Vec<BoardView>, Vec<BoardView>) {
         let (cam, proj, pfc) = (camera_truth(), projector_truth(), pfc_truth());
         let (mut poses, mut cv, mut pv) = (Vec::new(), Vec::new(), Vec::new());
@@ -562,12 +592,12 @@ mod tests {
             let spin = rng.gen_range(-0.3..0.3);
             let r = *Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), spin)).matrix();
             let d = rng.gen_range(400.0..700.0);
-            let (u, v) = (rng.gen_range(250.0..1030.0), rng.gen_range(200.0..824.0));
+            let (u, v) = (rng.gen_range(150.0..1130.0), rng.gen_range(130.0..894.0));
             let ray = Vector3::new((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0);
             let cfb = Pose::new(r, ray * d - r * Vector3::new(80.0, 60.0, 0.0));
             let c = view(&cam, &cfb, sigma_c, rng);
             let p = view(&proj, &pfc.compose(&cfb), sigma_p, rng);
-            if c.object.len() >= 40 && p.object.len() >= 40 {
+            if c.object.len() >= 30 && p.object.len() >= 20 {
                 poses.push(cfb);
                 cv.push(c);
                 pv.push(p);
@@ -614,7 +644,11 @@ mod tests {
             cal.projector_std_errors.fx,
         );
         assert!(pct(c.fx, c0.fx).abs() < 0.2 && pct(c.fy, c0.fy).abs() < 0.2);
+        // The principal point is the loosest figure (σ ≈ 0.6 px at this geometry,
+        // traded against a small camera rotation): within 1 px and 4 σ.
         assert!((c.cx - c0.cx).abs() < 1.0 && (c.cy - c0.cy).abs() < 1.0);
+        let sc_ = cal.camera_std_errors;
+        assert!((c.cx - c0.cx).abs() < 4.0 * sc_.cx && (c.cy - c0.cy).abs() < 4.0 * sc_.cy);
         assert!(pct(p.fx, p0.fx).abs() < 0.5 && pct(p.fy, p0.fy).abs() < 0.5);
         assert!(baseline.abs() < 0.5, "baseline {baseline} %");
         assert!(rot < 0.1, "rotation {rot}°");
