@@ -332,12 +332,35 @@ mod tests {
         assert_eq!(out[2].projector, None);
         assert_eq!(out[3].projector, None);
         assert!(out[4].projector.is_some());
+        // At the image corner the window is clipped (24 × 25 pixels) and still fits.
+        let edge = projector_corners(&corr, &[[3.2, 4.4]], &ProjectorCornerOptions::default())[0];
+        let t = apply(&truth(), [3.2, 4.4]);
+        let p = edge.projector.unwrap();
+        assert!((p[0] - t[0]).hypot(p[1] - t[1]) < 0.1 && (400..600).contains(&edge.points_used), "{edge:?}");
         // A correspondence without proj_y: every corner None.
         let mut c = corr.clone();
         c.proj_y = None;
         assert!(projector_corners(&c, &corners, &ProjectorCornerOptions::default())
             .iter()
             .all(|r| r.projector.is_none()));
+    }
+
+    proptest::proptest! {
+        /// Exact correspondences of any well-conditioned homography give it back.
+        #[test]
+        fn dlt_recovers_homographies(
+            a in 0.5f64..2.0, b in -0.3f64..0.3, c in -0.3f64..0.3, d in 0.5f64..2.0,
+            tx in -100.0f64..100.0, ty in -100.0f64..100.0, g in -1e-3f64..1e-3, h in -1e-3f64..1e-3,
+        ) {
+            let hm = Matrix3::new(a, b, tx, c, d, ty, g, h, 1.0);
+            let src: Vec<[f64; 2]> = (0..25).map(|i| [f64::from(i % 5) * 40.0 + 3.0, f64::from(i / 5) * 35.0 - 7.0]).collect();
+            let dst: Vec<[f64; 2]> = src.iter().map(|p| apply(&hm, *p)).collect();
+            let est = homography_dlt(&src, &dst).unwrap();
+            for p in [[0.0, 0.0], [150.0, 130.0], [77.7, 12.3]] {
+                let (e, t) = (apply(&est, p), apply(&hm, p));
+                proptest::prop_assert!((e[0] - t[0]).hypot(e[1] - t[1]) < 1e-6);
+            }
+        }
     }
 
     #[test]
