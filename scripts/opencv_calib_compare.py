@@ -260,6 +260,7 @@ def main():
     out("| view | SB order | SB mean | SB max | classic order | classic mean | classic max |")
     out("|---|---|---|---|---|---|---|")
     ocv_sb_all = []  # (obj, corners) of views where SB found the board, in lumetric's order
+    ocv_cl_all = []  # the same for findChessboardCorners + cornerSubPix
     sb_means, cl_means = [], []
     for v in views:
         path = v["white_image"]
@@ -284,6 +285,8 @@ def main():
             cells += [name, f"{d.mean():.3f}", f"{d.max():.3f}"]
             if key == "sb":
                 ocv_sb_all.append((obj3(v["object_mm"]), reordered.astype(np.float32)))
+            else:
+                ocv_cl_all.append((obj3(v["object_mm"]), reordered.astype(np.float32)))
         out(f"| {v['name']} | " + " | ".join(cells) + " |")
     if sb_means:
         out(f"| **mean** | | {np.mean(sb_means):.3f} | | | {np.mean(cl_means) if cl_means else float('nan'):.3f} | |")
@@ -294,6 +297,7 @@ def main():
     lum_cam = [np.asarray(v["camera_px"], np.float32) for v in views]
     cam_lum = calibrate(lum_objs, lum_cam, cam_size, flags)
     cam_ocv = calibrate([o for o, _ in ocv_sb_all], [c for _, c in ocv_sb_all], cam_size, flags) if len(ocv_sb_all) >= 3 else None
+    cam_ocv_cl = calibrate([o for o, _ in ocv_cl_all], [c for _, c in ocv_cl_all], cam_size, flags) if len(ocv_cl_all) >= 3 else None
 
     # 3. Projector and pose on lumetric's corners, null projector points dropped.
     st_objs, st_cam, st_proj = [], [], []
@@ -354,8 +358,11 @@ def main():
     rep = lambda k: report.get(k)  # noqa: E731
     out(f"| corners, mean px diff to lumetric (SB) | - | {np.mean(sb_means):.3f} | - |" if sb_means else
         "| corners, mean px diff to lumetric (SB) | - | not found | - |")
-    out(f"| camera RMS | {fmt(rep('camera_rms_px'))} | {fmt(cam_ocv[0]) if cam_ocv else '-'} | {fmt(cam_lum[0])} |")
-    out(f"| projector RMS | {fmt(rep('projector_rms_px'))} | - | {fmt(proj_sep[0])} |")
+    out(f"| camera RMS, camera alone (calibrateCamera; OpenCV's own corners: SB) | {fmt(rep('separate_camera_rms_px'))} | {fmt(cam_ocv[0]) if cam_ocv else '-'} | {fmt(cam_lum[0])} |")
+    out(f"| camera RMS, camera alone (OpenCV's own corners: findChessboardCorners + cornerSubPix) | {fmt(rep('separate_camera_rms_px'))} | {fmt(cam_ocv_cl[0]) if cam_ocv_cl else '-'} | {fmt(cam_lum[0])} |")
+    out(f"| projector RMS, projector alone (calibrateCamera) | {fmt(rep('separate_projector_rms_px'))} | - | {fmt(proj_sep[0])} |")
+    out(f"| camera RMS after the joint refinement | {fmt(rep('camera_rms_px'))} | - | - |")
+    out(f"| projector RMS after the joint refinement | {fmt(rep('projector_rms_px'))} | - | - |")
     out(f"| stereo RMS, separate intrinsics + R,T (CALIB_FIX_INTRINSIC) | - | - | {fmt(sep_rms)} |")
     out(f"| stereo RMS, joint refinement (CALIB_USE_INTRINSIC_GUESS) | {fmt(rep('stereo_rms_px'))} | - | {fmt(j_rms)} |")
     out()

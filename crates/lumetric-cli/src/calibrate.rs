@@ -1,4 +1,4 @@
-//! `lumetric calibrate`: projector response (linearisation LUT).
+//! `lumetric calibrate`: projector response (linearisation LUT), sensitivity, rig and camera.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -22,6 +22,10 @@ pub enum CalibrateCommand {
     Response(ResponseArgs),
     /// Fit the height sensitivity dz/dφ from phase captures of the reference at known z-stage heights.
     Sensitivity(crate::inspect::SensitivityArgs),
+    /// Calibrate camera and projector from chessboard poses scanned with Gray code (one capture folder per pose).
+    Rig(crate::calib_rig::RigArgs),
+    /// Calibrate a camera alone from chessboard images.
+    Camera(crate::calib_rig::CameraArgs),
 }
 
 /// Options of `lumetric calibrate response`.
@@ -46,6 +50,8 @@ pub fn run(cmd: &CalibrateCommand) -> Result<()> {
     match cmd {
         CalibrateCommand::Response(a) => response(a),
         CalibrateCommand::Sensitivity(a) => crate::inspect::sensitivity(a),
+        CalibrateCommand::Rig(a) => crate::calib_rig::rig(a),
+        CalibrateCommand::Camera(a) => crate::calib_rig::camera(a),
     }
 }
 

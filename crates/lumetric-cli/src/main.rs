@@ -1,5 +1,6 @@
 //! `lumetric`: structured light and multi-view imaging to trusted 3D measurements.
 
+mod calib_rig;
 mod calibrate;
 mod decode;
 mod demo;
@@ -25,7 +26,7 @@ struct Cli {
 enum Command {
     /// Run the built-in Gray-code scan (or, with --phase, the step-height inspection) on the virtual rig.
     Demo(demo::DemoArgs),
-    /// Calibrate: projector response and linearisation LUT, height sensitivity dz/dφ.
+    /// Calibrate: camera and projector (chessboard + Gray code), projector response and LUT, height sensitivity dz/dφ.
     #[command(subcommand)]
     Calibrate(calibrate::CalibrateCommand),
     /// Write Gray-code or phase projector patterns and the capture.toml that describes them.

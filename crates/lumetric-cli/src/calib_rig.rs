@@ -1,0 +1,481 @@
+//! `lumetric calibrate rig` and `lumetric calibrate camera`: chessboard views →
+//! calibrated camera (and projector through the Gray code) → rig files, report,
+//! per-view pictures.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use lumetric::calib::camera::{calibrate_camera, BoardView, CameraCalibOptions, CameraCalibration};
+use lumetric::calib::chessboard::detect_chessboard;
+use lumetric::calib::projector::{projector_corners, ProjectorCornerOptions};
+use lumetric::calib::stereo::{board_plane_rms, calibrate_stereo, to_rig, StereoCalibration, StereoOptions};
+use lumetric::codec::{Codec, Correspondence, FrameKind, Status};
+use lumetric::frames::Frame;
+use lumetric::geom::camera::{CameraModel, Pose};
+use lumetric::geom::opencv::{FileStorage, FsMatrix, FsNode};
+use lumetric::geom::rig::{OpenCvKeys, Rig, RigMetadata};
+use lumetric::geom::triangulate::{triangulate, TriangulateOptions};
+use lumetric::io::capture::load_capture;
+use lumetric::io::ColorPolicy;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use serde_json::json;
+
+use crate::decode::{layout_from_args, LayoutArg};
+use crate::util::{parse_size, prepare_out_dir, write_json};
+
+/// Parses `COLSxROWS` inner corners (e.g. `9x7`).
+fn parse_board(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = parse_size(s).map_err(|e| format!("{e} (inner corners COLSxROWS, e.g. 9x7)"))?;
+    if w < 2 || h < 2 {
+        return Err(format!("\"{s}\": a board needs at least 2x2 inner corners"));
+    }
+    Ok((w as usize, h as usize))
+}
+
+/// Options shared by both calibrations.
+#[derive(Debug, Args)]
+pub struct BoardArgs {
+    /// Inner corners of the chessboard, COLSxROWS (OpenCV's patternSize), e.g. 9x7.
+    #[arg(long, value_parser = parse_board)]
+    pub board: (usize, usize),
+    /// Side of one chessboard square, mm (any unit works: all lengths come out in it).
+    #[arg(long)]
+    pub square: f64,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also refine the r⁶ distortion term k3 (held at 0 by default: a few views of a
+    /// board that does not reach the image corners do not determine it).
+    #[arg(long)]
+    pub free_k3: bool,
+    /// Convert colour images to grey instead of refusing them.
+    #[arg(long)]
+    pub grey: bool,
+}
+
+/// Options of `lumetric calibrate rig`.
+#[derive(Debug, Args)]
+pub struct RigArgs {
+    /// Capture folders, one per board pose (each with a capture.toml, or in --layout order).
+    #[arg(required = true)]
+    pub captures: Vec<PathBuf>,
+    /// Frame order of folders without a capture.toml.
+    #[arg(long, value_enum)]
+    pub layout: Option<LayoutArg>,
+    /// Projector size WxH (needed with --layout).
+    #[arg(long, value_parser = parse_size)]
+    pub projector: Option<(u32, u32)>,
+    /// Half side of the window of decoded pixels around each corner for its local homography, px.
+    #[arg(long, default_value_t = 20)]
+    pub window: usize,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: BoardArgs,
+}
+
+/// Options of `lumetric calibrate camera`.
+#[derive(Debug, Args)]
+pub struct CameraArgs {
+    /// Images of the board, or folders of them (every image in a folder is one view).
+    #[arg(required = true)]
+    pub images: Vec<PathBuf>,
+    /// Shared options.
+    #[command(flatten)]
+    pub common: BoardArgs,
+}
+
+/// The board's corners in its own plane, mm, in [`detect_chessboard`]'s order.
+fn object_points(board: (usize, usize), square: f64) -> Vec<[f64; 2]> {
+    (0..board.1).flat_map(|r| (0..board.0).map(move |c| [c as f64 * square, r as f64 * square])).collect()
+}
+
+/// One view of `calibrate rig`: its name, white frame, corners and decoded correspondence.
+struct RigView {
+    name: String,
+    white_path: PathBuf,
+    white: Frame,
+    corners: Vec<[f64; 2]>,
+    projector: Vec<Option<[f64; 2]>>,
+    corr: Correspondence,
+}
+
+fn load_rig_view(dir: &Path, args: &RigArgs, layout: Option<lumetric::io::manifest::Layout>) -> Result<RigView> {
+    let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
+    let capture = load_capture(dir, layout, policy)?;
+    let white_index = capture
+        .kinds
+        .iter()
+        .position(|k| *k == FrameKind::White)
+        .with_context(|| format!("{}: the capture has no white frame to find the chessboard in", dir.display()))?;
+    let white_path = capture.files[white_index].clone();
+    let white = lumetric::io::read_frame_with(&white_path, policy)?;
+    let corners = detect_chessboard(&white, args.common.board).with_context(|| format!("{}", white_path.display()))?;
+    let codec = capture.manifest.codec()?;
+    let corr = codec.decode(&capture.frames, &capture.kinds).with_context(|| format!("{}", dir.display()))?;
+    let opts = ProjectorCornerOptions { half_window_px: args.window, ..ProjectorCornerOptions::default() };
+    let projector = projector_corners(&corr, &corners, &opts).into_iter().map(|c| c.projector).collect();
+    let name = dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned());
+    Ok(RigView { name, white_path, white, corners, projector, corr })
+}
+
+fn camera_opts(common: &BoardArgs) -> CameraCalibOptions {
+    CameraCalibOptions { fix_k3: !common.free_k3, ..CameraCalibOptions::default() }
+}
+
+/// Runs `lumetric calibrate rig`.
+pub fn rig(args: &RigArgs) -> Result<()> {
+    let t0 = Instant::now();
+    if !(args.common.square.is_finite() && args.common.square > 0.0) {
+        bail!("--square {}: expected the positive side of one square, mm", args.common.square);
+    }
+    let inputs: Vec<&Path> = args.captures.iter().map(PathBuf::as_path).collect();
+    let out = prepare_out_dir(&args.common.out, &inputs)?;
+    let layout = layout_from_args(args.layout, args.projector)?;
+    let views: Vec<RigView> =
+        args.captures.par_iter().map(|d| load_rig_view(d, args, layout)).collect::<Result<_>>()?;
+    let (w, h) = views[0].white.size();
+    for v in &views {
+        if v.white.size() != (w, h) {
+            bail!(
+                "{}: the frames are {}x{}, the first view's are {w}x{h}; calibrate one camera at one resolution",
+                v.white_path.display(),
+                v.white.size().0,
+                v.white.size().1
+            );
+        }
+    }
+    let projector_size = views[0].corr.projector_size;
+    let object = object_points(args.common.board, args.common.square);
+    let camera_views: Vec<BoardView> =
+        views.iter().map(|v| BoardView { object: object.clone(), image: v.corners.clone() }).collect();
+    let projector_views: Vec<BoardView> = views
+        .iter()
+        .map(|v| {
+            let (o, i): (Vec<_>, Vec<_>) =
+                object.iter().zip(&v.projector).filter_map(|(o, p)| p.map(|p| (*o, p))).unzip();
+            BoardView { object: o, image: i }
+        })
+        .collect();
+    let opts = StereoOptions {
+        camera: camera_opts(&args.common),
+        projector: camera_opts(&args.common),
+        ..StereoOptions::default()
+    };
+    let cal = calibrate_stereo(&camera_views, &projector_views, (w as u32, h as u32), projector_size, &opts)
+        .context("calibrating the camera and projector")?;
+    let solve_s = t0.elapsed().as_secs_f64();
+    let rig = to_rig(&cal);
+    rig.validate()?;
+
+    // Each pose's board, triangulated with the new calibration, against its plane.
+    let plane: Vec<serde_json::Value> =
+        views.par_iter().map(|v| board_plane(v, &rig, args.common.board, args.common.square)).collect::<Result<_>>()?;
+
+    write_rig_files(&out, &rig, &cal)?;
+    for (i, v) in views.iter().enumerate() {
+        let reproj_cam: Vec<Option<[f64; 2]>> =
+            object.iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
+        draw_view(&out.join(format!("view_{i:02}_{}.png", v.name)), &v.white, &v.corners, &reproj_cam)?;
+    }
+    let corners_json = json!({
+        "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square_mm": args.common.square},
+        "camera_size": [w, h],
+        "projector_size": [projector_size.0, projector_size.1],
+        "fix_k3": !args.common.free_k3,
+        "views": views.iter().map(|v| json!({
+            "name": v.name,
+            "white_image": v.white_path.canonicalize().unwrap_or_else(|_| v.white_path.clone()),
+            "object_mm": object,
+            "camera_px": v.corners,
+            "projector_px": v.projector,
+        })).collect::<Vec<_>>(),
+    });
+    write_json(&out.join("corners.json"), &corners_json)?;
+    let total_s = t0.elapsed().as_secs_f64();
+    let report = rig_report(&views, &cal, &rig, &plane, args, solve_s, total_s);
+    write_json(&out.join("report.json"), &report)?;
+    let text = rig_paragraph(&report);
+    lumetric::io::write_atomic(&out.join("report.txt"), |f| {
+        std::io::Write::write_all(f, format!("{text}\n").as_bytes())
+    })?;
+    println!("{text}");
+    Ok(())
+}
+
+fn project(model: &CameraModel, pose: &Pose, o: &[f64; 2]) -> Option<[f64; 2]> {
+    model.project(&pose.transform_point(&Vector3::new(o[0], o[1], 0.0))).map(|p| [p.x, p.y])
+}
+
+/// Triangulates the view's decoded pixels inside the board's corner quadrilateral and
+/// fits a plane: RMS distance, mm, in squares, and as a fraction of the board diagonal.
+fn board_plane(v: &RigView, rig: &Rig, board: (usize, usize), square: f64) -> Result<serde_json::Value> {
+    let map = triangulate(&v.corr, rig, &TriangulateOptions::default())?;
+    let (cols, rows) = board;
+    let quad = [v.corners[0], v.corners[cols - 1], v.corners[cols * rows - 1], v.corners[(rows - 1) * cols]];
+    let (w, h) = v.white.size();
+    let mut pts = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if v.corr.status.as_slice()[y * w + x] != Status::Valid as u8 || !inside(&quad, x as f64, y as f64) {
+                continue;
+            }
+            let p = map.points.as_slice()[y * w + x];
+            if p.iter().all(|c| c.is_finite()) {
+                pts.push([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
+            }
+        }
+    }
+    let diag = square * (((cols - 1) as f64).powi(2) + ((rows - 1) as f64).powi(2)).sqrt();
+    Ok(match board_plane_rms(&pts) {
+        Some((rms, _)) => json!({
+            "view": v.name, "points": pts.len(), "rms_mm": rms, "rms_squares": rms / square,
+            "rms_fraction_of_board_diagonal": rms / diag,
+        }),
+        None => json!({"view": v.name, "points": pts.len(), "rms_mm": null}),
+    })
+}
+
+/// Whether `(x, y)` lies inside the convex quadrilateral `q` (either winding).
+fn inside(q: &[[f64; 2]; 4], x: f64, y: f64) -> bool {
+    let mut sign = 0.0f64;
+    for i in 0..4 {
+        let (a, b) = (q[i], q[(i + 1) % 4]);
+        let c = (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
+        if c != 0.0 {
+            if sign != 0.0 && c.signum() != sign {
+                return false;
+            }
+            sign = c.signum();
+        }
+    }
+    true
+}
+
+fn write_rig_files(out: &Path, rig: &Rig, cal: &StereoCalibration) -> Result<()> {
+    let meta = RigMetadata {
+        rms_px: Some(cal.stereo_rms_px),
+        comment: Some(format!(
+            "lumetric calibrate rig: camera RMS {:.4} px, projector RMS {:.4} px, stereo RMS {:.4} px",
+            cal.camera_rms_px, cal.projector_rms_px, cal.stereo_rms_px
+        )),
+    };
+    let toml = rig.to_toml_string_with(&meta);
+    lumetric::io::write_atomic(&out.join("rig.toml"), |f| std::io::Write::write_all(f, toml.as_bytes()))?;
+    let mut fs = rig.to_file_storage(&OpenCvKeys::stereo())?;
+    fs.insert("cam_rms", FsNode::Real(cal.camera_rms_px));
+    fs.insert("proj_rms", FsNode::Real(cal.projector_rms_px));
+    fs.insert("stereo_rms", FsNode::Real(cal.stereo_rms_px));
+    let yml = fs.to_yaml_string();
+    let xml = fs.to_xml_string();
+    lumetric::io::write_atomic(&out.join("rig.yml"), |f| std::io::Write::write_all(f, yml.as_bytes()))?;
+    lumetric::io::write_atomic(&out.join("rig.xml"), |f| std::io::Write::write_all(f, xml.as_bytes()))?;
+    Ok(())
+}
+
+fn intrinsics_json(c: &CameraModel) -> serde_json::Value {
+    json!({
+        "width": c.width, "height": c.height, "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy,
+        "distortion_k1_k2_p1_p2_k3": c.distortion.to_array(),
+    })
+}
+
+fn rig_report(
+    views: &[RigView],
+    cal: &StereoCalibration,
+    rig: &Rig,
+    plane: &[serde_json::Value],
+    args: &RigArgs,
+    solve_s: f64,
+    total_s: f64,
+) -> serde_json::Value {
+    let p = &rig.projector_from_camera;
+    json!({
+        "views_used": views.iter().map(|v| v.name.clone()).collect::<Vec<_>>(),
+        "corners_per_view": views.iter().map(|v| v.corners.len()).collect::<Vec<_>>(),
+        "projector_corners_per_view": views.iter().map(|v| v.projector.iter().flatten().count()).collect::<Vec<_>>(),
+        "camera_rms_px": cal.camera_rms_px,
+        "projector_rms_px": cal.projector_rms_px,
+        "stereo_rms_px": cal.stereo_rms_px,
+        "per_view_camera_rms_px": cal.per_view_camera_rms_px,
+        "per_view_projector_rms_px": cal.per_view_projector_rms_px,
+        "separate_camera_rms_px": cal.initial_camera.rms_px,
+        "separate_projector_rms_px": cal.initial_projector.rms_px,
+        "outlier_views": cal.outlier_views,
+        "camera": intrinsics_json(&rig.camera),
+        "projector": intrinsics_json(&rig.projector),
+        "baseline_mm": rig.baseline_mm(),
+        "rotation_deg": p.rotation_angle().to_degrees(),
+        "projector_from_camera": {"rotation": p.rotation.transpose().as_slice(), "translation_mm": p.translation.as_slice()},
+        "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square_mm": args.common.square},
+        "fix_k3": !args.common.free_k3,
+        "board_plane_rms": plane,
+        "solve_s": solve_s,
+        "total_s": total_s,
+    })
+}
+
+fn rig_paragraph(r: &serde_json::Value) -> String {
+    let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    let planes: Vec<String> = r["board_plane_rms"]
+        .as_array()
+        .map(|a| a.iter().map(|p| format!("{:.3}", p["rms_mm"].as_f64().unwrap_or(f64::NAN))).collect())
+        .unwrap_or_default();
+    format!(
+        "Calibrated camera and projector from {} views ({} corners each): camera RMS {:.3} px, projector RMS {:.3} px, \
+         stereo RMS {:.3} px; camera fx {:.1} fy {:.1} px, projector fx {:.1} fy {:.1} px; baseline {:.2} mm, rotation {:.2}°. \
+         Each board triangulated with this calibration lies within [{}] mm RMS of its plane. {:.2} s in all.",
+        r["views_used"].as_array().map_or(0, Vec::len),
+        r["corners_per_view"][0],
+        f("camera_rms_px"),
+        f("projector_rms_px"),
+        f("stereo_rms_px"),
+        r["camera"]["fx"].as_f64().unwrap_or(f64::NAN),
+        r["camera"]["fy"].as_f64().unwrap_or(f64::NAN),
+        r["projector"]["fx"].as_f64().unwrap_or(f64::NAN),
+        r["projector"]["fy"].as_f64().unwrap_or(f64::NAN),
+        f("baseline_mm"),
+        f("rotation_deg"),
+        planes.join(", "),
+        f("total_s"),
+    )
+}
+
+/// Draws the detected corners (green crosses) and the reprojected ones (red
+/// squares) on the grey frame; corner 0, the board origin, is yellow.
+fn draw_view(path: &Path, frame: &Frame, detected: &[[f64; 2]], reprojected: &[Option<[f64; 2]>]) -> Result<()> {
+    let img = frame.to_f32();
+    let (w, h) = img.size();
+    let max = img.as_slice().iter().copied().fold(1.0f32, f32::max);
+    let mut rgb: Vec<u8> = img.as_slice().iter().flat_map(|&v| [(v / max * 255.0) as u8; 3]).collect();
+    let mut put = |x: i64, y: i64, c: [u8; 3]| {
+        if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+            let i = 3 * (y as usize * w + x as usize);
+            rgb[i..i + 3].copy_from_slice(&c);
+        }
+    };
+    // Marks scale with the image so they stay visible when it is shown small.
+    let arm = (w.max(h) / 100).max(6) as i64;
+    let box_ = arm / 2;
+    for (i, p) in detected.iter().enumerate() {
+        let (x, y) = (p[0].round() as i64, p[1].round() as i64);
+        let c = if i == 0 { [255, 255, 0] } else { [0, 255, 0] };
+        for d in -arm..=arm {
+            for t in 0..2 {
+                put(x + d, y + t, c);
+                put(x + t, y + d, c);
+            }
+        }
+    }
+    for p in reprojected.iter().flatten() {
+        let (x, y) = (p[0].round() as i64, p[1].round() as i64);
+        for d in -box_..=box_ {
+            put(x + d, y - box_, [255, 0, 0]);
+            put(x + d, y + box_, [255, 0, 0]);
+            put(x - box_, y + d, [255, 0, 0]);
+            put(x + box_, y + d, [255, 0, 0]);
+        }
+    }
+    lumetric::io::write_rgb_png(path, w, h, &rgb)?;
+    Ok(())
+}
+
+/// Runs `lumetric calibrate camera`.
+pub fn camera(args: &CameraArgs) -> Result<()> {
+    let t0 = Instant::now();
+    if !(args.common.square.is_finite() && args.common.square > 0.0) {
+        bail!("--square {}: expected the positive side of one square, mm", args.common.square);
+    }
+    let mut files = Vec::new();
+    for p in &args.images {
+        if p.is_dir() {
+            for n in lumetric::io::capture::list_images(p)? {
+                files.push(p.join(n));
+            }
+        } else {
+            files.push(p.clone());
+        }
+    }
+    if files.len() < 3 {
+        bail!("{} images, expected at least 3 views of the board at different tilts", files.len());
+    }
+    let inputs: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
+    let out = prepare_out_dir(&args.common.out, &inputs)?;
+    let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
+    let found: Vec<(Frame, Vec<[f64; 2]>)> = files
+        .par_iter()
+        .map(|f| {
+            let frame = lumetric::io::read_frame_with(f, policy)?;
+            let c = detect_chessboard(&frame, args.common.board).with_context(|| format!("{}", f.display()))?;
+            Ok((frame, c))
+        })
+        .collect::<Result<_>>()?;
+    let (w, h) = found[0].0.size();
+    for (f, (frame, _)) in files.iter().zip(&found) {
+        if frame.size() != (w, h) {
+            bail!("{}: {}x{}, the first image is {w}x{h}", f.display(), frame.size().0, frame.size().1);
+        }
+    }
+    let object = object_points(args.common.board, args.common.square);
+    let views: Vec<BoardView> =
+        found.iter().map(|(_, c)| BoardView { object: object.clone(), image: c.clone() }).collect();
+    let cal: CameraCalibration = calibrate_camera(&views, w as u32, h as u32, &camera_opts(&args.common))?;
+    for (i, (f, (frame, c))) in files.iter().zip(&found).enumerate() {
+        let reproj: Vec<Option<[f64; 2]>> = object.iter().map(|o| project(&cal.camera, &cal.poses[i], o)).collect();
+        let stem = f.file_stem().map_or_else(|| format!("{i}"), |s| s.to_string_lossy().into_owned());
+        draw_view(&out.join(format!("view_{i:02}_{stem}.png")), frame, c, &reproj)?;
+    }
+    let mut fs = FileStorage::new("camera");
+    let k = cal.camera.k_matrix();
+    fs.insert("camera_matrix", FsNode::Matrix(FsMatrix::new(3, 3, k.transpose().as_slice().to_vec())));
+    fs.insert(
+        "distortion_coefficients",
+        FsNode::Matrix(FsMatrix::new(1, 5, cal.camera.distortion.to_array().to_vec())),
+    );
+    fs.insert("image_width", FsNode::Int(i64::from(cal.camera.width)));
+    fs.insert("image_height", FsNode::Int(i64::from(cal.camera.height)));
+    fs.insert("avg_reprojection_error", FsNode::Real(cal.rms_px));
+    for (name, text) in [("camera.yml", fs.to_yaml_string()), ("camera.xml", fs.to_xml_string())] {
+        lumetric::io::write_atomic(&out.join(name), |f| std::io::Write::write_all(f, text.as_bytes()))?;
+    }
+    let cam_toml = toml::to_string(&cal.camera)?;
+    lumetric::io::write_atomic(&out.join("camera.toml"), |f| std::io::Write::write_all(f, cam_toml.as_bytes()))?;
+    let s = &cal.std_errors;
+    let report = json!({
+        "views_used": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+        "corners_per_view": found.iter().map(|(_, c)| c.len()).collect::<Vec<_>>(),
+        "camera_rms_px": cal.rms_px,
+        "per_view_camera_rms_px": cal.per_view_rms_px,
+        "outlier_views": cal.outlier_views,
+        "camera": intrinsics_json(&cal.camera),
+        "std_errors": {"fx": s.fx, "fy": s.fy, "cx": s.cx, "cy": s.cy, "k1": s.k1, "k2": s.k2, "p1": s.p1, "p2": s.p2, "k3": s.k3},
+        "fix_k3": !args.common.free_k3,
+        "total_s": t0.elapsed().as_secs_f64(),
+    });
+    write_json(&out.join("report.json"), &report)?;
+    for &i in &cal.outlier_views {
+        eprintln!(
+            "warning: {} reprojects with {:.3} px RMS, over 3× the median view: check its corners (view PNG) or drop it",
+            files[i].display(),
+            cal.per_view_rms_px[i]
+        );
+    }
+    println!(
+        "Calibrated the camera from {} views: RMS {:.3} px; fx {:.1} ± {:.1}, fy {:.1} ± {:.1}, cx {:.1} ± {:.1}, cy {:.1} ± {:.1} px; \
+         camera.yml, camera.xml, camera.toml, report.json and a PNG per view in {}",
+        files.len(),
+        cal.rms_px,
+        cal.camera.fx,
+        s.fx,
+        cal.camera.fy,
+        s.fy,
+        cal.camera.cx,
+        s.cx,
+        cal.camera.cy,
+        s.cy,
+        out.display()
+    );
+    Ok(())
+}
