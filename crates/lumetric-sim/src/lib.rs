@@ -34,6 +34,7 @@
 
 pub mod eval;
 pub mod qc;
+pub mod rail;
 pub mod rig;
 pub mod scene;
 pub mod scenes;
