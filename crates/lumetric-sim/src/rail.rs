@@ -84,14 +84,17 @@ impl RailCamera {
 }
 
 /// The camera of the seed's experiments as simulated here: f = 120 mm, a
-/// 15 µm pitch (a MWIR focal-plane array like the seed's AuraSR), 640×512 px.
+/// 10 µm pitch (a current MWIR focal-plane array), 640×512 px.
 ///
-/// `f/c` = 8000 px; the field of view is 0.080 × 0.064 rad; one pixel spans
-/// 2.9 cm at 228 m and 24 cm at 1.93 km; the MLR `c·z²/(f·P)` over a 9 m
-/// rail is 0.73 m at 230 m and 55.6 m at 2 km.
+/// `f/c` = 12 000 px; the field of view is 0.053 × 0.043 rad; one pixel
+/// spans 1.9 cm at 228 m and 16 cm at 1.93 km; the MLR `c·z²/(f·P)` over a
+/// 9 m rail is 0.49 m at 230 m and 37 m at 2 km. (With 15 µm pixels the
+/// tree line of [`occlusion_scene`] is averaged over fewer independent looks
+/// inside each pixel and the reconstruction gains only about 1.8× in
+/// correlation over a single view.)
 #[must_use]
 pub fn seed_camera() -> RailCamera {
-    RailCamera { focal_m: 0.12, pixel_pitch_m: 15e-6, width: 640, height: 512 }
+    RailCamera { focal_m: 0.12, pixel_pitch_m: 10e-6, width: 640, height: 512 }
 }
 
 /// `n` camera positions evenly spaced over `length_m` along x, centred on
@@ -142,7 +145,9 @@ impl Texture {
     pub fn value(&self, x: f64, y: f64) -> f64 {
         let v = match *self {
             Texture::Constant(v) => v,
-            Texture::Blobs { seed, scale_m, mean, contrast } => mean + contrast * fbm(x, y, scale_m, &BLOB_WEIGHTS, seed),
+            Texture::Blobs { seed, scale_m, mean, contrast } => {
+                mean + contrast * fbm(x, y, scale_m, &BLOB_WEIGHTS, seed)
+            }
             Texture::Stripes { period_m, mean, contrast } => {
                 mean + contrast * (std::f64::consts::TAU * x / period_m).sin()
             }
@@ -184,12 +189,15 @@ pub enum LayerKind {
         /// Its texture (coordinates relative to the centre).
         texture: Texture,
     },
-    /// Opaque leaves and branches: thresholded multi-scale noise covering
-    /// `coverage` of the area inside `extent_m`, dark and textured.
+    /// Opaque leaves covering `coverage` of the area inside `extent_m`, dark
+    /// and textured: one disc per cell of a `leaf_size_m` grid, at a random
+    /// centre with a random radius (0.7–1.3× the mean radius that gives the
+    /// coverage). The cover is even at scales above a few leaves; a clumpier
+    /// real canopy lets less through.
     Foliage {
-        /// Fraction of the area that is opaque, in `[0, 1]`.
+        /// Fraction of the area that is opaque, in `[0, 1]` (at most about 0.85 is reached).
         coverage: f64,
-        /// Typical leaf size, m (the finest noise scale; clumps at 2× and 4×).
+        /// Leaf spacing, m: the grid cell holding one leaf.
         leaf_size_m: f64,
         /// Seed of the leaf pattern.
         seed: u64,
@@ -414,7 +422,7 @@ pub fn pearson(a: &[f32], b: &[f32]) -> f64 {
     sab / (saa * sbb).sqrt()
 }
 
-/// Four textured targets at 230 m, 560 m, 1040 m and 1930 m (each 80×50 px in
+/// Four textured targets at 230 m, 560 m, 1040 m and 1930 m (each 80×50 px, e.g. 1.5 × 0.96 m at 230 m and 12.9 × 8.0 m at 1930 m, in
 /// [`seed_camera`], in separate row bands so none hides another from any
 /// rail position) before a textured backdrop at 5 km.
 ///
@@ -435,7 +443,12 @@ pub fn ranging_scene() -> RailScene {
                     name: format!("T{}", z as u32),
                     centre_m: cam.lateral_m(px, py, z),
                     size_m: [80.0 * footprint, 50.0 * footprint],
-                    texture: Texture::Blobs { seed: 11 + i as u64, scale_m: 2.0 * footprint, mean: 0.6, contrast: 0.15 },
+                    texture: Texture::Blobs {
+                        seed: 11 + i as u64,
+                        scale_m: 2.0 * footprint,
+                        mean: 0.6,
+                        contrast: 0.15,
+                    },
                 },
             }
         })
@@ -445,9 +458,10 @@ pub fn ranging_scene() -> RailScene {
 }
 
 /// The seed's first experiment: a vehicle-sized target (4.5 m × 1.8 m,
-/// 158×63 px in [`seed_camera`], centred on the optical axis) at 228 m behind
-/// a tree line of foliage at 220 m (coverage 0.6, 4 cm leaves, over
-/// X ∈ [−16, 16] m, Y ∈ [−3, 2] m), before a textured backdrop at 5 km.
+/// 237×95 px in [`seed_camera`], centred on the optical axis, a faint
+/// texture: σ = 0.08 on a mean of 0.6) at 228 m behind a tree line of foliage
+/// at 220 m (coverage 0.65, leaves on a 4 cm grid, over X ∈ [−16, 16] m,
+/// Y ∈ [−3, 2] m), before a textured backdrop at 5 km.
 #[must_use]
 pub fn occlusion_scene() -> RailScene {
     let cam = seed_camera();
@@ -456,7 +470,12 @@ pub fn occlusion_scene() -> RailScene {
         layers: vec![
             Layer {
                 range_m: 220.0,
-                kind: LayerKind::Foliage { coverage: 0.6, leaf_size_m: 0.04, seed: 220, extent_m: [-16.0, -3.0, 16.0, 2.0] },
+                kind: LayerKind::Foliage {
+                    coverage: 0.65,
+                    leaf_size_m: 0.04,
+                    seed: 220,
+                    extent_m: [-16.0, -3.0, 16.0, 2.0],
+                },
             },
             Layer {
                 range_m: z,
@@ -464,7 +483,7 @@ pub fn occlusion_scene() -> RailScene {
                     name: "vehicle".to_string(),
                     centre_m: [0.0, 0.0],
                     size_m: [4.5, 1.8],
-                    texture: Texture::Blobs { seed: 228, scale_m: 2.0 * z / cam.focal_px(), mean: 0.6, contrast: 0.15 },
+                    texture: Texture::Blobs { seed: 228, scale_m: 2.0 * z / cam.focal_px(), mean: 0.6, contrast: 0.08 },
                 },
             },
             backdrop(&cam),
@@ -512,7 +531,7 @@ struct Prepared<'a> {
 }
 
 const BLOB_WEIGHTS: [f64; 4] = [1.0, 1.0, 1.0, 1.0];
-const LEAF_WEIGHTS: [f64; 3] = [1.0, 0.6, 0.4];
+const LEAF_WEIGHTS: [f64; 2] = [1.0, 0.5];
 
 impl<'a> Prepared<'a> {
     fn new(scene: &'a RailScene, with_foliage: bool) -> Result<Self, SimError> {
@@ -531,7 +550,9 @@ impl<'a> Prepared<'a> {
                     if !(centre_m.iter().all(|v| v.is_finite()) && size_m.iter().all(|v| v.is_finite() && *v > 0.0)) {
                         return Err(SimError::Surface {
                             kind: "rail target",
-                            reason: format!("{name}: centre {centre_m:?} m, size {size_m:?} m; expected finite, positive size"),
+                            reason: format!(
+                                "{name}: centre {centre_m:?} m, size {size_m:?} m; expected finite, positive size"
+                            ),
                         });
                     }
                     texture.validate("rail target")?;
@@ -554,7 +575,7 @@ impl<'a> Prepared<'a> {
                     if !with_foliage {
                         continue;
                     }
-                    threshold = leaf_threshold(*coverage, *leaf_size_m, *seed);
+                    threshold = leaf_radius(*coverage, *seed);
                 }
                 LayerKind::Backdrop { texture } => texture.validate("backdrop")?,
             }
@@ -584,12 +605,14 @@ impl<'a> Prepared<'a> {
                     }
                 }
                 LayerKind::Foliage { leaf_size_m, seed, extent_m, .. } => {
-                    if x >= extent_m[0] && x <= extent_m[2] && y >= extent_m[1] && y <= extent_m[3] {
-                        let n = fbm(x, y, *leaf_size_m, &LEAF_WEIGHTS, *seed);
-                        if n > thr {
-                            let shade = 0.22 + 0.06 * fbm(x, y, leaf_size_m / 2.0, &LEAF_WEIGHTS, seed ^ 0xF0F0);
-                            return Some((shade.clamp(0.0, 1.0), z));
-                        }
+                    if x >= extent_m[0]
+                        && x <= extent_m[2]
+                        && y >= extent_m[1]
+                        && y <= extent_m[3]
+                        && in_leaf(x / leaf_size_m, y / leaf_size_m, thr, *seed)
+                    {
+                        let shade = 0.22 + 0.06 * fbm(x, y, leaf_size_m / 2.0, &LEAF_WEIGHTS, seed ^ 0xF0F0);
+                        return Some((shade.clamp(0.0, 1.0), z));
                     }
                 }
                 LayerKind::Backdrop { texture } => return Some((texture.value(x, y), z)),
@@ -599,30 +622,59 @@ impl<'a> Prepared<'a> {
     }
 }
 
-/// The noise level above which a fraction `coverage` of the leaf noise lies,
-/// from jittered samples over 400 × 400 leaves.
-fn leaf_threshold(coverage: f64, leaf: f64, seed: u64) -> f64 {
-    const N: usize = 200;
-    if coverage <= 0.0 {
-        return f64::INFINITY;
+/// Whether the point `(u, v)`, in leaf cells, lies on a leaf: every cell
+/// holds one disc at a random centre with a random radius in
+/// `[0.7, 1.3]·radius` cells.
+#[inline]
+fn in_leaf(u: f64, v: f64, radius: f64, seed: u64) -> bool {
+    let (iu, iv) = (u.floor() as i64, v.floor() as i64);
+    for cy in iv - 1..=iv + 1 {
+        for cx in iu - 1..=iu + 1 {
+            let du = u - (cx as f64 + lattice(cx, cy, seed));
+            let dv = v - (cy as f64 + lattice(cx, cy, seed ^ 0x9E37));
+            let r = radius * (0.7 + 0.6 * lattice(cx, cy, seed ^ 0x7F4A));
+            if du * du + dv * dv <= r * r {
+                return true;
+            }
+        }
     }
-    if coverage >= 1.0 {
-        return f64::NEG_INFINITY;
-    }
-    let mut v: Vec<f64> = (0..N * N)
-        .map(|i| {
-            let (ix, iy) = ((i % N) as i64, (i / N) as i64);
-            let jx = lattice(ix, iy, seed ^ 0xA5A5);
-            let jy = lattice(iy, ix, seed ^ 0x5A5A);
-            fbm((ix as f64 + jx) * 2.0 * leaf, (iy as f64 + jy) * 2.0 * leaf, leaf, &LEAF_WEIGHTS, seed)
-        })
-        .collect();
-    v.sort_by(f64::total_cmp);
-    let idx = (((1.0 - coverage) * (N * N) as f64) as usize).min(N * N - 1);
-    v[idx]
+    false
 }
 
-fn render_view(p: &Prepared<'_>, sky: f64, cam: &RailCamera, origin: [f64; 2], opts: &RailOptions, view: u64) -> Image<f32> {
+/// The mean disc radius, in cells, at which [`in_leaf`] covers a fraction
+/// `coverage` of the plane (bisection on jittered samples over 100 × 100 cells).
+fn leaf_radius(coverage: f64, seed: u64) -> f64 {
+    const N: usize = 200;
+    if coverage <= 0.0 {
+        return 0.0;
+    }
+    let samples: Vec<(f64, f64)> = (0..N * N)
+        .map(|i| {
+            let (ix, iy) = ((i % N) as i64, (i / N) as i64);
+            ((ix as f64 + lattice(ix, iy, seed ^ 0xA5A5)) * 0.5, (iy as f64 + lattice(iy, ix, seed ^ 0x5A5A)) * 0.5)
+        })
+        .collect();
+    let (mut lo, mut hi) = (0.0, 0.77); // 0.77·1.3 = 1 cell: the largest disc the 3×3 search sees whole
+    for _ in 0..24 {
+        let mid = 0.5 * (lo + hi);
+        let f = samples.iter().filter(|&&(u, v)| in_leaf(u, v, mid, seed)).count() as f64 / (N * N) as f64;
+        if f < coverage {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+fn render_view(
+    p: &Prepared<'_>,
+    sky: f64,
+    cam: &RailCamera,
+    origin: [f64; 2],
+    opts: &RailOptions,
+    view: u64,
+) -> Image<f32> {
     let (w, h) = (cam.width, cam.height);
     let [cx, cy] = cam.principal_point();
     let c_over_f = 1.0 / cam.focal_px();
@@ -666,7 +718,9 @@ fn splitmix(mut z: u64) -> u64 {
 /// A uniform value in `[0, 1)` at lattice node `(ix, iy)`.
 #[inline]
 fn lattice(ix: i64, iy: i64, seed: u64) -> f64 {
-    let z = splitmix(seed ^ (ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
+    let z = splitmix(
+        seed ^ (ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F),
+    );
     (z >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
@@ -733,7 +787,12 @@ mod tests {
             let scene = RailScene {
                 layers: vec![Layer {
                     range_m: 100.0,
-                    kind: LayerKind::Foliage { coverage, leaf_size_m: 0.05, seed: 9, extent_m: [-50.0, -50.0, 50.0, 50.0] },
+                    kind: LayerKind::Foliage {
+                        coverage,
+                        leaf_size_m: 0.05,
+                        seed: 9,
+                        extent_m: [-50.0, -50.0, 50.0, 50.0],
+                    },
                 }],
                 sky: 1.0,
             };

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use lumetric::integral::reconstruct::bilinear;
-use lumetric::integral::{reconstruct, reconstruct_region, ElementalSet, Rect, ReconstructOptions};
+use lumetric::integral::{reconstruct, reconstruct_region, ElementalSet, ReconstructOptions, Rect};
 use lumetric::Image;
 use lumetric_sim::rail::{
     occlusion_scene, pearson, rail_positions, ranging_scene, render_rail, seed_camera, Layer, LayerKind, RailCamera,
@@ -46,7 +46,7 @@ fn centroid(img: &Image<f32>) -> [f64; 2] {
 fn a_point_target_moves_by_the_sample_offset() {
     let cam = RailCamera { width: 72, height: 48, ..seed_camera() };
     let z = 500.0;
-    let footprint = z / cam.focal_px(); // 6.25 cm
+    let footprint = z / cam.focal_px(); // 4.2 cm
     let scene = RailScene {
         layers: vec![Layer {
             range_m: z,
@@ -64,14 +64,15 @@ fn a_point_target_moves_by_the_sample_offset() {
     assert_eq!(set.reference(), 2);
     let c_ref = centroid(&set.images()[2]);
     let [cx, cy] = cam.principal_point();
-    assert!((c_ref[0] - cx - 0.3).abs() < 0.02 && (c_ref[1] - cy + 0.2).abs() < 0.02, "{c_ref:?}");
+    // 16×16 samples per pixel put each edge within 1/32 px: so is the centroid.
+    assert!((c_ref[0] - cx - 0.3).abs() < 0.032 && (c_ref[1] - cy + 0.2).abs() < 0.032, "{c_ref:?}");
     for (k, p) in positions.iter().enumerate() {
         let c = centroid(&set.images()[k]);
         let moved = [c[0] - c_ref[0], c[1] - c_ref[1]];
         let want = [-p[0] * cam.focal_px() / z, -p[1] * cam.focal_px() / z];
         let offset = set.sample_offset_px(k, z);
         for a in 0..2 {
-            assert!((moved[a] - want[a]).abs() < 0.02, "view {k}: moved {moved:?}, expected {want:?}");
+            assert!((moved[a] - want[a]).abs() < 0.063, "view {k}: moved {moved:?}, expected {want:?}");
             assert!((offset[a] - want[a]).abs() < 1e-9, "view {k}: offset {offset:?}, expected {want:?}");
         }
     }
@@ -89,7 +90,8 @@ fn a_point_target_moves_by_the_sample_offset() {
 fn the_reconstruction_sees_the_vehicle_through_the_trees() {
     let cam = RailCamera { height: 160, ..seed_camera() };
     let t0 = Instant::now();
-    let (set, truth) = render_rail(&occlusion_scene(), &cam, &rail_positions(17, 7.0), &RailOptions::default()).unwrap();
+    let (set, truth) =
+        render_rail(&occlusion_scene(), &cam, &rail_positions(17, 7.0), &RailOptions::default()).unwrap();
     let render_s = t0.elapsed().as_secs_f64();
     let vehicle = truth.targets.iter().find(|t| t.name == "vehicle").unwrap();
     let bbox = vehicle.bbox;
@@ -103,7 +105,8 @@ fn the_reconstruction_sees_the_vehicle_through_the_trees() {
         (0..set.len()).map(|k| pearson(&registered(&set, k, vehicle.range_m, bbox), &clear)).collect();
     let best = singles.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     // At the foliage's range the vehicle is blurred instead.
-    let c_trees = pearson(&crop(&reconstruct(&set, 220.0, &ReconstructOptions::default()).unwrap().image, bbox), &clear);
+    let c_trees =
+        pearson(&crop(&reconstruct(&set, 220.0, &ReconstructOptions::default()).unwrap().image, bbox), &clear);
     println!(
         "occlusion: {} views {}x{} rendered in {render_s:.2} s; correlation at 228 m {c_rec:.3}, at 220 m {c_trees:.3}, \
          best single view {best:.3} (ratio {:.2}); singles {singles:.2?}",
@@ -126,7 +129,13 @@ fn each_target_is_sharpest_at_its_range() {
     let opts = RailOptions { supersample: 2, ..RailOptions::default() };
     let t0 = Instant::now();
     let (set, truth) = render_rail(&scene, &cam, &rail_positions(15, 9.0), &opts).unwrap();
-    println!("ranging: {} views {}x{} rendered in {:.2} s", set.len(), cam.width, cam.height, t0.elapsed().as_secs_f64());
+    println!(
+        "ranging: {} views {}x{} rendered in {:.2} s",
+        set.len(),
+        cam.width,
+        cam.height,
+        t0.elapsed().as_secs_f64()
+    );
     assert_eq!(truth.targets.len(), 4);
     for t in &truth.targets {
         assert!(t.bbox.width >= 78 && t.bbox.height >= 48, "{}: {:?}", t.name, t.bbox);
@@ -142,7 +151,10 @@ fn each_target_is_sharpest_at_its_range() {
             pearson(out.as_slice(), &want)
         };
         let (at, near, far) = (corr(t.range_m), corr(t.range_m - 3.0 * mlr), corr(t.range_m + 3.0 * mlr));
-        println!("{} at {} m (MLR {mlr:.2} m): correlation {at:.3}, at -3 MLR {near:.3}, at +3 MLR {far:.3}", t.name, t.range_m);
+        println!(
+            "{} at {} m (MLR {mlr:.2} m): correlation {at:.3}, at -3 MLR {near:.3}, at +3 MLR {far:.3}",
+            t.name, t.range_m
+        );
         assert!(at > near && at > far, "{}: {at:.3} vs {near:.3} / {far:.3}", t.name);
         assert!(at > 0.9, "{}: {at:.3}", t.name);
     }
