@@ -247,7 +247,7 @@ pub struct RailOptions {
 }
 
 impl Default for RailOptions {
-    /// 3×3 supersampling, σ = 0.01 noise, 5 mm position errors (0.18 px at
+    /// 3×3 supersampling, σ = 0.01 noise, 5 mm position errors (0.26 px at
     /// 228 m), 8-bit output, seed 2.
     fn default() -> Self {
         Self { supersample: 3, noise_sigma: 0.01, position_error_m: 0.005, quantise_8bit: true, seed: 2 }
@@ -524,10 +524,10 @@ fn target_bbox(cam: &RailCamera, origin: [f64; 2], z: f64, centre: [f64; 2], siz
     }
 }
 
-/// Layers sorted front to back, foliage thresholds computed once.
+/// Layers sorted front to back, foliage leaf radii (cells) computed once.
 struct Prepared<'a> {
     layers: Vec<&'a Layer>,
-    thresholds: Vec<f64>,
+    leaf_radii: Vec<f64>,
 }
 
 const BLOB_WEIGHTS: [f64; 4] = [1.0, 1.0, 1.0, 1.0];
@@ -536,7 +536,7 @@ const LEAF_WEIGHTS: [f64; 2] = [1.0, 0.5];
 impl<'a> Prepared<'a> {
     fn new(scene: &'a RailScene, with_foliage: bool) -> Result<Self, SimError> {
         let mut layers = Vec::new();
-        let mut thresholds = Vec::new();
+        let mut leaf_radii = Vec::new();
         for l in &scene.layers {
             if !(l.range_m.is_finite() && l.range_m > 0.0) {
                 return Err(SimError::Surface {
@@ -544,7 +544,7 @@ impl<'a> Prepared<'a> {
                     reason: format!("range {} m, expected a positive finite range", l.range_m),
                 });
             }
-            let mut threshold = 0.0;
+            let mut leaf_radius_cells = 0.0;
             match &l.kind {
                 LayerKind::Target { name, centre_m, size_m, texture } => {
                     if !(centre_m.iter().all(|v| v.is_finite()) && size_m.iter().all(|v| v.is_finite() && *v > 0.0)) {
@@ -575,18 +575,18 @@ impl<'a> Prepared<'a> {
                     if !with_foliage {
                         continue;
                     }
-                    threshold = leaf_radius(*coverage, *seed);
+                    leaf_radius_cells = leaf_radius(*coverage, *seed);
                 }
                 LayerKind::Backdrop { texture } => texture.validate("backdrop")?,
             }
             layers.push(l);
-            thresholds.push(threshold);
+            leaf_radii.push(leaf_radius_cells);
         }
         let mut order: Vec<usize> = (0..layers.len()).collect();
         order.sort_by(|&a, &b| layers[a].range_m.total_cmp(&layers[b].range_m));
         Ok(Self {
             layers: order.iter().map(|&i| layers[i]).collect(),
-            thresholds: order.iter().map(|&i| thresholds[i]).collect(),
+            leaf_radii: order.iter().map(|&i| leaf_radii[i]).collect(),
         })
     }
 
@@ -594,7 +594,7 @@ impl<'a> Prepared<'a> {
     /// `(ox, oy, 0)` along `(u, v, 1)`.
     #[inline]
     fn hit(&self, o: [f64; 2], u: f64, v: f64) -> Option<(f64, f64)> {
-        for (l, &thr) in self.layers.iter().zip(&self.thresholds) {
+        for (l, &radius) in self.layers.iter().zip(&self.leaf_radii) {
             let z = l.range_m;
             let (x, y) = (o[0] + u * z, o[1] + v * z);
             match &l.kind {
@@ -609,7 +609,7 @@ impl<'a> Prepared<'a> {
                         && x <= extent_m[2]
                         && y >= extent_m[1]
                         && y <= extent_m[3]
-                        && in_leaf(x / leaf_size_m, y / leaf_size_m, thr, *seed)
+                        && in_leaf(x / leaf_size_m, y / leaf_size_m, radius, *seed)
                     {
                         let shade = 0.22 + 0.06 * fbm(x, y, leaf_size_m / 2.0, &LEAF_WEIGHTS, seed ^ 0xF0F0);
                         return Some((shade.clamp(0.0, 1.0), z));
@@ -627,9 +627,26 @@ impl<'a> Prepared<'a> {
 /// `[0.7, 1.3]·radius` cells.
 #[inline]
 fn in_leaf(u: f64, v: f64, radius: f64, seed: u64) -> bool {
-    let (iu, iv) = (u.floor() as i64, v.floor() as i64);
-    for cy in iv - 1..=iv + 1 {
-        for cx in iu - 1..=iu + 1 {
+    let (uf, vf) = (u.floor(), v.floor());
+    let (iu, iv) = (uf as i64, vf as i64);
+    let (fu, fv) = (u - uf, v - vf);
+    let r_max = 1.3 * radius;
+    // A disc centred in a neighbouring cell is at least the distance to that
+    // cell away: skip the cells no disc of radius `r_max` can reach from there.
+    let reach = |d: i64, f: f64| match d {
+        -1 => f <= r_max,
+        1 => 1.0 - f <= r_max,
+        _ => true,
+    };
+    for dy in [0i64, -1, 1] {
+        if !reach(dy, fv) {
+            continue;
+        }
+        for dx in [0i64, -1, 1] {
+            if !reach(dx, fu) {
+                continue;
+            }
+            let (cx, cy) = (iu + dx, iv + dy);
             let du = u - (cx as f64 + lattice(cx, cy, seed));
             let dv = v - (cy as f64 + lattice(cx, cy, seed ^ 0x9E37));
             let r = radius * (0.7 + 0.6 * lattice(cx, cy, seed ^ 0x7F4A));
