@@ -35,6 +35,7 @@
 pub mod board;
 pub mod eval;
 pub mod qc;
+pub mod rail;
 pub mod rig;
 pub mod scene;
 pub mod scenes;
