@@ -17,9 +17,12 @@
 //!   bilinear samples; `O(x, y)` counts them.
 //! - Ranges in metres along the optical axis; shifts and disparities in pixels.
 
+pub mod corrections;
 pub mod reconstruct;
 
-pub use reconstruct::{reconstruct, reconstruct_region, ReconstructOptions, Reconstruction, ShiftRounding};
+pub use reconstruct::{
+    focal_stack, reconstruct, reconstruct_region, ReconstructOptions, Reconstruction, ShiftRounding,
+};
 
 use crate::image::Image;
 

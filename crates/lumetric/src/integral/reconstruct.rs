@@ -65,41 +65,278 @@ pub fn reconstruct_region(
     region_into(set, z_m, rect, opts, out, None)
 }
 
+fn check_range(field: &'static str, index: Option<usize>, z_m: f64) -> Result<(), IntegralError> {
+    if z_m.is_finite() && z_m > 0.0 {
+        return Ok(());
+    }
+    Err(IntegralError::Parameter {
+        field,
+        value: match index {
+            Some(i) => format!("{z_m} (entry {i})"),
+            None => z_m.to_string(),
+        },
+        expected: "a positive finite range in metres",
+    })
+}
+
+/// Reconstructs the whole reference grid at each range of `ranges_m`
+/// (metres), in order: one [`reconstruct`] per range.
+///
+/// # Errors
+/// Any range that is not positive and finite (every range is checked before
+/// any work; the message names the entry).
+pub fn focal_stack(
+    set: &ElementalSet,
+    ranges_m: &[f64],
+    opts: &ReconstructOptions,
+) -> Result<Vec<Reconstruction>, IntegralError> {
+    for (i, &z) in ranges_m.iter().enumerate() {
+        check_range("ranges_m", Some(i), z)?;
+    }
+    ranges_m.iter().map(|&z| reconstruct(set, z, opts)).collect()
+}
+
+/// The sampling offsets of every view at range `z_m`, rounded as asked.
+fn offsets(set: &ElementalSet, z_m: f64, rounding: ShiftRounding) -> Vec<[f64; 2]> {
+    (0..set.len())
+        .map(|k| {
+            let o = set.sample_offset_px(k, z_m);
+            match rounding {
+                ShiftRounding::Bilinear => o,
+                ShiftRounding::Integer => [o[0].round(), o[1].round()],
+            }
+        })
+        .collect()
+}
+
 fn region_into(
     set: &ElementalSet,
     z_m: f64,
     rect: Rect,
     opts: &ReconstructOptions,
     out: &mut Image<f32>,
-    mut overlap: Option<&mut Image<u16>>,
+    overlap: Option<&mut Image<u16>>,
 ) -> Result<(), IntegralError> {
-    if !(z_m.is_finite() && z_m > 0.0) {
-        return Err(IntegralError::Parameter {
-            field: "range",
-            value: z_m.to_string(),
-            expected: "a positive finite range in metres",
-        });
-    }
+    check_range("range", None, z_m)?;
     let (w, h) = set.size();
     if !rect.fits(w, h) {
         return Err(IntegralError::Outside { what: "region", rect, width: w, height: h });
     }
-    let offsets: Vec<[f64; 2]> = (0..set.len())
-        .map(|k| {
-            let o = set.sample_offset_px(k, z_m);
-            match opts.rounding {
-                ShiftRounding::Bilinear => o,
-                ShiftRounding::Integer => [o[0].round(), o[1].round()],
+    let offsets = offsets(set, z_m, opts.rounding);
+    shift_and_sum(set.images(), &offsets, rect, out.as_mut_slice(), overlap.map(Image::as_mut_slice));
+    Ok(())
+}
+
+/// One view's sampling plan: its offset split into whole and fractional
+/// pixels, and the reference columns and rows whose sample falls inside the
+/// view (the same test as [`bilinear`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ViewPlan {
+    /// Whole-pixel part of the x offset.
+    ix: isize,
+    /// Whole-pixel part of the y offset.
+    iy: isize,
+    /// Fractional x weight.
+    fx: f32,
+    /// Fractional y weight.
+    fy: f32,
+    /// Valid reference columns `[x_lo, x_hi)`.
+    x_lo: usize,
+    x_hi: usize,
+    /// Valid reference rows `[y_lo, y_hi)`.
+    y_lo: usize,
+    y_hi: usize,
+}
+
+/// The integers `i` in `[0, n)` with `0 ≤ i + o ≤ n − 1` evaluated in f64 as
+/// [`bilinear`] does, as `[lo, hi)`.
+fn valid_interval(o: f64, n: usize) -> (usize, usize) {
+    let top = (n - 1) as f64;
+    let ok_lo = |i: usize| i as f64 + o >= 0.0;
+    let ok_hi = |i: usize| i as f64 + o <= top;
+    // Start near the exact bound, then settle it with the same comparisons.
+    let mut lo = (-o).ceil().clamp(0.0, n as f64) as usize;
+    while lo > 0 && ok_lo(lo - 1) {
+        lo -= 1;
+    }
+    while lo < n && !ok_lo(lo) {
+        lo += 1;
+    }
+    let mut hi = ((top - o).floor() + 1.0).clamp(0.0, n as f64) as usize;
+    while hi < n && ok_hi(hi) {
+        hi += 1;
+    }
+    while hi > 0 && !ok_hi(hi - 1) {
+        hi -= 1;
+    }
+    (lo, hi.max(lo))
+}
+
+impl ViewPlan {
+    fn new(o: [f64; 2], w: usize, h: usize) -> Self {
+        let (fl_x, fl_y) = (o[0].floor(), o[1].floor());
+        // Offsets far outside the image leave an empty interval; clamp the
+        // whole part so that the casts stay in range.
+        let lim = (w.max(h) + 2) as f64;
+        let (ix, iy) = (fl_x.clamp(-lim, lim) as isize, fl_y.clamp(-lim, lim) as isize);
+        let (mut x_lo, mut x_hi) = valid_interval(o[0], w);
+        let (mut y_lo, mut y_hi) = valid_interval(o[1], h);
+        // Also keep the source index inside the image (rounding at the edge).
+        let clamp = |lo: &mut usize, hi: &mut usize, i: isize, n: usize| {
+            let a = (-i).max(0) as usize;
+            let b = (n as isize - i).clamp(0, n as isize) as usize;
+            *lo = (*lo).max(a);
+            *hi = (*hi).min(b).max(*lo);
+        };
+        clamp(&mut x_lo, &mut x_hi, ix, w);
+        clamp(&mut y_lo, &mut y_hi, iy, h);
+        Self { ix, iy, fx: (o[0] - fl_x) as f32, fy: (o[1] - fl_y) as f32, x_lo, x_hi, y_lo, y_hi }
+    }
+}
+
+/// What every output row needs: the images, plans and region.
+struct RowJob<'a> {
+    images: &'a [Image<f32>],
+    plans: &'a [ViewPlan],
+    rect: Rect,
+}
+
+/// Per-thread scratch: the row's sums and the overlap's difference array.
+struct RowScratch {
+    acc: Vec<f32>,
+    diff: Vec<i32>,
+}
+
+/// The fast shift-and-sum: each view's offset is the same everywhere, so its
+/// bilinear weights are constant and its valid columns and rows are
+/// intervals. Each output row adds, per view, a weighted sum of two (or four)
+/// source rows over the view's valid columns (straight loops that vectorise),
+/// and counts the overlap from the intervals. Rows run in parallel.
+pub(crate) fn shift_and_sum(
+    images: &[Image<f32>],
+    offsets: &[[f64; 2]],
+    rect: Rect,
+    out: &mut [f32],
+    overlap: Option<&mut [u16]>,
+) {
+    use rayon::prelude::*;
+    let (w, h) = images[0].size();
+    let plans: Vec<ViewPlan> = offsets.iter().map(|&o| ViewPlan::new(o, w, h)).collect();
+    let job = RowJob { images, plans: &plans, rect };
+    let rw = rect.width;
+    let init = || RowScratch { acc: vec![0.0; rw], diff: vec![0; rw + 1] };
+    match overlap {
+        Some(ov) => {
+            out.par_chunks_mut(rw).zip(ov.par_chunks_mut(rw)).enumerate().for_each_init(init, |s, (ry, (o, c))| {
+                row_dispatch(&job, rect.y0 + ry, o, Some(c), s);
+            })
+        }
+        None => out.par_chunks_mut(rw).enumerate().for_each_init(init, |s, (ry, o)| {
+            row_dispatch(&job, rect.y0 + ry, o, None, s);
+        }),
+    }
+}
+
+crate::simd::avx2_dispatch! {
+    /// [`row_kernel`], on AVX2 where the CPU has it.
+    fn row_dispatch / row_avx2 <> (
+        job: &RowJob<'_>, y: usize, out: &mut [f32], overlap: Option<&mut [u16]>, s: &mut RowScratch,
+    ) => row_kernel
+}
+
+/// One output row `y` (absolute) of the region.
+#[inline(always)]
+fn row_kernel(job: &RowJob<'_>, y: usize, out: &mut [f32], overlap: Option<&mut [u16]>, s: &mut RowScratch) {
+    let rect = job.rect;
+    let (x0, x1) = (rect.x0, rect.x0 + rect.width);
+    let (acc, diff) = (&mut s.acc[..], &mut s.diff[..]);
+    acc.fill(0.0);
+    diff.fill(0);
+    for (img, p) in job.images.iter().zip(job.plans) {
+        if y < p.y_lo || y >= p.y_hi {
+            continue;
+        }
+        let (lo, hi) = (p.x_lo.max(x0), p.x_hi.min(x1));
+        if lo >= hi {
+            continue;
+        }
+        diff[lo - x0] += 1;
+        diff[hi - x0] -= 1;
+        let (w, h) = img.size();
+        let sy0 = (y as isize + p.iy) as usize;
+        let sy1 = (sy0 + 1).min(h - 1);
+        let d = img.as_slice();
+        let r0 = &d[sy0 * w..sy0 * w + w];
+        let r1 = &d[sy1 * w..sy1 * w + w];
+        // Source column of the first output column.
+        let s0 = (lo as isize + p.ix) as usize;
+        let n = hi - lo;
+        // The last source column has no right neighbour: `bilinear` clamps it
+        // to itself; that pixel (at most one) is the tail.
+        let main = n.min((w - 1).saturating_sub(s0));
+        let a = &mut acc[lo - x0..hi - x0];
+        let (fx, fy) = (p.fx, if sy1 == sy0 { 0.0 } else { p.fy });
+        let (gx, gy) = (1.0 - fx, 1.0 - fy);
+        let (a_main, a_tail) = a.split_at_mut(main);
+        if fy == 0.0 {
+            if fx == 0.0 {
+                for (o, &v) in a_main.iter_mut().zip(&r0[s0..s0 + main]) {
+                    *o += v;
+                }
+            } else {
+                let (t0, t1) = (&r0[s0..s0 + main], &r0[s0 + 1..s0 + 1 + main]);
+                for ((o, &u), &v) in a_main.iter_mut().zip(t0).zip(t1) {
+                    *o += u * gx + v * fx;
+                }
             }
-        })
-        .collect();
-    // Plain reference loops; the fast kernel replaces this body.
+        } else if fx == 0.0 {
+            let (t0, b0) = (&r0[s0..s0 + main], &r1[s0..s0 + main]);
+            for ((o, &u), &v) in a_main.iter_mut().zip(t0).zip(b0) {
+                *o += u * gy + v * fy;
+            }
+        } else {
+            let (t0, t1) = (&r0[s0..s0 + main], &r0[s0 + 1..s0 + 1 + main]);
+            let (b0, b1) = (&r1[s0..s0 + main], &r1[s0 + 1..s0 + 1 + main]);
+            for ((((o, &u0), &u1), &v0), &v1) in a_main.iter_mut().zip(t0).zip(t1).zip(b0).zip(b1) {
+                *o += (u0 * gx + u1 * fx) * gy + (v0 * gx + v1 * fx) * fy;
+            }
+        }
+        for (i, o) in a_tail.iter_mut().enumerate() {
+            let sx = s0 + main + i;
+            let top = r0[sx] * gx + r0[sx] * fx;
+            let bottom = r1[sx] * gx + r1[sx] * fx;
+            *o += top * gy + bottom * fy;
+        }
+    }
+    let mut count = 0i32;
+    match overlap {
+        Some(ov) => {
+            for (((o, c), &a), &dd) in out.iter_mut().zip(ov.iter_mut()).zip(acc.iter()).zip(diff.iter()) {
+                count += dd;
+                *c = count as u16;
+                *o = if count > 0 { a / count as f32 } else { f32::NAN };
+            }
+        }
+        None => {
+            for ((o, &a), &dd) in out.iter_mut().zip(acc.iter()).zip(diff.iter()) {
+                count += dd;
+                *o = if count > 0 { a / count as f32 } else { f32::NAN };
+            }
+        }
+    }
+}
+
+/// The plain loops the fast kernel replaced: the test oracle.
+#[cfg(test)]
+pub(crate) fn region_oracle(set: &ElementalSet, offsets: &[[f64; 2]], rect: Rect) -> (Image<f32>, Image<u16>) {
+    let mut out = Image::new(rect.width, rect.height, 0.0f32);
+    let mut ov = Image::new(rect.width, rect.height, 0u16);
     for ry in 0..rect.height {
         for rx in 0..rect.width {
             let (x, y) = ((rect.x0 + rx) as f64, (rect.y0 + ry) as f64);
             let mut sum = 0.0f64;
             let mut count = 0u16;
-            for (img, o) in set.images().iter().zip(&offsets) {
+            for (img, o) in set.images().iter().zip(offsets) {
                 if let Some(v) = bilinear(img, x + o[0], y + o[1]) {
                     sum += f64::from(v);
                     count += 1;
@@ -107,12 +344,10 @@ fn region_into(
             }
             out.as_mut_slice()[ry * rect.width + rx] =
                 if count > 0 { (sum / f64::from(count)) as f32 } else { f32::NAN };
-            if let Some(ov) = overlap.as_deref_mut() {
-                ov.as_mut_slice()[ry * rect.width + rx] = count;
-            }
+            ov.as_mut_slice()[ry * rect.width + rx] = count;
         }
     }
-    Ok(())
+    (out, ov)
 }
 
 /// Bilinear sample at `(x, y)`, or `None` outside `[0, w−1] × [0, h−1]`.
@@ -169,6 +404,100 @@ mod tests {
         let off = reconstruct(&set, 25.0, &ReconstructOptions::default()).unwrap();
         let err_off = (0..32).map(|y| (off.image.get(10, y).unwrap() - truth.get(10, y).unwrap()).abs()).sum::<f32>();
         assert!(err_off > 0.1, "defocused reconstruction should differ: {err_off}");
+    }
+
+    /// A random set: random size, views on a rail or a grid, random
+    /// corrections, random texture.
+    fn random_set(rng: &mut rand_chacha::ChaCha8Rng, grid: bool) -> ElementalSet {
+        use rand::Rng;
+        let (w, h) = (rng.gen_range(5..40usize), rng.gen_range(4..30usize));
+        let n = rng.gen_range(1..10usize);
+        let views: Vec<View> = (0..n)
+            .map(|k| View {
+                name: format!("v{k}"),
+                position_m: [rng.gen_range(-0.05..0.05), if grid { rng.gen_range(-0.05..0.05) } else { 0.0 }],
+                correction_px: [rng.gen_range(-1.5..1.5), if grid { rng.gen_range(-1.5..1.5) } else { 0.0 }],
+            })
+            .collect();
+        let images = (0..n).map(|_| Image::from_fn(w, h, |_, _| rng.gen_range(0.0..1.0f32))).collect();
+        let reference = rng.gen_range(0..n);
+        ElementalSet::new(images, views, 0.1, 1e-5, reference).unwrap()
+    }
+
+    fn assert_same(fast: &Image<f32>, oracle: &Image<f32>, what: &str) {
+        assert_eq!(fast.size(), oracle.size());
+        for (i, (a, b)) in fast.as_slice().iter().zip(oracle.as_slice()).enumerate() {
+            assert!(
+                a.is_nan() == b.is_nan() && (a.is_nan() || (a - b).abs() < 1e-5),
+                "{what}: pixel {i}: fast {a}, oracle {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn fast_kernel_matches_the_plain_loops() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut checked_partial = 0;
+        for case in 0..120 {
+            // Every other case on the portable (non-AVX2) path.
+            crate::simd::FORCE_PORTABLE.store(case % 4 >= 2, std::sync::atomic::Ordering::Relaxed);
+            let set = random_set(&mut rng, case % 2 == 1);
+            // Ranges whose shifts go from a fraction of a pixel to beyond the image.
+            let z = rng.gen_range(2.0..400.0);
+            let (w, h) = set.size();
+            for rounding in [ShiftRounding::Bilinear, ShiftRounding::Integer] {
+                let opts = ReconstructOptions { rounding };
+                let fast = reconstruct(&set, z, &opts).unwrap();
+                let (img, ov) = region_oracle(&set, &offsets(&set, z, rounding), Rect::new(0, 0, w, h));
+                assert_eq!(fast.overlap.as_slice(), ov.as_slice(), "case {case} {rounding:?}: overlap");
+                checked_partial += usize::from(ov.as_slice().iter().any(|&c| c > 0 && usize::from(c) < set.len()));
+                assert_same(&fast.image, &img, &format!("case {case} {rounding:?}"));
+                let (rx, ry) = (rng.gen_range(0..w), rng.gen_range(0..h));
+                let rect = Rect::new(rx, ry, rng.gen_range(1..=w - rx), rng.gen_range(1..=h - ry));
+                let mut part = Image::new(1, 1, 0.0);
+                reconstruct_region(&set, z, rect, &opts, &mut part).unwrap();
+                let (img, _) = region_oracle(&set, &offsets(&set, z, rounding), rect);
+                assert_same(&part, &img, &format!("case {case} {rounding:?} region {rect:?}"));
+            }
+        }
+        crate::simd::FORCE_PORTABLE.store(false, std::sync::atomic::Ordering::Relaxed);
+        assert!(checked_partial > 50, "too few cases with partial overlap: {checked_partial}");
+    }
+
+    #[test]
+    fn whole_pixel_shifts_reach_the_last_column_and_row() {
+        // Offsets of exactly −1, 0, +1 px: the samples land on the image's
+        // last column/row, where `bilinear` clamps the neighbour.
+        let views: Vec<View> = [-1.0, 0.0, 1.0]
+            .iter()
+            .map(|&c| View { name: format!("c{c}"), position_m: [0.0; 2], correction_px: [c, c] })
+            .collect();
+        let images = (0..3).map(|k| Image::from_fn(7, 5, |x, y| (x * 10 + y + k * 100) as f32)).collect();
+        let set = ElementalSet::new(images, views, 0.1, 1e-5, 1).unwrap();
+        let fast = reconstruct(&set, 10.0, &ReconstructOptions::default()).unwrap();
+        let (img, ov) = region_oracle(&set, &offsets(&set, 10.0, ShiftRounding::Bilinear), Rect::new(0, 0, 7, 5));
+        assert_eq!(fast.overlap.as_slice(), ov.as_slice());
+        assert_same(&fast.image, &img, "whole-pixel shifts");
+        assert_eq!(*fast.overlap.get(0, 0).unwrap(), 2);
+        assert_eq!(*fast.overlap.get(6, 4).unwrap(), 2);
+        assert_eq!(*fast.overlap.get(3, 2).unwrap(), 3);
+    }
+
+    #[test]
+    fn focal_stack_is_one_reconstruction_per_range_and_names_a_bad_one() {
+        let (set, _) = plane_rail(40.0, 4);
+        let opts = ReconstructOptions::default();
+        let stack = focal_stack(&set, &[30.0, 40.0, 55.0], &opts).unwrap();
+        assert_eq!(stack.len(), 3);
+        for (r, z) in stack.iter().zip([30.0, 40.0, 55.0]) {
+            let one = reconstruct(&set, z, &opts).unwrap();
+            assert_eq!(r.overlap.as_slice(), one.overlap.as_slice());
+            assert_same(&r.image, &one.image, "stack entry");
+        }
+        let e = focal_stack(&set, &[30.0, f64::NAN, 55.0], &opts).unwrap_err().to_string();
+        assert!(e.contains("ranges_m") && e.contains("entry 1"), "{e}");
+        assert!(focal_stack(&set, &[], &opts).unwrap().is_empty());
     }
 
     #[test]

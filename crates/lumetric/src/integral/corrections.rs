@@ -1,0 +1,1 @@
+//! Fine position corrections (placeholder, filled below).
