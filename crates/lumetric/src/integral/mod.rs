@@ -111,6 +111,16 @@ pub enum IntegralError {
         /// Image height.
         height: usize,
     },
+    /// A view does not see enough of a target to be matched.
+    #[error("view {name} sees less than half of the {what} {rect:?} at every shift searched")]
+    Unseen {
+        /// The view's name.
+        name: String,
+        /// What the rectangle is (e.g. "target").
+        what: &'static str,
+        /// The rectangle, on the reference grid.
+        rect: Rect,
+    },
     /// A manifest or preset could not be read.
     #[error("{path}: {why}")]
     Manifest {

@@ -1,0 +1,64 @@
+//! Shift-and-sum throughput: 81 views (a 9×9 grid, 1 cm pitch) of 512×512
+//! synthetic views of a textured plane at 37.3 m, f = 50 mm, pixel 5 µm
+//! (2.681 px of disparity per grid step, fractional on purpose).
+//!
+//! Run: `cargo bench -p lumetric --bench integral`
+//!
+//! - `plane`: one bilinear reconstruction (with overlap) at the plane's range.
+//! - `focal_stack_64`: 64 ranges from 25 m to 60 m.
+//!
+//! Throughput is counted as output pixels × views per second. The views are
+//! the closed-form texture of `scripts/integral_numpy_compare.py` (same
+//! formula, same set), so no data is exchanged.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use lumetric::image::Image;
+use lumetric::integral::{focal_stack, reconstruct, ElementalSet, ReconstructOptions, View};
+
+const SIZE: usize = 512;
+const GRID: usize = 9;
+const PITCH_M: f64 = 0.01;
+const FOCAL_M: f64 = 0.05;
+const PIXEL_M: f64 = 5e-6;
+const PLANE_M: f64 = 37.3;
+
+/// The texture (same as the numpy script).
+fn tex(x: f64, y: f64) -> f32 {
+    (0.5 + 0.25 * (0.21 * x + 0.6 * (0.033 * y).sin()).sin() * (0.17 * y + 0.4).cos()
+        + 0.2 * (0.047 * x - 0.061 * y).sin()) as f32
+}
+
+/// View `k = row·9 + column` at `((column − 4), (row − 4))·pitch`; reference
+/// the centre view. View k sees the plane's point of reference pixel `p` at
+/// `p − X_k·f/(c·z)`, so its image is `tex(u + X_k·d, v + Y_k·d)`.
+fn grid_set() -> ElementalSet {
+    let d = FOCAL_M / PIXEL_M / PLANE_M;
+    let mut views = Vec::new();
+    let mut images = Vec::new();
+    for j in 0..GRID {
+        for i in 0..GRID {
+            let p = [(i as f64 - 4.0) * PITCH_M, (j as f64 - 4.0) * PITCH_M];
+            images.push(Image::from_fn(SIZE, SIZE, |u, v| tex(u as f64 + p[0] * d, v as f64 + p[1] * d)));
+            views.push(View { name: format!("r{j}c{i}"), position_m: p, correction_px: [0.0; 2] });
+        }
+    }
+    ElementalSet::new(images, views, FOCAL_M, PIXEL_M, GRID * GRID / 2).expect("set")
+}
+
+fn bench(c: &mut Criterion) {
+    let set = grid_set();
+    let opts = ReconstructOptions::default();
+    let per_plane = (SIZE * SIZE * set.len()) as u64;
+    let mut group = c.benchmark_group("integral");
+    group.sample_size(20);
+    group.throughput(Throughput::Elements(per_plane));
+    group.bench_function("plane_81x512x512", |b| b.iter(|| reconstruct(&set, PLANE_M, &opts).expect("plane")));
+    let ranges: Vec<f64> = (0..64).map(|i| 25.0 + 35.0 * f64::from(i) / 63.0).collect();
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(per_plane * ranges.len() as u64));
+    group.bench_function("focal_stack_64", |b| b.iter(|| focal_stack(&set, &ranges, &opts).expect("stack")));
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
