@@ -178,7 +178,7 @@ impl Template {
             return (hxx > 1e-12).then(|| [bx / hxx, 0.0]);
         }
         let det = hxx * hyy - hxy * hxy;
-        if !(det.abs() > 1e-12 * (hxx * hyy).max(1e-300)) {
+        if det.is_nan() || det.abs() <= 1e-12 * (hxx * hyy).max(1e-300) {
             return None;
         }
         Some([(hyy * bx - hxy * by) / det, (hxx * by - hxy * bx) / det])
