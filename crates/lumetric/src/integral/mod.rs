@@ -17,9 +17,12 @@
 //!   bilinear samples; `O(x, y)` counts them.
 //! - Ranges in metres along the optical axis; shifts and disparities in pixels.
 
+pub mod corrections;
 pub mod reconstruct;
 
-pub use reconstruct::{reconstruct, reconstruct_region, ReconstructOptions, Reconstruction, ShiftRounding};
+pub use reconstruct::{
+    focal_stack, reconstruct, reconstruct_region, ReconstructOptions, Reconstruction, ShiftRounding,
+};
 
 use crate::image::Image;
 
@@ -107,6 +110,16 @@ pub enum IntegralError {
         width: usize,
         /// Image height.
         height: usize,
+    },
+    /// A view does not see enough of a target to be matched.
+    #[error("view {name} sees less than half of the {what} {rect:?} at every shift searched")]
+    Unseen {
+        /// The view's name.
+        name: String,
+        /// What the rectangle is (e.g. "target").
+        what: &'static str,
+        /// The rectangle, on the reference grid.
+        rect: Rect,
     },
     /// A manifest or preset could not be read.
     #[error("{path}: {why}")]
