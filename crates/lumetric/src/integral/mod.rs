@@ -17,7 +17,10 @@
 //!   bilinear samples; `O(x, y)` counts them.
 //! - Ranges in metres along the optical axis; shifts and disparities in pixels.
 
+pub mod range;
+pub mod rangemap;
 pub mod reconstruct;
+pub mod watershed;
 
 pub use reconstruct::{reconstruct, reconstruct_region, ReconstructOptions, Reconstruction, ShiftRounding};
 
