@@ -78,6 +78,11 @@ pub struct RangeSearchOptions {
     pub exclude_reference: bool,
     /// Sub-pixel or whole-pixel shifts.
     pub rounding: ShiftRounding,
+    /// Fraction of the covered pixels with the largest squared errors left
+    /// out of the SSE, in `[0, 0.5]` (default 0: the plain mean). A trimmed
+    /// SSE tolerates occlusions: pixels that other views see hidden behind a
+    /// nearer surface.
+    pub trim_fraction: f64,
 }
 
 impl Default for RangeSearchOptions {
@@ -89,6 +94,7 @@ impl Default for RangeSearchOptions {
             tolerance_px: 0.01,
             exclude_reference: true,
             rounding: ShiftRounding::Bilinear,
+            trim_fraction: 0.0,
         }
     }
 }
@@ -190,6 +196,9 @@ pub(crate) fn validate_options(opts: &RangeSearchOptions) -> Result<(), Integral
     if !finite_pos(opts.tolerance_px) {
         return Err(param("tolerance_px", opts.tolerance_px, "a positive finite number of pixels"));
     }
+    if !(0.0..=0.5).contains(&opts.trim_fraction) {
+        return Err(param("trim_fraction", opts.trim_fraction, "a fraction in [0, 0.5]"));
+    }
     Ok(())
 }
 
@@ -220,6 +229,7 @@ struct Search<'a> {
     baseline_max_m: f64,
     sum: Vec<f32>,
     count: Vec<u16>,
+    errors: Vec<f64>,
     curve: Vec<SsePoint>,
 }
 
@@ -265,6 +275,7 @@ impl<'a> Search<'a> {
             baseline_max_m,
             sum: vec![0.0; n],
             count: vec![0; n],
+            errors: Vec::with_capacity(n),
             curve: Vec::new(),
         })
     }
@@ -311,17 +322,23 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        let mut acc = 0.0f64;
-        let mut n = 0usize;
+        self.errors.clear();
         for i in 0..self.template.len() {
             if self.mask[i] && self.count[i] > 0 {
                 let r = self.sum[i] / f32::from(self.count[i]);
                 let e = f64::from(self.template[i] - r);
-                acc += e * e;
-                n += 1;
+                self.errors.push(e * e);
             }
         }
-        (2 * n >= self.n_mask && n > 0).then(|| (acc / n as f64, n))
+        let n = self.errors.len();
+        if !(2 * n >= self.n_mask && n > 0) {
+            return None;
+        }
+        let keep = (((1.0 - self.opts.trim_fraction) * n as f64).ceil() as usize).clamp(1, n);
+        if keep < n {
+            self.errors.select_nth_unstable_by(keep - 1, f64::total_cmp);
+        }
+        Some((self.errors[..keep].iter().sum::<f64>() / keep as f64, keep))
     }
 
     /// SSE at `d`, recorded in the curve; +∞ when not evaluable.

@@ -22,7 +22,9 @@ use crate::image::Image;
 /// Options of [`range_map`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeMapOptions {
-    /// The per-segment search.
+    /// The per-segment search (default: [`RangeSearchOptions::default`] with
+    /// `trim_fraction` 0.2, since a segment's border pixels are often hidden
+    /// from other views by a nearer segment).
     pub search: RangeSearchOptions,
     /// The segmentation of the reference image.
     pub watershed: WatershedOptions,
@@ -35,7 +37,7 @@ pub struct RangeMapOptions {
 impl Default for RangeMapOptions {
     fn default() -> Self {
         Self {
-            search: RangeSearchOptions::default(),
+            search: RangeSearchOptions { trim_fraction: 0.2, ..RangeSearchOptions::default() },
             watershed: WatershedOptions::default(),
             min_segment_px: 64,
             max_chip_px: 4096,
@@ -219,10 +221,10 @@ mod tests {
             && y >= FRONT.y0 as f64
             && y < (FRONT.y0 + FRONT.height) as f64;
         if inside {
-            (0.65 + 0.2 * (noise(xf, y) - 0.5)) as f32
+            (0.65 + 0.2 * (noise(xf / 2.5, y / 2.5) - 0.5)) as f32
         } else {
             let xb = x + b * 1e4 / 140.0;
-            (0.3 + 0.2 * (noise(xb + 500.0, y + 300.0) - 0.5)) as f32
+            (0.3 + 0.2 * (noise(xb / 2.5 + 500.0, y / 2.5 + 300.0) - 0.5)) as f32
         }
     }
 
@@ -230,10 +232,12 @@ mod tests {
     fn two_planes_get_their_ranges() {
         let set = rail_set(140, 64, 9, 0.02, 0.0, scene);
         let opts = RangeMapOptions {
-            search: RangeSearchOptions { z_min_m: 20.0, z_max_m: 400.0, ..RangeSearchOptions::default() },
+            search: RangeSearchOptions { z_min_m: 20.0, z_max_m: 400.0, ..RangeMapOptions::default().search },
             watershed: WatershedOptions { smooth_sigma_px: 2.0, h_fraction: 0.2, ..WatershedOptions::default() },
             min_segment_px: 64,
-            max_chip_px: 2048,
+            // One chip for the background: a window left of the plane would be
+            // mostly pixels the plane hides from the other views.
+            max_chip_px: 140 * 64,
         };
         let map = range_map(&set, &opts).unwrap();
         let (mut front_ok, mut front_n, mut back_ok, mut back_n) = (0, 0, 0, 0);
