@@ -245,7 +245,7 @@ mod tests {
             for x in 0..140 {
                 let z = f64::from(*map.range_m.get(x, y).unwrap());
                 let in_front =
-                    x >= FRONT.x0 && x < FRONT.x0 + FRONT.width && y >= FRONT.y0 && y < FRONT.y0 + FRONT.height;
+                    (FRONT.x0..FRONT.x0 + FRONT.width).contains(&x) && (FRONT.y0..FRONT.y0 + FRONT.height).contains(&y);
                 if in_front {
                     front_n += 1;
                     front_ok += usize::from((z - 50.0).abs() < set.mlr_m(50.0));
