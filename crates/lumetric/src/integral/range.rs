@@ -726,6 +726,7 @@ pub(crate) mod tests {
         assert!(e(opts(10.0, f64::INFINITY), r).contains("z_max_m"));
         assert!(e(RangeSearchOptions { tolerance_px: 0.0, ..opts(10.0, 50.0) }, r).contains("tolerance_px"));
         assert!(e(RangeSearchOptions { coarse_steps: 2, ..opts(10.0, 50.0) }, r).contains("coarse_steps"));
+        assert!(e(RangeSearchOptions { trim_fraction: 0.7, ..opts(10.0, 50.0) }, r).contains("trim_fraction"));
         assert!(e(opts(10.0, 50.0), Rect::new(60, 0, 16, 16)).contains("template"));
         assert!(e(opts(10.0, 50.0), Rect::new(0, 0, 0, 16)).contains("template"));
         let m = vec![false; 256];
