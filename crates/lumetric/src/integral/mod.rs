@@ -18,7 +18,10 @@
 //! - Ranges in metres along the optical axis; shifts and disparities in pixels.
 
 pub mod corrections;
+pub mod range;
+pub mod rangemap;
 pub mod reconstruct;
+pub mod watershed;
 
 pub use reconstruct::{
     focal_stack, reconstruct, reconstruct_region, ReconstructOptions, Reconstruction, ShiftRounding,
