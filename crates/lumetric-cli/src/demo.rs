@@ -37,6 +37,10 @@ pub struct DemoArgs {
     /// (dz/dφ = 385.5 µm/rad) and a ceramic part with a 315 µm step, scanned 100 times.
     #[arg(long)]
     pub phase: bool,
+    /// Run seed 002's integral-imaging experiments on the virtual rail instead: a
+    /// vehicle behind a tree line, and four targets ranged between 200 m and 2 km.
+    #[arg(long, conflicts_with = "phase")]
+    pub integral: bool,
     /// With --phase: repeated scans.
     #[arg(long, default_value_t = 100)]
     pub repeats: usize,
@@ -46,6 +50,9 @@ pub struct DemoArgs {
 pub fn run(args: &DemoArgs) -> Result<()> {
     if args.phase {
         return crate::inspect::phase_demo(args);
+    }
+    if args.integral {
+        return crate::demo_integral::run(args);
     }
     let t0 = Instant::now();
     let out = prepare_out_dir(&args.out, &[])?;

@@ -4,6 +4,7 @@ mod calib_rig;
 mod calibrate;
 mod decode;
 mod demo;
+mod demo_integral;
 mod inspect;
 mod patterns;
 mod reconstruct;

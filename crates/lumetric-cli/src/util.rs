@@ -58,3 +58,14 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
     lumetric::io::write_atomic(path, |w| std::io::Write::write_all(w, format!("{text}\n").as_bytes()))?;
     Ok(())
 }
+
+/// Writes a grey image scaled from its 0.5 % to 99.5 % percentiles (NaN black).
+pub fn write_grey_png(path: &Path, img: &lumetric::image::Image<f32>) -> Result<()> {
+    let mut v: Vec<f32> = img.as_slice().iter().copied().filter(|x| x.is_finite()).collect();
+    v.sort_by(f32::total_cmp);
+    let (lo, hi) = if v.is_empty() { (0.0, 1.0) } else { (v[v.len() / 200], v[(v.len() * 199) / 200]) };
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    let out = img.map(|&x| if x.is_finite() { ((x - lo) / span * 255.0).clamp(0.0, 255.0).round() as u8 } else { 0 });
+    lumetric::io::write_png_u8(path, &out)?;
+    Ok(())
+}

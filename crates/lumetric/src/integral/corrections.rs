@@ -114,6 +114,25 @@ pub fn apply(set: &mut ElementalSet, c: &Corrections) {
     }
 }
 
+/// Applies the estimate as camera **position** corrections instead: a shift
+/// `Δ_k` px measured at `range_m` is the position error `−Δ_k·c·z/f` m, which
+/// is added to the view's position (its `correction_px` is set to 0).
+///
+/// Pixel corrections ([`apply`]) model pointing errors, whose image shift is
+/// the same at every range; position errors shift an image by `e·f/(c·z)`,
+/// less the farther the target. A rail whose residual errors are positional
+/// (the virtual rail's) is corrected for all ranges only this way; one with
+/// pointing errors only by [`apply`]. Views beyond the estimate's length are
+/// left as they are.
+pub fn apply_as_positions(set: &mut ElementalSet, c: &Corrections, range_m: f64) {
+    let metres_per_px = set.pixel_pitch_m() * range_m / set.focal_m();
+    for (v, d) in set.views_mut().iter_mut().zip(&c.per_view_px) {
+        v.position_m[0] -= d[0] * metres_per_px;
+        v.position_m[1] -= d[1] * metres_per_px;
+        v.correction_px = [0.0, 0.0];
+    }
+}
+
 /// The reference's pixels inside the target and their gradients.
 struct Template {
     rect: Rect,
@@ -308,6 +327,24 @@ mod tests {
         apply(&mut set, &c);
         let after = err(&set);
         assert!(after < 0.005 && before > 5.0 * after, "max error before {before}, after {after}");
+    }
+
+    #[test]
+    fn position_errors_are_recovered_as_positions() {
+        // True positions are off by e_k metres: at 50 m that is e·f/(c·z) px.
+        let (f, c, z) = (0.1, 1e-5, 50.0);
+        let nominal: Vec<[f64; 2]> = (0..5).map(|k| [k as f64 * 0.01, 0.0]).collect();
+        let e_m = [0.0, 0.004, -0.0031, 0.0022, -0.0048];
+        let px: Vec<[f64; 2]> = e_m.iter().map(|e| [-e * f / (c * z), 0.0]).collect();
+        let mut set = plane(&nominal, &px, z);
+        let est = estimate_corrections(&set, Rect::new(40, 16, 40, 32), z, &CorrectionOptions::default()).unwrap();
+        apply_as_positions(&mut set, &est, z);
+        for (k, v) in set.views().iter().enumerate() {
+            let want = nominal[k][0] + e_m[k];
+            // 0.05 px at 50 m is 0.25 mm.
+            assert!((v.position_m[0] - want).abs() < 2.5e-4, "view {k}: {} vs {want}", v.position_m[0]);
+            assert_eq!(v.correction_px, [0.0, 0.0]);
+        }
     }
 
     #[test]
