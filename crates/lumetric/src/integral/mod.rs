@@ -17,6 +17,9 @@
 //!   bilinear samples; `O(x, y)` counts them.
 //! - Ranges in metres along the optical axis; shifts and disparities in pixels.
 
+pub mod homography;
+pub mod manifest;
+pub mod presets;
 pub mod reconstruct;
 
 pub use reconstruct::{reconstruct, reconstruct_region, ReconstructOptions, Reconstruction, ShiftRounding};

@@ -1,0 +1,205 @@
+//! Integral imaging on the public data sets in `shared/data` (HCI backgammon,
+//! VCR 5×5, AOS F0). Each test skips, saying why, when the data are absent.
+
+use std::path::{Path, PathBuf};
+
+use lumetric::image::Image;
+use lumetric::integral::homography::reconstruct_on_plane;
+use lumetric::integral::presets::{self, HciViews, AOS_FOV_DEG};
+use lumetric::integral::reconstruct::bilinear;
+use lumetric::integral::{reconstruct, reconstruct_region, ReconstructOptions, Rect};
+use nalgebra::Vector3;
+
+fn data(sub: &str) -> Option<PathBuf> {
+    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")).join(sub);
+    if p.is_dir() {
+        Some(p)
+    } else {
+        println!("skipped: {} is absent", p.display());
+        None
+    }
+}
+
+/// Mean squared central-difference gradient over the finite pixels.
+fn gradient_energy(img: &Image<f32>) -> f64 {
+    let (w, h) = img.size();
+    let (mut s, mut n) = (0.0f64, 0usize);
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let gx = f64::from(img[(x + 1, y)] - img[(x - 1, y)]) / 2.0;
+            let gy = f64::from(img[(x, y + 1)] - img[(x, y - 1)]) / 2.0;
+            let g = gx * gx + gy * gy;
+            if g.is_finite() {
+                s += g;
+                n += 1;
+            }
+        }
+    }
+    s / n.max(1) as f64
+}
+
+#[test]
+fn hci_row_ground_truth_warps_views_onto_the_centre() {
+    let Some(dir) = data("hci/backgammon-cross") else { return };
+    let hci = presets::hci(&dir, HciViews::Row).unwrap();
+    let set = &hci.set;
+    assert_eq!(set.len(), 9);
+    assert_eq!(set.views()[set.reference()].name, "input_Cam040.png");
+    let (w, h) = set.size();
+    assert_eq!((w, h), (512, 512));
+    let centre = &set.images()[set.reference()];
+    let border = 40;
+    for (k, label) in [(0usize, "col 0 (-4)"), (8, "col 8 (+4)")] {
+        let view = &set.images()[k];
+        let (mut warped, mut plain, mut n) = (0.0f64, 0.0f64, 0usize);
+        for y in border..h - border {
+            for x in border..w - border {
+                let d = f64::from(hci.gt_disparity[(x, y)]);
+                let o = set.sample_offset_at_disparity(k, hci.params.disparity_per_m(d));
+                let Some(v) = bilinear(view, x as f64 + o[0], y as f64 + o[1]) else { continue };
+                warped += f64::from((v - centre[(x, y)]).abs());
+                plain += f64::from((view[(x, y)] - centre[(x, y)]).abs());
+                n += 1;
+            }
+        }
+        let (warped, plain) = (255.0 * warped / n as f64, 255.0 * plain / n as f64);
+        println!(
+            "HCI backgammon {label}: mean |view - centre| warped by GT {warped:.2}, unwarped {plain:.2} grey levels"
+        );
+        assert!(warped < 2.0, "{label}: warped {warped}");
+        assert!(plain > warped + 2.0, "{label}: unwarped {plain} vs warped {warped}");
+    }
+    // Refocusing on GT-disparity planes: pixels whose GT is near a plane's
+    // disparity agree best with the centre view in that plane's reconstruction.
+    let planes = [-1.0, -0.5, 0.0, 0.4];
+    let recs: Vec<Image<f32>> = planes
+        .iter()
+        .map(|&d| {
+            let z = presets::disparity_to_range_m(&hci.params, d);
+            reconstruct(set, z, &ReconstructOptions::default()).unwrap().image
+        })
+        .collect();
+    for (i, &d) in planes.iter().enumerate() {
+        let mut err = vec![0.0f64; planes.len()];
+        let mut n = 0;
+        for y in border..h - border {
+            for x in border..w - border {
+                if (f64::from(hci.gt_disparity[(x, y)]) - d).abs() < 0.05 {
+                    n += 1;
+                    for (e, r) in err.iter_mut().zip(&recs) {
+                        *e += f64::from((r[(x, y)] - centre[(x, y)]).abs());
+                    }
+                }
+            }
+        }
+        let err: Vec<f64> = err.iter().map(|e| 255.0 * e / n.max(1) as f64).collect();
+        println!("HCI plane d = {d}: {n} px near it, error vs centre per plane {planes:?}: {err:.2?}");
+        assert!(n > 200, "too few pixels near d = {d}");
+        let best = (0..planes.len()).min_by(|&a, &b| err[a].total_cmp(&err[b])).unwrap();
+        assert_eq!(best, i, "pixels at d = {d} are best refocused at {}", planes[best]);
+    }
+}
+
+#[test]
+fn vcr_helmet_and_engine_focus_at_their_ranges() {
+    let Some(dir) = data("vcr-saii-5x5") else { return };
+    let set = presets::vcr(&dir).unwrap();
+    assert_eq!(set.len(), 25);
+    assert_eq!(set.size(), (640, 480));
+    assert_eq!(set.views()[set.reference()].name, "2_2.png");
+    // ROIs chosen on 2_2.png: the gold helmet (lower left) and the red
+    // engine body with its front wheel and brass lamps (right).
+    let helmet = Rect::new(100, 235, 165, 120);
+    let engine = Rect::new(330, 150, 220, 170);
+    let opts = ReconstructOptions::default();
+    let sharp = |rect: Rect, z: f64| {
+        let mut out = Image::new(1, 1, 0.0);
+        reconstruct_region(&set, z, rect, &opts, &mut out).unwrap();
+        gradient_energy(&out)
+    };
+    let (h83, h140) = (sharp(helmet, 0.083), sharp(helmet, 0.140));
+    let (e83, e140) = (sharp(engine, 0.083), sharp(engine, 0.140));
+    println!("VCR gradient energy: helmet z=83 mm {h83:.3e}, z=140 mm {h140:.3e}; engine z=83 mm {e83:.3e}, z=140 mm {e140:.3e}");
+    assert!(h83 > 1.2 * h140, "helmet should be sharper at 83 mm");
+    assert!(e140 > 1.2 * e83, "engine should be sharper at 140 mm");
+}
+
+/// Percentile-stretched 8-bit rendering (NaN → 0).
+fn to_u8(img: &Image<f32>) -> Image<u8> {
+    let mut v: Vec<f32> = img.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
+    v.sort_by(f32::total_cmp);
+    let (lo, hi) = (v[v.len() / 100], v[v.len() * 99 / 100].max(v[v.len() / 100] + 1e-6));
+    img.map(|&x| if x.is_finite() { ((x - lo) / (hi - lo) * 255.0).clamp(0.0, 255.0).round() as u8 } else { 0 })
+}
+
+/// Mean, RMS contrast (std/mean) and gradient energy over the central
+/// square where every reconstruction is well covered.
+fn stats(img: &Image<f32>) -> (f64, f64, f64) {
+    let crop = img.crop(96, 96, 320, 320).unwrap().to_image();
+    let v: Vec<f64> = crop.as_slice().iter().map(|&x| f64::from(x)).filter(|x| x.is_finite()).collect();
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / v.len() as f64;
+    (mean, var.sqrt() / mean, gradient_energy(&crop))
+}
+
+#[test]
+fn aos_ground_plane_scan_sees_through_the_canopy() {
+    let Some(dir) = data("aos-f0-thermal") else { return };
+    let opts = ReconstructOptions::default();
+    let mut best_overall: Option<(f64, f64, Image<f32>)> = None;
+    for fov in AOS_FOV_DEG {
+        let set = presets::aos(&dir, 7..=24, fov).unwrap();
+        assert_eq!(set.views.len(), 18);
+        let c = set.views[set.reference].centre();
+        println!("AOS fov {fov:.3}: f_px {:.1}, reference {} centre {c:.2?}", set.f_px, set.views[set.reference].name);
+        // Planes z = const (world), from 5 m to 45 m below the camera.
+        let score = |zw: f64| {
+            let r = reconstruct_on_plane(&set, Vector3::z(), zw, &opts).unwrap();
+            (stats(&r.image).2, r.image)
+        };
+        let mut scan: Vec<(f64, f64)> = Vec::new();
+        let mut best: Option<(f64, f64, Image<f32>)> = None;
+        let mut zw = c.z + 5.0;
+        while zw <= c.z + 45.0 {
+            let (g, img) = score(zw);
+            scan.push((zw, g));
+            if best.as_ref().is_none_or(|b| g > b.1) {
+                best = Some((zw, g, img));
+            }
+            zw += 2.5;
+        }
+        let (coarse, _, _) = best.clone().unwrap();
+        for dz in [-1.5, -1.0, -0.5, 0.5, 1.0, 1.5] {
+            let (g, img) = score(coarse + dz);
+            scan.push((coarse + dz, g));
+            if g > best.as_ref().unwrap().1 {
+                best = Some((coarse + dz, g, img));
+            }
+        }
+        scan.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let text: Vec<String> = scan.iter().map(|(z, g)| format!("{z:.1}:{:.2e}", g)).collect();
+        println!("AOS fov {fov:.3}: gradient energy by plane z_world: {}", text.join(" "));
+        let (zb, gb, img) = best.unwrap();
+        let single = &set.images[set.reference];
+        let (m1, c1, g1) = stats(single);
+        let (m2, c2, g2) = stats(&img);
+        println!(
+            "AOS fov {fov:.3}: best plane z_world = {zb:.2} (range {:.2} m below the camera); \
+             single frame mean {m1:.3} contrast {c1:.3} gradient {g1:.3e}; integral mean {m2:.3} contrast {c2:.3} gradient {gb:.3e}",
+            zb - c.z
+        );
+        assert!((g2 - gb).abs() < 1e-12);
+        // The integral differs measurably from one frame (occluders averaged out).
+        assert!((c2 - c1).abs() > 0.1 * c1 || (g2 - g1).abs() > 0.2 * g1, "contrast {c1} → {c2}, gradient {g1} → {g2}");
+        // A sharp plane exists: the best beats the worst of the scan clearly.
+        let worst = scan.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+        assert!(gb > 1.2 * worst, "flat scan: best {gb}, worst {worst}");
+        if best_overall.as_ref().is_none_or(|b| gb > b.1) {
+            best_overall = Some((zb, gb, img));
+        }
+    }
+    let (zb, _, img) = best_overall.unwrap();
+    let out = std::env::temp_dir().join("lumetric_aos_best.png");
+    lumetric::io::write_png_u8(&out, &to_u8(&img)).unwrap();
+    println!("AOS best reconstruction (plane z_world = {zb:.2}) written to {}", out.display());
+}
