@@ -71,7 +71,26 @@ fn hci_row_ground_truth_warps_views_onto_the_centre() {
     }
     // Refocusing on GT-disparity planes: pixels whose GT is near a plane's
     // disparity agree best with the centre view in that plane's reconstruction.
-    let planes = [-1.0, -0.5, 0.0, 0.4];
+    // Planes: the most populated 0.1 px GT bins, at least 0.4 px apart.
+    let mut bins = vec![0usize; 30];
+    for y in border..h - border {
+        for x in border..w - border {
+            let b = ((f64::from(hci.gt_disparity[(x, y)]) + 2.0) / 0.1).floor();
+            if (0.0..30.0).contains(&b) {
+                bins[b as usize] += 1;
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..30).collect();
+    order.sort_by_key(|&b| std::cmp::Reverse(bins[b]));
+    let mut planes: Vec<f64> = Vec::new();
+    for b in order {
+        let d = -2.0 + (b as f64 + 0.5) * 0.1;
+        if planes.len() < 3 && bins[b] > 500 && planes.iter().all(|p| (p - d).abs() >= 0.4) {
+            planes.push(d);
+        }
+    }
+    assert!(planes.len() >= 2, "GT histogram {bins:?}");
     let recs: Vec<Image<f32>> = planes
         .iter()
         .map(|&d| {
@@ -93,7 +112,7 @@ fn hci_row_ground_truth_warps_views_onto_the_centre() {
             }
         }
         let err: Vec<f64> = err.iter().map(|e| 255.0 * e / n.max(1) as f64).collect();
-        println!("HCI plane d = {d}: {n} px near it, error vs centre per plane {planes:?}: {err:.2?}");
+        println!("HCI plane d = {d:.2}: {n} px near it, error vs centre per plane {planes:.2?}: {err:.2?}");
         assert!(n > 200, "too few pixels near d = {d}");
         let best = (0..planes.len()).min_by(|&a, &b| err[a].total_cmp(&err[b])).unwrap();
         assert_eq!(best, i, "pixels at d = {d} are best refocused at {}", planes[best]);
@@ -155,18 +174,27 @@ fn aos_ground_plane_scan_sees_through_the_canopy() {
         // Planes z = const (world), from 5 m to 45 m below the camera.
         let score = |zw: f64| {
             let r = reconstruct_on_plane(&set, Vector3::z(), zw, &opts).unwrap();
-            (stats(&r.image).2, r.image)
+            // Only pixels every frame sees: near planes otherwise score the
+            // reference frame alone.
+            let n = set.views.len() as u16;
+            let mut img = r.image;
+            for (v, o) in img.as_mut_slice().iter_mut().zip(r.overlap.as_slice()) {
+                if *o < n {
+                    *v = f32::NAN;
+                }
+            }
+            (stats(&img).2, img)
         };
         let mut scan: Vec<(f64, f64)> = Vec::new();
         let mut best: Option<(f64, f64, Image<f32>)> = None;
-        let mut zw = c.z + 5.0;
-        while zw <= c.z + 45.0 {
+        let mut zw = c.z + 8.0;
+        while zw <= c.z + 48.0 {
             let (g, img) = score(zw);
             scan.push((zw, g));
             if best.as_ref().is_none_or(|b| g > b.1) {
                 best = Some((zw, g, img));
             }
-            zw += 2.5;
+            zw += 2.0;
         }
         let (coarse, _, _) = best.clone().unwrap();
         for dz in [-1.5, -1.0, -0.5, 0.5, 1.0, 1.5] {

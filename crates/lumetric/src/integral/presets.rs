@@ -304,8 +304,7 @@ pub fn aos(dir: &Path, frames: RangeInclusive<usize>, fov_deg: f64) -> Result<Po
     }
     let mut names = Vec::new();
     let mut views = Vec::new();
-    for i in first..=last {
-        let e = &entries[i];
+    for (i, e) in entries.iter().enumerate().take(last + 1).skip(first) {
         let file = e
             .get("imagefile")
             .and_then(|v| v.as_str())
