@@ -220,7 +220,7 @@ fn aos_ground_plane_scan_sees_through_the_canopy() {
         // The integral differs measurably from one frame (occluders averaged out).
         assert!((c2 - c1).abs() > 0.1 * c1 || (g2 - g1).abs() > 0.2 * g1, "contrast {c1} → {c2}, gradient {g1} → {g2}");
         // A sharp plane exists: the best beats the worst of the scan clearly.
-        let worst = scan.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+        let worst = scan.iter().map(|s| s.1).filter(|g| *g > 0.0).fold(f64::INFINITY, f64::min);
         assert!(gb > 1.2 * worst, "flat scan: best {gb}, worst {worst}");
         if best_overall.as_ref().is_none_or(|b| gb > b.1) {
             best_overall = Some((zb, gb, img));
