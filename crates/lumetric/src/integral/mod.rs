@@ -18,6 +18,9 @@
 //! - Ranges in metres along the optical axis; shifts and disparities in pixels.
 
 pub mod corrections;
+pub mod homography;
+pub mod manifest;
+pub mod presets;
 pub mod range;
 pub mod rangemap;
 pub mod reconstruct;
