@@ -9,7 +9,9 @@ use lumetric::integral::corrections::{apply, apply_as_positions, estimate_correc
 use lumetric::integral::range::{range_search, RangeSearchOptions, Reliability};
 use lumetric::integral::reconstruct::bilinear;
 use lumetric::integral::{reconstruct, ElementalSet, ReconstructOptions, Rect};
-use lumetric_sim::rail::{occlusion_scene, pearson, rail_positions, ranging_scene, render_rail, seed_camera, RailOptions};
+use lumetric_sim::rail::{
+    occlusion_scene, pearson, rail_positions, ranging_scene, render_rail, seed_camera, RailOptions,
+};
 use serde_json::json;
 
 use crate::demo::DemoArgs;
@@ -153,7 +155,11 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             t["error_m"].as_f64().unwrap_or(f64::NAN),
             t["mlr_m"].as_f64().unwrap_or(f64::NAN),
             t["estimated_range_uncorrected_m"].as_f64().unwrap_or(f64::NAN),
-            if t["used_for_corrections"].as_bool() == Some(true) { " [the known target of the corrections]" } else { "" },
+            if t["used_for_corrections"].as_bool() == Some(true) {
+                " [the known target of the corrections]"
+            } else {
+                ""
+            },
             if t["reliable"].as_bool() == Some(true) { "" } else { " (no reliable range)" }
         );
     }

@@ -73,10 +73,10 @@ pub struct ReconstructArgs {
     #[arg(long, value_delimiter = ',')]
     pub range_m: Vec<f64>,
     /// A focal stack instead: MIN,MAX,COUNT ranges in equal steps of disparity.
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',')]
     pub stack: Option<Vec<f64>>,
     /// AOS: the first and last frame index (e.g. 7,24).
-    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [7, 24])]
+    #[arg(long, value_delimiter = ',', default_values_t = [7, 24])]
     pub frames: Vec<usize>,
     /// AOS: horizontal field of view, degrees.
     #[arg(long, default_value_t = presets::AOS_FOV_DEG[0])]
@@ -96,10 +96,10 @@ pub struct RangeArgs {
     #[command(flatten)]
     pub set: SetArgs,
     /// Template chip in the reference view, X,Y,W,H pixels.
-    #[arg(long, value_delimiter = ',', num_args = 4)]
+    #[arg(long, value_delimiter = ',')]
     pub template: Vec<usize>,
     /// Search interval MIN,MAX, metres.
-    #[arg(long, value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_delimiter = ',')]
     pub z_range: Vec<f64>,
     /// Coarse scan steps (equal in disparity) before the bounded refinement.
     #[arg(long, default_value_t = 64)]
@@ -116,7 +116,7 @@ pub struct RangeMapArgs {
     #[command(flatten)]
     pub set: SetArgs,
     /// Search interval MIN,MAX, metres.
-    #[arg(long, value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_delimiter = ',')]
     pub z_range: Vec<f64>,
     /// Smallest segment ranged, pixels.
     #[arg(long)]
@@ -133,7 +133,7 @@ pub struct CorrectionsArgs {
     #[command(flatten)]
     pub set: SetArgs,
     /// The target of known range in the reference view, X,Y,W,H pixels.
-    #[arg(long, value_delimiter = ',', num_args = 4)]
+    #[arg(long, value_delimiter = ',')]
     pub target: Vec<usize>,
     /// Its known range, metres.
     #[arg(long)]
@@ -197,7 +197,8 @@ fn write_recon(out: &Path, stem: &str, r: &lumetric::integral::Reconstruction) -
     write_tiff_f32(&out.join(format!("{stem}.tiff")), &r.image)?;
     write_grey_png(&out.join(format!("{stem}.png")), &r.image)?;
     let overlap = r.overlap.map(|&c| f32::from(c));
-    let opts = PreviewOptions { unit: "views".into(), title: Some("overlap O(x,y)".into()), ..PreviewOptions::default() };
+    let opts =
+        PreviewOptions { unit: "views".into(), title: Some("overlap O(x,y)".into()), ..PreviewOptions::default() };
     write_preview(&out.join(format!("{stem}_overlap.png")), &overlap, &opts)?;
     Ok(())
 }
@@ -311,7 +312,11 @@ fn range_cmd(a: &RangeArgs) -> Result<()> {
             out.display()
         ),
         Reliability::NoReliableRange { reason } => {
-            println!("no reliable range: {reason} (best {:.3} m); range.json and sse.csv in {}", e.range_m, out.display())
+            println!(
+                "no reliable range: {reason} (best {:.3} m); range.json and sse.csv in {}",
+                e.range_m,
+                out.display()
+            )
         }
     }
     Ok(())
@@ -395,10 +400,8 @@ fn corrections_cmd(a: &CorrectionsArgs) -> Result<()> {
     apply(&mut set, &c);
     let out_dir = a.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(out_dir).with_context(|| format!("{}: cannot create", out_dir.display()))?;
-    let names: Vec<String> = paths
-        .iter()
-        .map(|p| p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string())
-        .collect();
+    let names: Vec<String> =
+        paths.iter().map(|p| p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string()).collect();
     manifest::save(&set, &names, &a.out)?;
     for (v, r) in set.views().iter().zip(&c.residual) {
         println!("{}: Δ = ({:+.3}, {:+.3}) px, residual {:.4}", v.name, v.correction_px[0], v.correction_px[1], r);

@@ -6,6 +6,7 @@ mod decode;
 mod demo;
 mod demo_integral;
 mod inspect;
+mod integral;
 mod patterns;
 mod reconstruct;
 mod simulate;
@@ -40,6 +41,9 @@ enum Command {
     Measure(inspect::MeasureArgs),
     /// Triangulate decoded maps with a calibrated rig into a point cloud, mesh and depth map.
     Reconstruct(reconstruct::ReconstructArgs),
+    /// Integral imaging: reconstruct elemental images at any range, range targets, make range maps.
+    #[command(subcommand)]
+    Integral(integral::IntegralCommand),
     /// Simulate a Gray-code or phase capture of a built-in scene (frames, capture.toml, rig.toml, truth).
     Simulate(simulate::SimulateArgs),
 }
@@ -55,6 +59,7 @@ fn run() -> anyhow::Result<()> {
         Command::Height(a) => inspect::height(a),
         Command::Measure(a) => inspect::measure(a),
         Command::Simulate(a) => simulate::run(a),
+        Command::Integral(c) => integral::run(c),
     }
 }
 

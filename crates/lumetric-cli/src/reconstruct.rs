@@ -48,7 +48,7 @@ pub struct ReconstructArgs {
     #[arg(long, default_value_t = 1.0)]
     pub max_ray_gap_mm: f64,
     /// Nearest and farthest accepted depth, mm, as MIN,MAX.
-    #[arg(long, value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_delimiter = ',')]
     pub z_range_mm: Option<Vec<f64>>,
     /// Mesh: drop triangles with an edge longer than this many pixel footprints.
     #[arg(long, default_value_t = 4.0)]
