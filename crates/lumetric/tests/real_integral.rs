@@ -6,8 +6,12 @@ use std::path::{Path, PathBuf};
 use lumetric::image::Image;
 use lumetric::integral::homography::reconstruct_on_plane;
 use lumetric::integral::presets::{self, HciViews, AOS_FOV_DEG};
+use lumetric::integral::range::{range_search, RangeSearchOptions, Reliability};
 use lumetric::integral::reconstruct::bilinear;
 use lumetric::integral::{reconstruct, reconstruct_region, ReconstructOptions, Rect};
+
+/// Bound on the cross set's median chip error, px (measured, with margin).
+const CROSS_BOUND_PX: f64 = 0.15;
 use nalgebra::Vector3;
 
 fn data(sub: &str) -> Option<PathBuf> {
@@ -230,4 +234,116 @@ fn aos_ground_plane_scan_sees_through_the_canopy() {
     let out = std::env::temp_dir().join("lumetric_aos_best.png");
     lumetric::io::write_png_u8(&out, &to_u8(&img)).unwrap();
     println!("AOS best reconstruction (plane z_world = {zb:.2}) written to {}", out.display());
+}
+
+/// Median of `v` (NaN for an empty slice); sorts in place.
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Value at fraction `q` of the sorted `v` (nearest rank).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// HCI search bounds: the disparity interval −2…+1 px (frustum_disp_min of
+/// the scene to one pixel beyond disp_max) as ranges; larger disparity is nearer.
+fn hci_search(params: &presets::HciParams) -> RangeSearchOptions {
+    let z_min_m = presets::disparity_to_range_m(params, 1.0);
+    let z_max_m = presets::disparity_to_range_m(params, -2.0);
+    assert!(z_min_m > 0.0 && z_max_m > z_min_m, "bounds {z_min_m} … {z_max_m}");
+    RangeSearchOptions { z_min_m, z_max_m, ..RangeSearchOptions::default() }
+}
+
+/// Ranges a 5 × 4 grid of 28 px chips over the whole scene (40 px border, no
+/// selection) and returns (median |error| over all chips, over reliable chips,
+/// number reliable, number of chips).
+fn hci_chips(views: HciViews, label: &str) -> Option<(f64, f64, usize, usize)> {
+    let dir = data("hci/backgammon-cross")?;
+    let hci = presets::hci(&dir, views).unwrap();
+    let (w, h) = hci.set.size();
+    let opts = hci_search(&hci.params);
+    let (border, size, nx, ny) = (40usize, 28usize, 5usize, 4usize);
+    let step_x = (w - 2 * border - size) / (nx - 1);
+    let step_y = (h - 2 * border - size) / (ny - 1);
+    println!("HCI backgammon {label} ({} views): chips {size}x{size} px, {nx}x{ny} grid", hci.set.len());
+    println!("  rect (x0,y0,w,h)   | GT med  p10..p90     | estimate | error   | reliability");
+    let (mut all, mut reliable, mut smooth, mut discontinuous) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let t0 = std::time::Instant::now();
+    for j in 0..ny {
+        for i in 0..nx {
+            let rect = Rect::new(border + i * step_x, border + j * step_y, size, size);
+            let mut gt: Vec<f64> = (rect.y0..rect.y0 + size)
+                .flat_map(|y| (rect.x0..rect.x0 + size).map(move |x| (x, y)))
+                .map(|p| f64::from(hci.gt_disparity[p]))
+                .collect();
+            let gt_med = median(&mut gt);
+            let (p10, p90) = (quantile(&gt, 0.1), quantile(&gt, 0.9));
+            let est = range_search(&hci.set, rect, &opts).unwrap();
+            let d = presets::range_m_to_disparity(&hci.params, est.range_m);
+            let err = d - gt_med;
+            let ok = est.reliability == Reliability::Reliable;
+            let rel = match &est.reliability {
+                Reliability::Reliable => "reliable".to_string(),
+                Reliability::NoReliableRange { reason } => format!("UNRELIABLE: {reason}"),
+            };
+            let disc = p90 - p10 > 0.3;
+            println!(
+                "  ({:3},{:3},{},{}) | {gt_med:+.3} {p10:+.2}..{p90:+.2}{} | {d:+.3}   | {err:+.3}  | {rel}",
+                rect.x0,
+                rect.y0,
+                size,
+                size,
+                if disc { " D" } else { "  " }
+            );
+            all.push(err.abs());
+            if ok {
+                reliable.push(err.abs());
+            }
+            if disc {
+                discontinuous.push(err.abs());
+            } else {
+                smooth.push(err.abs());
+            }
+        }
+    }
+    let n = all.len();
+    let nr = reliable.len();
+    let (m_all, m_rel) = (median(&mut all), median(&mut reliable));
+    let (m_s, m_d) = (median(&mut smooth), median(&mut discontinuous));
+    println!(
+        "HCI {label}: median |error| over all {n} chips (unreliable included) {m_all:.3} px; over the {nr} reliable {m_rel:.3} px; \
+         {} depth-continuous chips {m_s:.3} px, {} depth-discontinuous (GT p90-p10 > 0.3 px, marked D) {m_d:.3} px; \
+         max |error| {:.3} px; {:.1} ms per chip",
+        smooth.len(),
+        discontinuous.len(),
+        all[n - 1],
+        t0.elapsed().as_secs_f64() * 1e3 / n as f64
+    );
+    Some((m_all, m_rel, nr, n))
+}
+
+#[test]
+fn hci_row_template_chips_match_ground_truth_disparity() {
+    let Some((m_all, _, nr, n)) = hci_chips(HciViews::Row, "centre row") else { return };
+    assert!(n >= 10);
+    assert!(m_all <= 0.15, "median |error| {m_all} px over {n} chips (issue bar 0.15 px)");
+    assert!(nr * 2 > n, "only {nr} of {n} chips reliable");
+}
+
+#[test]
+fn hci_cross_template_chips_match_ground_truth_disparity() {
+    let Some((m_all, _, nr, n)) = hci_chips(HciViews::Cross, "cross") else { return };
+    assert!(n >= 10);
+    assert!(m_all <= CROSS_BOUND_PX, "median |error| {m_all} px over {n} chips");
+    assert!(nr * 2 > n, "only {nr} of {n} chips reliable");
 }
