@@ -7,7 +7,9 @@ use lumetric::image::Image;
 use lumetric::integral::homography::reconstruct_on_plane;
 use lumetric::integral::presets::{self, HciViews, AOS_FOV_DEG};
 use lumetric::integral::range::{range_search, RangeSearchOptions, Reliability};
+use lumetric::integral::rangemap::{range_map, RangeMapOptions};
 use lumetric::integral::reconstruct::bilinear;
+use lumetric::integral::watershed::WatershedOptions;
 use lumetric::integral::{reconstruct, reconstruct_region, ReconstructOptions, Rect};
 
 /// Bound on the cross set's median chip error, px (measured, with margin).
@@ -346,4 +348,125 @@ fn hci_cross_template_chips_match_ground_truth_disparity() {
     assert!(n >= 10);
     assert!(m_all <= CROSS_BOUND_PX, "median |error| {m_all} px over {n} chips");
     assert!(nr * 2 > n, "only {nr} of {n} chips reliable");
+}
+
+/// HCI metrics of a range map against the ground truth over a 15 px border
+/// crop: (BadPix(0.07) % with invalid pixels counted bad, BadPix % over valid
+/// pixels, coverage %, MSE×100 over valid pixels).
+fn hci_metrics(hci: &presets::HciSet, range_m: &Image<f32>) -> (f64, f64, f64, f64) {
+    let (w, h) = range_m.size();
+    let crop = 15;
+    let (mut total, mut valid, mut bad_valid, mut se) = (0usize, 0usize, 0usize, 0.0f64);
+    for y in crop..h - crop {
+        for x in crop..w - crop {
+            total += 1;
+            let z = f64::from(range_m[(x, y)]);
+            if !(z.is_finite() && z > 0.0) {
+                continue;
+            }
+            let e = presets::range_m_to_disparity(&hci.params, z) - f64::from(hci.gt_disparity[(x, y)]);
+            valid += 1;
+            se += e * e;
+            if e.abs() > 0.07 {
+                bad_valid += 1;
+            }
+        }
+    }
+    let bad_all = (bad_valid + total - valid) as f64 / total as f64 * 100.0;
+    let bad_valid_pct = bad_valid as f64 / valid.max(1) as f64 * 100.0;
+    (bad_all, bad_valid_pct, valid as f64 / total as f64 * 100.0, 100.0 * se / valid.max(1) as f64)
+}
+
+#[test]
+fn hci_row_range_map_metrics() {
+    let Some(dir) = data("hci/backgammon-cross") else { return };
+    let hci = presets::hci(&dir, HciViews::Row).unwrap();
+    let search = hci_search(&hci.params);
+    let base =
+        RangeMapOptions { search: RangeSearchOptions { trim_fraction: 0.2, ..search }, ..RangeMapOptions::default() };
+    // One finer segmentation, fixed here (not tuned on the metric): more
+    // smoothing so texture does not fragment basins, shallower basins kept,
+    // room for more segments.
+    let fine = RangeMapOptions {
+        watershed: WatershedOptions {
+            smooth_sigma_px: 2.5,
+            h_fraction: 0.05,
+            max_segments: 1024,
+            ..WatershedOptions::default()
+        },
+        ..base
+    };
+    for (label, opts) in [("default watershed", base), ("finer watershed (sigma 2.5, h 0.05, max 1024)", fine)] {
+        let t0 = std::time::Instant::now();
+        let map = range_map(&hci.set, &opts).unwrap();
+        let secs = t0.elapsed().as_secs_f64();
+        let rejected = map.per_segment.iter().filter(|s| s.rejected.is_some()).count();
+        let (bad, bad_valid, coverage, mse100) = hci_metrics(&hci, &map.range_m);
+        println!(
+            "HCI centre-row range map, {label}: {} segments ({rejected} rejected), {secs:.2} s; 15 px crop: \
+             BadPix(0.07) {bad:.1} % (invalid counted bad), {bad_valid:.1} % of valid pixels, coverage {coverage:.1} %, \
+             MSE×100 {mse100:.3} (valid pixels)",
+            map.segments.count
+        );
+        assert!(coverage > 30.0, "{label}: coverage {coverage} %");
+        assert!(mse100.is_finite(), "{label}: MSE×100 {mse100}");
+    }
+}
+
+#[test]
+fn vcr_helmet_nearer_than_engine_by_range_search() {
+    let Some(dir) = data("vcr-saii-5x5") else { return };
+    let set = presets::vcr(&dir).unwrap();
+    let opts = RangeSearchOptions { z_min_m: 0.03, z_max_m: 0.3, ..RangeSearchOptions::default() };
+    // Chips well inside the ROIs of `vcr_helmet_and_engine_focus_at_their_ranges`
+    // (helmet Rect(100,235,165,120), engine Rect(330,150,220,170)), chosen
+    // on 2_2.png: the helmet's left eye and brow; the engine's red front
+    // body with its white lettering.
+    let helmet_roi = Rect::new(100, 235, 165, 120);
+    let engine_roi = Rect::new(330, 150, 220, 170);
+    let helmet = Rect::new(130, 255, 48, 48);
+    let engine = Rect::new(440, 195, 48, 48);
+    let inside = |c: Rect, r: Rect| {
+        c.x0 >= r.x0 && c.y0 >= r.y0 && c.x0 + c.width <= r.x0 + r.width && c.y0 + c.height <= r.y0 + r.height
+    };
+    assert!(inside(helmet, helmet_roi) && inside(engine, engine_roi));
+    let mut out = Vec::new();
+    for (label, rect) in [("helmet", helmet), ("engine", engine)] {
+        let t0 = std::time::Instant::now();
+        let e = range_search(&set, rect, &opts).unwrap();
+        let sigma = e.sigma_range_m.map_or("none".to_string(), |s| format!("{:.2} mm", s * 1e3));
+        println!(
+            "VCR {label} chip ({},{},{},{}): range {:.1} mm, MLR {:.2} mm, sigma {sigma}, shift of outer view {:.2} px, {:?}, {:.1} ms",
+            rect.x0,
+            rect.y0,
+            rect.width,
+            rect.height,
+            e.range_m * 1e3,
+            e.mlr_m * 1e3,
+            e.shift_px,
+            e.reliability,
+            t0.elapsed().as_secs_f64() * 1e3
+        );
+        assert_eq!(e.reliability, Reliability::Reliable, "{label}");
+        out.push(e);
+    }
+    // Context, not asserted: other chips inside the engine ROI (its body is
+    // seen obliquely, so its parts lie at different ranges).
+    for rect in [Rect::new(345, 262, 48, 48), Rect::new(385, 180, 48, 48), Rect::new(490, 200, 48, 48)] {
+        let e = range_search(&set, rect, &opts).unwrap();
+        println!(
+            "VCR engine context chip ({},{},{},{}): range {:.1} mm, MLR {:.2} mm, {:?}",
+            rect.x0,
+            rect.y0,
+            rect.width,
+            rect.height,
+            e.range_m * 1e3,
+            e.mlr_m * 1e3,
+            e.reliability
+        );
+    }
+    let (h, g) = (&out[0], &out[1]);
+    assert!(h.range_m < g.range_m, "helmet {} m, engine {} m", h.range_m, g.range_m);
+    let mlr = h.mlr_m.max(g.mlr_m);
+    assert!(g.range_m - h.range_m > 3.0 * mlr, "ranges {} and {} m closer than 3 MLR ({mlr} m)", h.range_m, g.range_m);
 }
