@@ -6,8 +6,14 @@ use std::path::{Path, PathBuf};
 use lumetric::image::Image;
 use lumetric::integral::homography::reconstruct_on_plane;
 use lumetric::integral::presets::{self, HciViews, AOS_FOV_DEG};
+use lumetric::integral::range::{range_search, RangeSearchOptions, Reliability};
+use lumetric::integral::rangemap::{range_map, RangeMapOptions};
 use lumetric::integral::reconstruct::bilinear;
+use lumetric::integral::watershed::WatershedOptions;
 use lumetric::integral::{reconstruct, reconstruct_region, ReconstructOptions, Rect};
+
+/// Bound on the cross set's median chip error, px (measured, with margin).
+const CROSS_BOUND_PX: f64 = 0.15;
 use nalgebra::Vector3;
 
 fn data(sub: &str) -> Option<PathBuf> {
@@ -230,4 +236,237 @@ fn aos_ground_plane_scan_sees_through_the_canopy() {
     let out = std::env::temp_dir().join("lumetric_aos_best.png");
     lumetric::io::write_png_u8(&out, &to_u8(&img)).unwrap();
     println!("AOS best reconstruction (plane z_world = {zb:.2}) written to {}", out.display());
+}
+
+/// Median of `v` (NaN for an empty slice); sorts in place.
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Value at fraction `q` of the sorted `v` (nearest rank).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// HCI search bounds: the disparity interval −2…+1 px (frustum_disp_min of
+/// the scene to one pixel beyond disp_max) as ranges; larger disparity is nearer.
+fn hci_search(params: &presets::HciParams) -> RangeSearchOptions {
+    let z_min_m = presets::disparity_to_range_m(params, 1.0);
+    let z_max_m = presets::disparity_to_range_m(params, -2.0);
+    assert!(z_min_m > 0.0 && z_max_m > z_min_m, "bounds {z_min_m} … {z_max_m}");
+    RangeSearchOptions { z_min_m, z_max_m, ..RangeSearchOptions::default() }
+}
+
+/// Ranges a 5 × 4 grid of 28 px chips over the whole scene (40 px border, no
+/// selection) and returns (median |error| over all chips, over reliable chips,
+/// number reliable, number of chips).
+fn hci_chips(views: HciViews, label: &str) -> Option<(f64, f64, usize, usize)> {
+    let dir = data("hci/backgammon-cross")?;
+    let hci = presets::hci(&dir, views).unwrap();
+    let (w, h) = hci.set.size();
+    let opts = hci_search(&hci.params);
+    let (border, size, nx, ny) = (40usize, 28usize, 5usize, 4usize);
+    let step_x = (w - 2 * border - size) / (nx - 1);
+    let step_y = (h - 2 * border - size) / (ny - 1);
+    println!("HCI backgammon {label} ({} views): chips {size}x{size} px, {nx}x{ny} grid", hci.set.len());
+    println!("  rect (x0,y0,w,h)   | GT med  p10..p90     | estimate | error   | reliability");
+    let (mut all, mut reliable, mut smooth, mut discontinuous) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let t0 = std::time::Instant::now();
+    for j in 0..ny {
+        for i in 0..nx {
+            let rect = Rect::new(border + i * step_x, border + j * step_y, size, size);
+            let mut gt: Vec<f64> = (rect.y0..rect.y0 + size)
+                .flat_map(|y| (rect.x0..rect.x0 + size).map(move |x| (x, y)))
+                .map(|p| f64::from(hci.gt_disparity[p]))
+                .collect();
+            let gt_med = median(&mut gt);
+            let (p10, p90) = (quantile(&gt, 0.1), quantile(&gt, 0.9));
+            let est = range_search(&hci.set, rect, &opts).unwrap();
+            let d = presets::range_m_to_disparity(&hci.params, est.range_m);
+            let err = d - gt_med;
+            let ok = est.reliability == Reliability::Reliable;
+            let rel = match &est.reliability {
+                Reliability::Reliable => "reliable".to_string(),
+                Reliability::NoReliableRange { reason } => format!("UNRELIABLE: {reason}"),
+            };
+            let disc = p90 - p10 > 0.3;
+            println!(
+                "  ({:3},{:3},{},{}) | {gt_med:+.3} {p10:+.2}..{p90:+.2}{} | {d:+.3}   | {err:+.3}  | {rel}",
+                rect.x0,
+                rect.y0,
+                size,
+                size,
+                if disc { " D" } else { "  " }
+            );
+            all.push(err.abs());
+            if ok {
+                reliable.push(err.abs());
+            }
+            if disc {
+                discontinuous.push(err.abs());
+            } else {
+                smooth.push(err.abs());
+            }
+        }
+    }
+    let n = all.len();
+    let nr = reliable.len();
+    let (m_all, m_rel) = (median(&mut all), median(&mut reliable));
+    let (m_s, m_d) = (median(&mut smooth), median(&mut discontinuous));
+    println!(
+        "HCI {label}: median |error| over all {n} chips (unreliable included) {m_all:.3} px; over the {nr} reliable {m_rel:.3} px; \
+         {} depth-continuous chips {m_s:.3} px, {} depth-discontinuous (GT p90-p10 > 0.3 px, marked D) {m_d:.3} px; \
+         max |error| {:.3} px; {:.1} ms per chip",
+        smooth.len(),
+        discontinuous.len(),
+        all[n - 1],
+        t0.elapsed().as_secs_f64() * 1e3 / n as f64
+    );
+    Some((m_all, m_rel, nr, n))
+}
+
+#[test]
+fn hci_row_template_chips_match_ground_truth_disparity() {
+    let Some((m_all, _, nr, n)) = hci_chips(HciViews::Row, "centre row") else { return };
+    assert!(n >= 10);
+    assert!(m_all <= 0.15, "median |error| {m_all} px over {n} chips (issue bar 0.15 px)");
+    assert!(nr * 2 > n, "only {nr} of {n} chips reliable");
+}
+
+#[test]
+fn hci_cross_template_chips_match_ground_truth_disparity() {
+    let Some((m_all, _, nr, n)) = hci_chips(HciViews::Cross, "cross") else { return };
+    assert!(n >= 10);
+    assert!(m_all <= CROSS_BOUND_PX, "median |error| {m_all} px over {n} chips");
+    assert!(nr * 2 > n, "only {nr} of {n} chips reliable");
+}
+
+/// HCI metrics of a range map against the ground truth over a 15 px border
+/// crop: (BadPix(0.07) % with invalid pixels counted bad, BadPix % over valid
+/// pixels, coverage %, MSE×100 over valid pixels).
+fn hci_metrics(hci: &presets::HciSet, range_m: &Image<f32>) -> (f64, f64, f64, f64) {
+    let (w, h) = range_m.size();
+    let crop = 15;
+    let (mut total, mut valid, mut bad_valid, mut se) = (0usize, 0usize, 0usize, 0.0f64);
+    for y in crop..h - crop {
+        for x in crop..w - crop {
+            total += 1;
+            let z = f64::from(range_m[(x, y)]);
+            if !(z.is_finite() && z > 0.0) {
+                continue;
+            }
+            let e = presets::range_m_to_disparity(&hci.params, z) - f64::from(hci.gt_disparity[(x, y)]);
+            valid += 1;
+            se += e * e;
+            if e.abs() > 0.07 {
+                bad_valid += 1;
+            }
+        }
+    }
+    let bad_all = (bad_valid + total - valid) as f64 / total as f64 * 100.0;
+    let bad_valid_pct = bad_valid as f64 / valid.max(1) as f64 * 100.0;
+    (bad_all, bad_valid_pct, valid as f64 / total as f64 * 100.0, 100.0 * se / valid.max(1) as f64)
+}
+
+#[test]
+fn hci_row_range_map_metrics() {
+    let Some(dir) = data("hci/backgammon-cross") else { return };
+    let hci = presets::hci(&dir, HciViews::Row).unwrap();
+    let search = hci_search(&hci.params);
+    let base =
+        RangeMapOptions { search: RangeSearchOptions { trim_fraction: 0.2, ..search }, ..RangeMapOptions::default() };
+    // One finer segmentation, fixed here (not tuned on the metric): more
+    // smoothing so texture does not fragment basins, shallower basins kept,
+    // room for more segments.
+    let fine = RangeMapOptions {
+        watershed: WatershedOptions {
+            smooth_sigma_px: 2.5,
+            h_fraction: 0.05,
+            max_segments: 1024,
+            ..WatershedOptions::default()
+        },
+        ..base
+    };
+    for (label, opts) in [("default watershed", base), ("finer watershed (sigma 2.5, h 0.05, max 1024)", fine)] {
+        let t0 = std::time::Instant::now();
+        let map = range_map(&hci.set, &opts).unwrap();
+        let secs = t0.elapsed().as_secs_f64();
+        let rejected = map.per_segment.iter().filter(|s| s.rejected.is_some()).count();
+        let (bad, bad_valid, coverage, mse100) = hci_metrics(&hci, &map.range_m);
+        println!(
+            "HCI centre-row range map, {label}: {} segments ({rejected} rejected), {secs:.2} s; 15 px crop: \
+             BadPix(0.07) {bad:.1} % (invalid counted bad), {bad_valid:.1} % of valid pixels, coverage {coverage:.1} %, \
+             MSE×100 {mse100:.3} (valid pixels)",
+            map.segments.count
+        );
+        assert!(coverage > 30.0, "{label}: coverage {coverage} %");
+        assert!(mse100.is_finite(), "{label}: MSE×100 {mse100}");
+    }
+}
+
+#[test]
+fn vcr_helmet_nearer_than_engine_by_range_search() {
+    let Some(dir) = data("vcr-saii-5x5") else { return };
+    let set = presets::vcr(&dir).unwrap();
+    let opts = RangeSearchOptions { z_min_m: 0.03, z_max_m: 0.3, ..RangeSearchOptions::default() };
+    // Chips well inside the ROIs of `vcr_helmet_and_engine_focus_at_their_ranges`
+    // (helmet Rect(100,235,165,120), engine Rect(330,150,220,170)), chosen
+    // on 2_2.png: the helmet's left eye and brow; the engine's red front
+    // body with its white lettering.
+    let helmet_roi = Rect::new(100, 235, 165, 120);
+    let engine_roi = Rect::new(330, 150, 220, 170);
+    let helmet = Rect::new(130, 255, 48, 48);
+    let engine = Rect::new(440, 195, 48, 48);
+    let inside = |c: Rect, r: Rect| {
+        c.x0 >= r.x0 && c.y0 >= r.y0 && c.x0 + c.width <= r.x0 + r.width && c.y0 + c.height <= r.y0 + r.height
+    };
+    assert!(inside(helmet, helmet_roi) && inside(engine, engine_roi));
+    let mut out = Vec::new();
+    for (label, rect) in [("helmet", helmet), ("engine", engine)] {
+        let t0 = std::time::Instant::now();
+        let e = range_search(&set, rect, &opts).unwrap();
+        let sigma = e.sigma_range_m.map_or("none".to_string(), |s| format!("{:.2} mm", s * 1e3));
+        println!(
+            "VCR {label} chip ({},{},{},{}): range {:.1} mm, MLR {:.2} mm, sigma {sigma}, shift of outer view {:.2} px, {:?}, {:.1} ms",
+            rect.x0,
+            rect.y0,
+            rect.width,
+            rect.height,
+            e.range_m * 1e3,
+            e.mlr_m * 1e3,
+            e.shift_px,
+            e.reliability,
+            t0.elapsed().as_secs_f64() * 1e3
+        );
+        assert_eq!(e.reliability, Reliability::Reliable, "{label}");
+        out.push(e);
+    }
+    // Context, not asserted: other chips inside the engine ROI (its body is
+    // seen obliquely, so its parts lie at different ranges).
+    for rect in [Rect::new(345, 262, 48, 48), Rect::new(385, 180, 48, 48), Rect::new(490, 200, 48, 48)] {
+        let e = range_search(&set, rect, &opts).unwrap();
+        println!(
+            "VCR engine context chip ({},{},{},{}): range {:.1} mm, MLR {:.2} mm, {:?}",
+            rect.x0,
+            rect.y0,
+            rect.width,
+            rect.height,
+            e.range_m * 1e3,
+            e.mlr_m * 1e3,
+            e.reliability
+        );
+    }
+    let (h, g) = (&out[0], &out[1]);
+    assert!(h.range_m < g.range_m, "helmet {} m, engine {} m", h.range_m, g.range_m);
+    let mlr = h.mlr_m.max(g.mlr_m);
+    assert!(g.range_m - h.range_m > 3.0 * mlr, "ranges {} and {} m closer than 3 MLR ({mlr} m)", h.range_m, g.range_m);
 }
