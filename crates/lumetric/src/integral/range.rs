@@ -83,6 +83,14 @@ pub struct RangeSearchOptions {
     /// SSE tolerates occlusions: pixels that other views see hidden behind a
     /// nearer surface.
     pub trim_fraction: f64,
+    /// Sample the views with Keys' cubic convolution (a = −0.5) instead of
+    /// bilinear interpolation. Bilinear interpolation blurs a view most at
+    /// half-pixel shifts and not at all at whole ones, so the SSE against the
+    /// unblurred template is lowest where the outer views' shifts are whole
+    /// pixels and estimates snap there; the cubic kernel blurs far less.
+    /// The sampling rule (inside `[0, w−1] × [0, h−1]`) is the same; edge
+    /// taps are clamped. Ignored with [`ShiftRounding::Integer`].
+    pub cubic: bool,
 }
 
 impl Default for RangeSearchOptions {
@@ -95,6 +103,7 @@ impl Default for RangeSearchOptions {
             exclude_reference: true,
             rounding: ShiftRounding::Bilinear,
             trim_fraction: 0.0,
+            cubic: true,
         }
     }
 }
@@ -302,6 +311,37 @@ impl<'a> Search<'a> {
                 continue;
             }
             let (lo, hi) = (lo as usize, hi as usize);
+            if self.opts.cubic && self.opts.rounding != ShiftRounding::Integer {
+                let (wx, wy) = (keys_weights(fx), keys_weights(fy));
+                for ry in 0..rect.height {
+                    let sy = (rect.y0 + ry) as f64 + o[1];
+                    if !(0.0..=(h - 1) as f64).contains(&sy) {
+                        continue;
+                    }
+                    let y0 = ((rect.y0 + ry) as i64 + fly as i64) as isize;
+                    let rows: [&[f32]; 4] = std::array::from_fn(|j| {
+                        let y = (y0 + j as isize - 1).clamp(0, h as isize - 1) as usize;
+                        &img[y * w..y * w + w]
+                    });
+                    let base = ry * rect.width;
+                    for rx in lo..=hi {
+                        let x0 = ((rect.x0 + rx) as i64 + flx as i64) as isize;
+                        let xs: [usize; 4] =
+                            std::array::from_fn(|i| (x0 + i as isize - 1).clamp(0, w as isize - 1) as usize);
+                        let mut v = 0.0f32;
+                        for (row, wyj) in rows.iter().zip(wy) {
+                            if wyj != 0.0 {
+                                let r =
+                                    row[xs[0]] * wx[0] + row[xs[1]] * wx[1] + row[xs[2]] * wx[2] + row[xs[3]] * wx[3];
+                                v += wyj * r;
+                            }
+                        }
+                        self.sum[base + rx] += v;
+                        self.count[base + rx] += 1;
+                    }
+                }
+                continue;
+            }
             for ry in 0..rect.height {
                 let sy = (rect.y0 + ry) as f64 + o[1];
                 if !(0.0..=(h - 1) as f64).contains(&sy) {
@@ -465,6 +505,16 @@ impl<'a> Search<'a> {
         let mean = s / n;
         ((s2 / n - mean * mean).max(0.0), mean)
     }
+}
+
+/// Keys' cubic-convolution weights (a = −0.5) of the taps at −1, 0, 1, 2 for
+/// a sample at fraction `t ∈ [0, 1)` past tap 0; they sum to 1, and `t = 0`
+/// gives `[0, 1, 0, 0]`.
+fn keys_weights(t: f32) -> [f32; 4] {
+    let a = -0.5f32;
+    let near = |x: f32| ((a + 2.0) * x - (a + 3.0)) * x * x + 1.0;
+    let far = |x: f32| ((a * x - 5.0 * a) * x + 8.0 * a) * x - 4.0 * a;
+    [far(1.0 + t), near(t), near(1.0 - t), far(2.0 - t)]
 }
 
 /// Bounded scalar minimiser: Brent's golden-section search with parabolic
@@ -656,7 +706,7 @@ pub(crate) mod tests {
         let front = Rect::new(60, 10, 30, 24);
         let set = rail_set(120, 48, 5, 0.01, 0.0, |x, y, b| two_planes(x, y, b, front, 50.0, 120.0));
         let rect = Rect::new(40, 5, 50, 30);
-        let o = RangeSearchOptions { exclude_reference: false, ..opts(30.0, 200.0) };
+        let o = RangeSearchOptions { exclude_reference: false, cubic: false, ..opts(30.0, 200.0) };
         let d = set.disparity_per_m(63.0);
         let got = sse_curve(&set, rect, &vec![true; 50 * 30], &[d], &o).unwrap()[0].unwrap();
         let mut rec = Image::new(1, 1, 0.0);
@@ -671,6 +721,65 @@ pub(crate) mod tests {
         }
         let want = acc / f64::from(n);
         assert!((got - want).abs() < 1e-6 * want.max(1e-9) + 1e-9, "{got} vs {want}");
+    }
+
+    /// Keys' cubic sample by the textbook sum over the 4×4 taps (clamped at edges).
+    fn keys_oracle(img: &Image<f32>, x: f64, y: f64) -> Option<f64> {
+        let (w, h) = img.size();
+        if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {
+            return None;
+        }
+        let k = |t: f64| {
+            let (a, t) = (-0.5, t.abs());
+            if t <= 1.0 {
+                (a + 2.0) * t.powi(3) - (a + 3.0) * t * t + 1.0
+            } else if t < 2.0 {
+                a * t.powi(3) - 5.0 * a * t * t + 8.0 * a * t - 4.0 * a
+            } else {
+                0.0
+            }
+        };
+        let (x0, y0) = (x.floor() as i64, y.floor() as i64);
+        let mut v = 0.0;
+        for j in -1..=2 {
+            for i in -1..=2 {
+                let (xi, yj) = ((x0 + i).clamp(0, w as i64 - 1) as usize, (y0 + j).clamp(0, h as i64 - 1) as usize);
+                v += k(x - (x0 + i) as f64) * k(y - (y0 + j) as f64) * f64::from(img[(xi, yj)]);
+            }
+        }
+        Some(v)
+    }
+
+    #[test]
+    fn cubic_kernel_matches_the_textbook_sum() {
+        let front = Rect::new(60, 10, 30, 24);
+        let set = rail_set(120, 48, 5, 0.01, 0.0, |x, y, b| two_planes(x, y, b, front, 50.0, 120.0));
+        let rect = Rect::new(40, 5, 50, 30);
+        let o = RangeSearchOptions { exclude_reference: false, cubic: true, ..opts(30.0, 200.0) };
+        for z in [63.0, 50.0, 171.3] {
+            let d = set.disparity_per_m(z);
+            let got = sse_curve(&set, rect, &vec![true; 50 * 30], &[d], &o).unwrap()[0].unwrap();
+            let t = template_image(&set, rect).unwrap();
+            let (mut acc, mut n) = (0.0, 0);
+            for ry in 0..rect.height {
+                for rx in 0..rect.width {
+                    let (x, y) = ((rect.x0 + rx) as f64, (rect.y0 + ry) as f64);
+                    let samples: Vec<f64> = (0..set.len())
+                        .filter_map(|k| {
+                            let off = set.sample_offset_at_disparity(k, d);
+                            keys_oracle(&set.images()[k], x + off[0], y + off[1])
+                        })
+                        .collect();
+                    if !samples.is_empty() {
+                        let r = samples.iter().sum::<f64>() / samples.len() as f64;
+                        acc += (f64::from(t[(rx, ry)]) - r).powi(2);
+                        n += 1;
+                    }
+                }
+            }
+            let want = acc / f64::from(n);
+            assert!((got - want).abs() < 1e-4 * want.max(1e-9) + 1e-9, "z {z}: {got} vs {want}");
+        }
     }
 
     #[test]
