@@ -29,6 +29,7 @@ pub mod camera;
 pub mod chessboard;
 pub mod lut;
 pub mod mtf;
+pub mod procam;
 pub mod projector;
 pub mod response;
 pub mod stereo;

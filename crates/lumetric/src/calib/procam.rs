@@ -1,0 +1,363 @@
+//! The camera–projector calibration pipeline of one set of board views, shared
+//! by the CLI (`lumetric calibrate rig`) and the tests.
+//!
+//! Per view ([`ProCamView`]: the frame under white light and the decoded
+//! correspondence of the same board pose):
+//!
+//! 1. the chessboard's inner corners in the white frame
+//!    ([`detect_chessboard`], row-major from the corner nearest image `(0, 0)`);
+//! 2. their projector coordinates from local homographies of the decoded
+//!    pixels ([`projector_corners`]);
+//!
+//! then [`calibrate_stereo`] over all views, with the board points of
+//! [`board_object_points`]. [`board_plane_fit`] checks a calibration: it
+//! triangulates a view's decoded pixels inside the board and fits a plane.
+//!
+//! Views are checked before any solving: at least three, all of one camera
+//! size, each correspondence of its white frame's size and of the given
+//! projector size, and at least four projector corners per view. Every error
+//! names the view.
+
+use rayon::prelude::*;
+
+use super::camera::{BoardView, CalibrationError};
+use super::chessboard::{detect_chessboard, ChessboardError};
+use super::projector::{projector_corners, ProjectorCornerOptions};
+use super::stereo::{board_plane_rms, calibrate_stereo, StereoCalibration, StereoOptions};
+use crate::codec::{Correspondence, Status};
+use crate::frames::Frame;
+use crate::geom::rig::Rig;
+use crate::geom::triangulate::{triangulate, TriangulateError, TriangulateOptions};
+
+/// Fewest views (as [`super::camera::calibrate_camera`] needs).
+pub const MIN_VIEWS: usize = 3;
+
+/// Fewest projector corners a view needs (a homography's worth).
+pub const MIN_PROJECTOR_CORNERS: usize = 4;
+
+/// One board pose of a camera–projector calibration.
+#[derive(Debug, Clone)]
+pub struct ProCamView {
+    /// Name used in errors (e.g. the capture folder).
+    pub name: String,
+    /// The camera frame under full white projector light: the chessboard is found in it.
+    pub white: Frame,
+    /// The decoded correspondence of the same pose (both axes).
+    pub corr: Correspondence,
+}
+
+/// The result of [`calibrate_procam`].
+#[derive(Debug, Clone)]
+pub struct ProCamCalibration {
+    /// Per view, the detected camera corners, px, in [`board_object_points`] order.
+    pub corners: Vec<Vec<[f64; 2]>>,
+    /// Per view and corner, its projector coordinates, px (`None`: not mapped).
+    pub projector_corners: Vec<Vec<Option<[f64; 2]>>>,
+    /// The joint calibration.
+    pub calibration: StereoCalibration,
+}
+
+/// A board triangulated with a calibration, against its best-fit plane.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardPlane {
+    /// The triangulated points inside the board's corner quadrilateral, camera frame, mm.
+    pub points: Vec<[f64; 3]>,
+    /// RMS distance of the points to their least-squares plane, mm (`None`
+    /// for fewer than three points or collinear ones).
+    pub rms_mm: Option<f64>,
+    /// That plane, `[a, b, c, d]` with `a·x + b·y + c·z + d = 0`, `(a, b, c)` unit.
+    pub plane: Option<[f64; 4]>,
+}
+
+/// Why a camera–projector calibration could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ProCamError {
+    /// Too few views.
+    #[error("{got} views, expected at least {MIN_VIEWS} board poses at different tilts")]
+    TooFewViews {
+        /// Views given.
+        got: usize,
+    },
+    /// The square size is not a positive length.
+    #[error("square size {square_mm} mm, expected a positive finite length")]
+    Square {
+        /// The value given.
+        square_mm: f64,
+    },
+    /// No complete chessboard in a view's white frame.
+    #[error("view {view}: {source}")]
+    Chessboard {
+        /// The view's name.
+        view: String,
+        /// The view's index.
+        index: usize,
+        /// What the detector reported.
+        source: ChessboardError,
+    },
+    /// A view's frames are not the size of the first view's.
+    #[error(
+        "view {view}: the frames are {width}x{height}, view {first} is {first_width}x{first_height}; \
+         calibrate one camera at one resolution"
+    )]
+    Size {
+        /// The view's name.
+        view: String,
+        /// The view's index.
+        index: usize,
+        /// Its width, px.
+        width: usize,
+        /// Its height, px.
+        height: usize,
+        /// The first view's name.
+        first: String,
+        /// The first view's width, px.
+        first_width: usize,
+        /// The first view's height, px.
+        first_height: usize,
+    },
+    /// A view's correspondence does not match its white frame or the projector.
+    #[error("view {view}: {why}")]
+    Correspondence {
+        /// The view's name.
+        view: String,
+        /// The view's index.
+        index: usize,
+        /// What is wrong and what was expected.
+        why: String,
+    },
+    /// Too few corners of a view got projector coordinates.
+    #[error(
+        "view {view}: {got} of {corners} corners got projector coordinates, expected at least \
+         {MIN_PROJECTOR_CORNERS}: is the board lit by the projector and the Gray code decoded on it?"
+    )]
+    TooFewProjectorCorners {
+        /// The view's name.
+        view: String,
+        /// The view's index.
+        index: usize,
+        /// Corners mapped.
+        got: usize,
+        /// Corners detected.
+        corners: usize,
+    },
+    /// The solver failed (e.g. all views parallel).
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+    /// Triangulation failed.
+    #[error(transparent)]
+    Triangulate(#[from] TriangulateError),
+}
+
+/// The board's inner corners in its own plane, `[c·s, r·s]` mm for corner
+/// `(r, c)` with `s = square_mm`, row-major (`c` fastest): the order of
+/// [`detect_chessboard`].
+#[must_use]
+pub fn board_object_points(inner: (usize, usize), square_mm: f64) -> Vec<[f64; 2]> {
+    (0..inner.1).flat_map(|r| (0..inner.0).map(move |c| [c as f64 * square_mm, r as f64 * square_mm])).collect()
+}
+
+/// Calibrates a camera, a projector and the pose between them from views of a
+/// chessboard of `inner = (cols, rows)` inner corners and `square_mm` squares;
+/// see the [module documentation](self). Corner detection and projector
+/// corners run in parallel over the views.
+///
+/// # Errors
+/// Fewer than three views, a bad square size, a view without the complete
+/// board, views of different sizes, a correspondence of another size than its
+/// frame or of another projector size, a view with fewer than four projector
+/// corners, or any error of [`calibrate_stereo`] (e.g. all views parallel).
+pub fn calibrate_procam(
+    views: &[ProCamView],
+    inner: (usize, usize),
+    square_mm: f64,
+    projector_size: (u32, u32),
+    corner_opts: &ProjectorCornerOptions,
+    opts: &StereoOptions,
+) -> Result<ProCamCalibration, ProCamError> {
+    if views.len() < MIN_VIEWS {
+        return Err(ProCamError::TooFewViews { got: views.len() });
+    }
+    if !(square_mm.is_finite() && square_mm > 0.0) {
+        return Err(ProCamError::Square { square_mm });
+    }
+    let (w, h) = views[0].white.size();
+    for (index, v) in views.iter().enumerate() {
+        let (vw, vh) = v.white.size();
+        if (vw, vh) != (w, h) {
+            return Err(ProCamError::Size {
+                view: v.name.clone(),
+                index,
+                width: vw,
+                height: vh,
+                first: views[0].name.clone(),
+                first_width: w,
+                first_height: h,
+            });
+        }
+        let bad = |why: String| ProCamError::Correspondence { view: v.name.clone(), index, why };
+        let (cw, ch) = v.corr.size();
+        if (cw, ch) != (vw, vh) {
+            return Err(bad(format!("the correspondence is {cw}x{ch}, the white frame {vw}x{vh}, expected the same")));
+        }
+        if v.corr.projector_size != projector_size {
+            let (pw, ph) = v.corr.projector_size;
+            return Err(bad(format!(
+                "decoded for a {pw}x{ph} projector, expected {}x{}",
+                projector_size.0, projector_size.1
+            )));
+        }
+    }
+    let found: Vec<(Vec<[f64; 2]>, Vec<Option<[f64; 2]>>)> = views
+        .par_iter()
+        .enumerate()
+        .map(|(index, v)| {
+            let corners = detect_chessboard(&v.white, inner).map_err(|source| ProCamError::Chessboard {
+                view: v.name.clone(),
+                index,
+                source,
+            })?;
+            let proj: Vec<Option<[f64; 2]>> =
+                projector_corners(&v.corr, &corners, corner_opts).into_iter().map(|c| c.projector).collect();
+            let got = proj.iter().flatten().count();
+            if got < MIN_PROJECTOR_CORNERS {
+                return Err(ProCamError::TooFewProjectorCorners {
+                    view: v.name.clone(),
+                    index,
+                    got,
+                    corners: corners.len(),
+                });
+            }
+            Ok((corners, proj))
+        })
+        .collect::<Result<_, _>>()?;
+    let object = board_object_points(inner, square_mm);
+    let camera_views: Vec<BoardView> =
+        found.iter().map(|(c, _)| BoardView { object: object.clone(), image: c.clone() }).collect();
+    let projector_views: Vec<BoardView> = found
+        .iter()
+        .map(|(_, p)| {
+            let (o, i): (Vec<_>, Vec<_>) = object.iter().zip(p).filter_map(|(o, p)| p.map(|p| (*o, p))).unzip();
+            BoardView { object: o, image: i }
+        })
+        .collect();
+    let calibration = calibrate_stereo(&camera_views, &projector_views, (w as u32, h as u32), projector_size, opts)?;
+    let (corners, projector_corners) = found.into_iter().unzip();
+    Ok(ProCamCalibration { corners, projector_corners, calibration })
+}
+
+/// Triangulates the valid decoded pixels of `corr` ([`Status::Valid`], finite
+/// point) inside the quadrilateral of the board's four outer inner corners
+/// (`corners` in [`board_object_points`] order for `inner = (cols, rows)`)
+/// with [`triangulate`] and the default options, and fits a plane with
+/// [`board_plane_rms`].
+///
+/// # Errors
+/// `corners` not holding `cols·rows` corners (reported as
+/// [`ProCamError::Correspondence`] of view "board"), or a triangulation error
+/// (an invalid rig, a correspondence of another size than the rig's camera).
+pub fn board_plane_fit(
+    corr: &Correspondence,
+    rig: &Rig,
+    corners: &[[f64; 2]],
+    inner: (usize, usize),
+) -> Result<BoardPlane, ProCamError> {
+    let (cols, rows) = inner;
+    if cols < 2 || rows < 2 || corners.len() != cols * rows {
+        return Err(ProCamError::Correspondence {
+            view: "board".to_string(),
+            index: 0,
+            why: format!("{} corners given, expected {cols}x{rows} = {}", corners.len(), cols * rows),
+        });
+    }
+    let map = triangulate(corr, rig, &TriangulateOptions::default())?;
+    let quad = [corners[0], corners[cols - 1], corners[cols * rows - 1], corners[(rows - 1) * cols]];
+    let (w, h) = corr.size();
+    let mut points = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if corr.status.as_slice()[y * w + x] != Status::Valid as u8 || !inside(&quad, x as f64, y as f64) {
+                continue;
+            }
+            let p = map.points.as_slice()[y * w + x];
+            if p.iter().all(|c| c.is_finite()) {
+                points.push([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
+            }
+        }
+    }
+    let fit = board_plane_rms(&points);
+    Ok(BoardPlane { rms_mm: fit.map(|f| f.0), plane: fit.map(|f| f.1), points })
+}
+
+/// Whether `(x, y)` lies inside the convex quadrilateral `q` (either winding).
+fn inside(q: &[[f64; 2]; 4], x: f64, y: f64) -> bool {
+    let mut sign = 0.0f64;
+    for i in 0..4 {
+        let (a, b) = (q[i], q[(i + 1) % 4]);
+        let c = (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
+        if c != 0.0 {
+            if sign != 0.0 && c.signum() != sign {
+                return false;
+            }
+            sign = c.signum();
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn object_points_are_row_major() {
+        let p = board_object_points((3, 2), 10.0);
+        assert_eq!(p, vec![[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [0.0, 10.0], [10.0, 10.0], [20.0, 10.0]]);
+    }
+
+    #[test]
+    fn inside_either_winding() {
+        let q = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]];
+        let r = [q[3], q[2], q[1], q[0]];
+        for quad in [q, r] {
+            assert!(inside(&quad, 5.0, 5.0));
+            assert!(inside(&quad, 0.0, 5.0));
+            assert!(!inside(&quad, 11.0, 5.0));
+            assert!(!inside(&quad, 5.0, -0.5));
+        }
+    }
+
+    fn view(name: &str, w: usize, h: usize) -> ProCamView {
+        let white = Frame::U8(crate::image::Image::new(w, h, 0u8));
+        let corr = Correspondence {
+            proj_x: None,
+            proj_y: None,
+            status: crate::image::Image::new(w, h, 0u8),
+            quality: crate::image::Image::new(w, h, 0.0f32),
+            texture: crate::image::Image::new(w, h, 0.0f32),
+            projector_size: (64, 48),
+        };
+        ProCamView { name: name.to_string(), white, corr }
+    }
+
+    #[test]
+    fn input_errors_name_the_view() {
+        let p = ProjectorCornerOptions::default();
+        let o = StereoOptions::default();
+        let two = [view("a", 32, 24), view("b", 32, 24)];
+        let e = calibrate_procam(&two, (4, 3), 10.0, (64, 48), &p, &o).unwrap_err();
+        assert!(matches!(e, ProCamError::TooFewViews { got: 2 }), "{e}");
+        assert!(e.to_string().contains("at least 3"), "{e}");
+        let sizes = [view("a", 32, 24), view("b", 32, 24), view("c", 40, 24)];
+        let e = calibrate_procam(&sizes, (4, 3), 10.0, (64, 48), &p, &o).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains("view c") && m.contains("40x24") && m.contains("32x24"), "{m}");
+        let same = [view("a", 32, 24), view("b", 32, 24), view("c", 32, 24)];
+        let e = calibrate_procam(&same, (4, 3), 10.0, (80, 48), &p, &o).unwrap_err();
+        assert!(e.to_string().contains("view a") && e.to_string().contains("64x48"), "{e}");
+        let e = calibrate_procam(&same, (4, 3), 10.0, (64, 48), &p, &o).unwrap_err();
+        assert!(matches!(e, ProCamError::Chessboard { index: 0, .. }), "{e}");
+        assert!(e.to_string().starts_with("view a: "), "{e}");
+        let e = calibrate_procam(&same, (4, 3), 0.0, (64, 48), &p, &o).unwrap_err();
+        assert!(matches!(e, ProCamError::Square { .. }), "{e}");
+    }
+}
