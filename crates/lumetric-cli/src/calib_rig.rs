@@ -9,14 +9,16 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use lumetric::calib::camera::{calibrate_camera, BoardView, CameraCalibOptions, CameraCalibration};
 use lumetric::calib::chessboard::detect_chessboard;
-use lumetric::calib::projector::{projector_corners, ProjectorCornerOptions};
-use lumetric::calib::stereo::{board_plane_rms, calibrate_stereo, to_rig, StereoCalibration, StereoOptions};
-use lumetric::codec::{Codec, Correspondence, FrameKind, Status};
+use lumetric::calib::procam::{
+    board_object_points, board_plane_fit, calibrate_procam, ProCamCalibration, ProCamError, ProCamView, MIN_VIEWS,
+};
+use lumetric::calib::projector::ProjectorCornerOptions;
+use lumetric::calib::stereo::{to_rig, StereoCalibration, StereoOptions};
+use lumetric::codec::{Codec, FrameKind};
 use lumetric::frames::Frame;
 use lumetric::geom::camera::{CameraModel, Pose};
 use lumetric::geom::opencv::{FileStorage, FsMatrix, FsNode};
 use lumetric::geom::rig::{OpenCvKeys, Rig, RigMetadata};
-use lumetric::geom::triangulate::{triangulate, TriangulateOptions};
 use lumetric::io::capture::load_capture;
 use lumetric::io::ColorPolicy;
 use nalgebra::Vector3;
@@ -87,19 +89,10 @@ pub struct CameraArgs {
     pub common: BoardArgs,
 }
 
-/// The board's corners in its own plane, mm, in [`detect_chessboard`]'s order.
-fn object_points(board: (usize, usize), square: f64) -> Vec<[f64; 2]> {
-    (0..board.1).flat_map(|r| (0..board.0).map(move |c| [c as f64 * square, r as f64 * square])).collect()
-}
-
-/// One view of `calibrate rig`: its name, white frame, corners and decoded correspondence.
+/// One view of `calibrate rig`: its name, white frame path and the library's view.
 struct RigView {
-    name: String,
     white_path: PathBuf,
-    white: Frame,
-    corners: Vec<[f64; 2]>,
-    projector: Vec<Option<[f64; 2]>>,
-    corr: Correspondence,
+    view: ProCamView,
 }
 
 fn load_rig_view(dir: &Path, args: &RigArgs, layout: Option<lumetric::io::manifest::Layout>) -> Result<RigView> {
@@ -112,13 +105,10 @@ fn load_rig_view(dir: &Path, args: &RigArgs, layout: Option<lumetric::io::manife
         .with_context(|| format!("{}: the capture has no white frame to find the chessboard in", dir.display()))?;
     let white_path = capture.files[white_index].clone();
     let white = lumetric::io::read_frame_with(&white_path, policy)?;
-    let corners = detect_chessboard(&white, args.common.board).with_context(|| format!("{}", white_path.display()))?;
     let codec = capture.manifest.codec()?;
     let corr = codec.decode(&capture.frames, &capture.kinds).with_context(|| format!("{}", dir.display()))?;
-    let opts = ProjectorCornerOptions { half_window_px: args.window, ..ProjectorCornerOptions::default() };
-    let projector = projector_corners(&corr, &corners, &opts).into_iter().map(|c| c.projector).collect();
     let name = dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned());
-    Ok(RigView { name, white_path, white, corners, projector, corr })
+    Ok(RigView { white_path, view: ProCamView { name, white, corr } })
 }
 
 fn camera_opts(common: &BoardArgs) -> CameraCalibOptions {
@@ -134,68 +124,67 @@ pub fn rig(args: &RigArgs) -> Result<()> {
     let inputs: Vec<&Path> = args.captures.iter().map(PathBuf::as_path).collect();
     let out = prepare_out_dir(&args.common.out, &inputs)?;
     let layout = layout_from_args(args.layout, args.projector)?;
-    let views: Vec<RigView> =
-        args.captures.par_iter().map(|d| load_rig_view(d, args, layout)).collect::<Result<_>>()?;
-    let (w, h) = views[0].white.size();
-    for v in &views {
-        if v.white.size() != (w, h) {
-            bail!(
-                "{}: the frames are {}x{}, the first view's are {w}x{h}; calibrate one camera at one resolution",
-                v.white_path.display(),
-                v.white.size().0,
-                v.white.size().1
-            );
-        }
+    if args.captures.len() < MIN_VIEWS {
+        bail!("{} capture folders, expected at least {MIN_VIEWS} board poses at different tilts", args.captures.len());
     }
+    let loaded: Vec<RigView> =
+        args.captures.par_iter().map(|d| load_rig_view(d, args, layout)).collect::<Result<_>>()?;
+    let (white_paths, views): (Vec<PathBuf>, Vec<ProCamView>) =
+        loaded.into_iter().map(|v| (v.white_path, v.view)).unzip();
+    let (w, h) = views[0].white.size();
     let projector_size = views[0].corr.projector_size;
-    let object = object_points(args.common.board, args.common.square);
-    let camera_views: Vec<BoardView> =
-        views.iter().map(|v| BoardView { object: object.clone(), image: v.corners.clone() }).collect();
-    let projector_views: Vec<BoardView> = views
-        .iter()
-        .map(|v| {
-            let (o, i): (Vec<_>, Vec<_>) =
-                object.iter().zip(&v.projector).filter_map(|(o, p)| p.map(|p| (*o, p))).unzip();
-            BoardView { object: o, image: i }
-        })
-        .collect();
+    let object = board_object_points(args.common.board, args.common.square);
+    let corner_opts = ProjectorCornerOptions { half_window_px: args.window, ..ProjectorCornerOptions::default() };
     let opts = StereoOptions {
         camera: camera_opts(&args.common),
         projector: camera_opts(&args.common),
         ..StereoOptions::default()
     };
-    let cal = calibrate_stereo(&camera_views, &projector_views, (w as u32, h as u32), projector_size, &opts)
-        .context("calibrating the camera and projector")?;
+    let procam = calibrate_procam(&views, args.common.board, args.common.square, projector_size, &corner_opts, &opts)
+        .map_err(|e| {
+        let at = match &e {
+            ProCamError::Chessboard { index, .. } | ProCamError::Size { index, .. } => Some(*index),
+            _ => None,
+        };
+        match at {
+            Some(i) => anyhow::Error::new(e).context(white_paths[i].display().to_string()),
+            None => anyhow::Error::new(e).context("calibrating the camera and projector"),
+        }
+    })?;
+    let cal = &procam.calibration;
     let solve_s = t0.elapsed().as_secs_f64();
     let rig = to_rig(&cal);
     rig.validate()?;
 
     // Each pose's board, triangulated with the new calibration, against its plane.
-    let plane: Vec<serde_json::Value> =
-        views.par_iter().map(|v| board_plane(v, &rig, args.common.board, args.common.square)).collect::<Result<_>>()?;
+    let plane: Vec<serde_json::Value> = views
+        .par_iter()
+        .zip(&procam.corners)
+        .map(|(v, c)| board_plane(v, c, &rig, args.common.board, args.common.square))
+        .collect::<Result<_>>()?;
 
-    write_rig_files(&out, &rig, &cal)?;
+    write_rig_files(&out, &rig, cal)?;
     for (i, v) in views.iter().enumerate() {
         let reproj_cam: Vec<Option<[f64; 2]>> =
             object.iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
-        draw_view(&out.join(format!("view_{i:02}_{}.png", v.name)), &v.white, &v.corners, &reproj_cam)?;
+        draw_view(&out.join(format!("view_{i:02}_{}.png", v.name)), &v.white, &procam.corners[i], &reproj_cam)?;
     }
     let corners_json = json!({
         "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square_mm": args.common.square},
         "camera_size": [w, h],
         "projector_size": [projector_size.0, projector_size.1],
         "fix_k3": !args.common.free_k3,
-        "views": views.iter().map(|v| json!({
+        "views": views.iter().enumerate().map(|(i, v)| json!({
             "name": v.name,
-            "white_image": v.white_path.canonicalize().unwrap_or_else(|_| v.white_path.clone()),
+            "white_image": white_paths[i].canonicalize().unwrap_or_else(|_| white_paths[i].clone()),
             "object_mm": object,
-            "camera_px": v.corners,
-            "projector_px": v.projector,
+            "camera_px": procam.corners[i],
+            "projector_px": procam.projector_corners[i],
         })).collect::<Vec<_>>(),
     });
     write_json(&out.join("corners.json"), &corners_json)?;
     let total_s = t0.elapsed().as_secs_f64();
-    let report = rig_report(&views, &cal, &rig, &plane, args, solve_s, total_s);
+    let report = rig_report(&views, &procam, &rig, &plane, args, solve_s, total_s);
     write_json(&out.join("report.json"), &report)?;
     let text = rig_paragraph(&report);
     lumetric::io::write_atomic(&out.join("report.txt"), |f| {
@@ -209,49 +198,25 @@ fn project(model: &CameraModel, pose: &Pose, o: &[f64; 2]) -> Option<[f64; 2]> {
     model.project(&pose.transform_point(&Vector3::new(o[0], o[1], 0.0))).map(|p| [p.x, p.y])
 }
 
-/// Triangulates the view's decoded pixels inside the board's corner quadrilateral and
-/// fits a plane: RMS distance, mm, in squares, and as a fraction of the board diagonal.
-fn board_plane(v: &RigView, rig: &Rig, board: (usize, usize), square: f64) -> Result<serde_json::Value> {
-    let map = triangulate(&v.corr, rig, &TriangulateOptions::default())?;
+/// The view's board triangulated with the new calibration against its plane:
+/// RMS distance, mm, in squares, and as a fraction of the board diagonal.
+fn board_plane(
+    v: &ProCamView,
+    corners: &[[f64; 2]],
+    rig: &Rig,
+    board: (usize, usize),
+    square: f64,
+) -> Result<serde_json::Value> {
+    let fit = board_plane_fit(&v.corr, rig, corners, board)?;
     let (cols, rows) = board;
-    let quad = [v.corners[0], v.corners[cols - 1], v.corners[cols * rows - 1], v.corners[(rows - 1) * cols]];
-    let (w, h) = v.white.size();
-    let mut pts = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            if v.corr.status.as_slice()[y * w + x] != Status::Valid as u8 || !inside(&quad, x as f64, y as f64) {
-                continue;
-            }
-            let p = map.points.as_slice()[y * w + x];
-            if p.iter().all(|c| c.is_finite()) {
-                pts.push([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
-            }
-        }
-    }
     let diag = square * (((cols - 1) as f64).powi(2) + ((rows - 1) as f64).powi(2)).sqrt();
-    Ok(match board_plane_rms(&pts) {
-        Some((rms, _)) => json!({
-            "view": v.name, "points": pts.len(), "rms_mm": rms, "rms_squares": rms / square,
+    Ok(match fit.rms_mm {
+        Some(rms) => json!({
+            "view": v.name, "points": fit.points.len(), "rms_mm": rms, "rms_squares": rms / square,
             "rms_fraction_of_board_diagonal": rms / diag,
         }),
-        None => json!({"view": v.name, "points": pts.len(), "rms_mm": null}),
+        None => json!({"view": v.name, "points": fit.points.len(), "rms_mm": null}),
     })
-}
-
-/// Whether `(x, y)` lies inside the convex quadrilateral `q` (either winding).
-fn inside(q: &[[f64; 2]; 4], x: f64, y: f64) -> bool {
-    let mut sign = 0.0f64;
-    for i in 0..4 {
-        let (a, b) = (q[i], q[(i + 1) % 4]);
-        let c = (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
-        if c != 0.0 {
-            if sign != 0.0 && c.signum() != sign {
-                return false;
-            }
-            sign = c.signum();
-        }
-    }
-    true
 }
 
 fn write_rig_files(out: &Path, rig: &Rig, cal: &StereoCalibration) -> Result<()> {
@@ -283,19 +248,20 @@ fn intrinsics_json(c: &CameraModel) -> serde_json::Value {
 }
 
 fn rig_report(
-    views: &[RigView],
-    cal: &StereoCalibration,
+    views: &[ProCamView],
+    procam: &ProCamCalibration,
     rig: &Rig,
     plane: &[serde_json::Value],
     args: &RigArgs,
     solve_s: f64,
     total_s: f64,
 ) -> serde_json::Value {
+    let cal = &procam.calibration;
     let p = &rig.projector_from_camera;
     json!({
         "views_used": views.iter().map(|v| v.name.clone()).collect::<Vec<_>>(),
-        "corners_per_view": views.iter().map(|v| v.corners.len()).collect::<Vec<_>>(),
-        "projector_corners_per_view": views.iter().map(|v| v.projector.iter().flatten().count()).collect::<Vec<_>>(),
+        "corners_per_view": procam.corners.iter().map(Vec::len).collect::<Vec<_>>(),
+        "projector_corners_per_view": procam.projector_corners.iter().map(|p| p.iter().flatten().count()).collect::<Vec<_>>(),
         "camera_rms_px": cal.camera_rms_px,
         "projector_rms_px": cal.projector_rms_px,
         "stereo_rms_px": cal.stereo_rms_px,
@@ -418,7 +384,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
             bail!("{}: {}x{}, the first image is {w}x{h}", f.display(), frame.size().0, frame.size().1);
         }
     }
-    let object = object_points(args.common.board, args.common.square);
+    let object = board_object_points(args.common.board, args.common.square);
     let views: Vec<BoardView> =
         found.iter().map(|(_, c)| BoardView { object: object.clone(), image: c.clone() }).collect();
     let cal: CameraCalibration = calibrate_camera(&views, w as u32, h as u32, &camera_opts(&args.common))?;
