@@ -85,14 +85,14 @@ pub enum ProCamError {
         square_mm: f64,
     },
     /// No complete chessboard in a view's white frame.
-    #[error("view {view}: {source}")]
+    #[error("view {view}: {detail}")]
     Chessboard {
         /// The view's name.
         view: String,
         /// The view's index.
         index: usize,
         /// What the detector reported.
-        source: ChessboardError,
+        detail: ChessboardError,
     },
     /// A view's frames are not the size of the first view's.
     #[error(
@@ -211,10 +211,10 @@ pub fn calibrate_procam(
         .par_iter()
         .enumerate()
         .map(|(index, v)| {
-            let corners = detect_chessboard(&v.white, inner).map_err(|source| ProCamError::Chessboard {
+            let corners = detect_chessboard(&v.white, inner).map_err(|detail| ProCamError::Chessboard {
                 view: v.name.clone(),
                 index,
-                source,
+                detail,
             })?;
             let proj: Vec<Option<[f64; 2]>> =
                 projector_corners(&v.corr, &corners, corner_opts).into_iter().map(|c| c.projector).collect();
