@@ -153,7 +153,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
     })?;
     let cal = &procam.calibration;
     let solve_s = t0.elapsed().as_secs_f64();
-    let rig = to_rig(&cal);
+    let rig = to_rig(cal);
     rig.validate()?;
 
     // Each pose's board, triangulated with the new calibration, against its plane.

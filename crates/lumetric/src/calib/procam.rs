@@ -29,6 +29,9 @@ use crate::frames::Frame;
 use crate::geom::rig::Rig;
 use crate::geom::triangulate::{triangulate, TriangulateError, TriangulateOptions};
 
+/// One view's camera corners and their projector coordinates.
+type ViewCorners = (Vec<[f64; 2]>, Vec<Option<[f64; 2]>>);
+
 /// Fewest views (as [`super::camera::calibrate_camera`] needs).
 pub const MIN_VIEWS: usize = 3;
 
@@ -207,7 +210,7 @@ pub fn calibrate_procam(
             )));
         }
     }
-    let found: Vec<(Vec<[f64; 2]>, Vec<Option<[f64; 2]>>)> = views
+    let found: Vec<ViewCorners> = views
         .par_iter()
         .enumerate()
         .map(|(index, v)| {
