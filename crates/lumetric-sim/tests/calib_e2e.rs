@@ -144,6 +144,37 @@ fn ten_virtual_poses_calibrate_to_the_truth() {
         "same-ray mapping error, max: camera {map_covered:.4} px where the boards were (within 30 px of a corner), \
          {map_full:.4} px over the whole image (extrapolated); projector {proj_covered:.4} px / {proj_full:.4} px"
     );
+    // Reprojection of the truth vs the estimate: points on a dense grid over
+    // each board's printed area (margin included), projected by the true
+    // camera at the true pose and by the estimated camera at the estimated
+    // pose. Unlike the same-ray figure, the poses absorb what they can (a
+    // principal-point offset is a small rotation of the view), as in use.
+    let reproj_max = |[x0, y0, x1, y1]: [f64; 4]| {
+        let mut worst = 0.0f64;
+        for (i, (_, cap)) in rendered.iter().enumerate() {
+            for a in 0..=40 {
+                for b in 0..=40 {
+                    let x = x0 + (x1 - x0) * f64::from(a) / 40.0;
+                    let y = y0 + (y1 - y0) * f64::from(b) / 40.0;
+                    let q = Vector3::new(x, y, 0.0);
+                    let t = camera.project(&cap.camera_from_board.transform_point(&q)).expect("truth projects");
+                    let e = c.project(&cal.camera_from_board[i].transform_point(&q)).expect("estimate projects");
+                    worst = worst.max((t - e).norm());
+                }
+            }
+        }
+        worst
+    };
+    let s_mm = spec.square_mm;
+    let inner_area = [0.0, 0.0, (spec.inner.0 - 1) as f64 * s_mm, (spec.inner.1 - 1) as f64 * s_mm];
+    let reproj_inner = reproj_max(inner_area);
+    let reproj_printed = reproj_max(spec.extent());
+    println!(
+        "reprojection truth vs estimate, max over the ten boards: {reproj_inner:.4} px inside the inner corners, \
+         {reproj_printed:.4} px over the printed area with its margin"
+    );
+    assert!(reproj_inner < 0.1, "reprojection truth vs estimate {reproj_inner} px inside the corners");
+    assert!(reproj_printed < 0.2, "reprojection truth vs estimate {reproj_printed} px over the printed boards");
     let rig = to_rig(cal);
     let truth_baseline = pfc.inverse().translation.norm();
     let baseline = rig.baseline_mm();
