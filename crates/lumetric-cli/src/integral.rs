@@ -99,7 +99,7 @@ pub struct RangeArgs {
     #[arg(long, value_delimiter = ',')]
     pub template: Vec<usize>,
     /// Search interval MIN,MAX, metres.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub z_range: Vec<f64>,
     /// Coarse scan steps (equal in disparity) before the bounded refinement.
     #[arg(long, default_value_t = 64)]
@@ -116,7 +116,7 @@ pub struct RangeMapArgs {
     #[command(flatten)]
     pub set: SetArgs,
     /// Search interval MIN,MAX, metres.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub z_range: Vec<f64>,
     /// Smallest segment ranged, pixels.
     #[arg(long)]
@@ -188,7 +188,8 @@ fn rect_arg(v: &[usize], flag: &str) -> Result<Rect> {
 
 fn interval_arg(v: &[f64]) -> Result<(f64, f64)> {
     match v {
-        [lo, hi] => Ok((*lo, *hi)),
+        [lo, hi] if lo.is_finite() && *lo > 0.0 && hi > lo && hi.is_finite() => Ok((*lo, *hi)),
+        [lo, hi] => bail!("--z-range {lo},{hi}: expected 0 < MIN < MAX in metres (an interval that is not empty)"),
         _ => bail!("--z-range: expected MIN,MAX in metres"),
     }
 }
