@@ -22,6 +22,19 @@ ranges 25..60 m (run in full unless --stack-sample N is given, then N ranges
 are timed and the figure is extrapolated to 64; the output says which).
 Mpx/s counts output pixels x views per second, as the Rust bench does.
 
+Range search (the same as `range_search_32x32_17views` in the Rust bench and
+the rules of crates/lumetric/src/integral/range.rs): a second set of 17 views
+of 256x256 on a horizontal rail (1 cm steps, reference the centre view, the
+same optics and texture, the plane at 37.3 m; view k has tex(u + X_k*d, v)).
+Template: the reference view's 32x32 chip at (112, 112). SSE(d) = mean over
+the chip pixels covered by at least one view of (T - R(d))^2, R the
+bilinear shift-and-sum mean of the other 16 views (the reference left out);
+not evaluated when under half the chip is covered. A coarse scan of 64
+equal steps in disparity over 20..100 m, then a bounded Brent minimiser
+(golden section + parabolic steps, a port of the Rust `fminbnd`, as MATLAB's
+fminbnd) between the best coarse point's neighbours, to 0.01 px of the
+outermost view. Median of --runs.
+
 Run:
     /tmp/peers/bin/python scripts/integral_numpy_compare.py --runs 5
 Rust figures:
@@ -91,6 +104,127 @@ def reconstruct(padded, positions, ref, z, h, w):
     return out, cnt
 
 
+RAIL_VIEWS, RAIL_SIZE = 17, 256
+CHIP = (112, 112, 32, 32)
+Z_MIN, Z_MAX, COARSE, TOL_PX = 20.0, 100.0, 64, 0.01
+
+
+def rail_set():
+    d = FOCAL_M / PIXEL_M / PLANE_M
+    v, u = np.mgrid[0:RAIL_SIZE, 0:RAIL_SIZE].astype(np.float64)
+    xs = [(k - RAIL_VIEWS // 2) * PITCH_M for k in range(RAIL_VIEWS)]
+    images = [tex(u + x * d, v).astype(np.float32) for x in xs]
+    return np.array(xs), images, RAIL_VIEWS // 2
+
+
+def fminbnd(f, a, b, tol_x, max_iter=100):
+    """Brent's bounded minimiser, the same steps as lumetric::integral::range::fminbnd."""
+    c = 0.3819660112501051
+    a, b = min(a, b), max(a, b)
+    v = a + c * (b - a)
+    w = x = v
+    e = d = 0.0
+    fx = f(x)
+    fv = fw = fx
+    eps = np.sqrt(np.finfo(float).eps)
+    for _ in range(max_iter):
+        xm = 0.5 * (a + b)
+        tol1 = eps * abs(x) + tol_x / 3.0
+        tol2 = 2.0 * tol1
+        if abs(x - xm) <= tol2 - 0.5 * (b - a):
+            break
+        golden = True
+        if abs(e) > tol1:
+            r = (x - w) * (fx - fv)
+            q = (x - v) * (fx - fw)
+            p = (x - v) * q - (x - w) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            e_old, e = e, d
+            if abs(p) < abs(0.5 * q * e_old) and p > q * (a - x) and p < q * (b - x) and np.isfinite(p):
+                d = p / q
+                u = x + d
+                if u - a < tol2 or b - u < tol2:
+                    d = tol1 if xm >= x else -tol1
+                golden = False
+        if golden:
+            e = (a - x) if x >= xm else (b - x)
+            d = c * e
+        u = x + d if abs(d) >= tol1 else (x + tol1 if d > 0.0 else x - tol1)
+        fu = f(u)
+        if fu <= fx:
+            if u >= x:
+                a = x
+            else:
+                b = x
+            v, fv, w, fw, x, fx = w, fw, x, fx, u, fu
+        else:
+            if u < x:
+                a = u
+            else:
+                b = u
+            if fu <= fw or w == x:
+                v, fv, w, fw = w, fw, u, fu
+            elif fu <= fv or v == x or v == w:
+                v, fv = u, fu
+    return x, fx
+
+
+def make_sse(padded, xs, ref, h, w):
+    """SSE(d) of the chip against the mean of the other views, vectorised per view."""
+    x0, y0, cw, ch = CHIP
+    template = padded[ref][y0:y0 + ch, x0:x0 + cw]
+    others = [k for k in range(len(xs)) if k != ref]
+    acc = np.zeros((ch, cw), np.float32)
+    cnt = np.zeros((ch, cw), np.uint16)
+
+    def sse(d):
+        acc.fill(0)
+        cnt.fill(0)
+        for k in others:
+            ox = -(xs[k] - xs[ref]) * d
+            # Chip columns rx with 0 <= x0 + rx + ox <= w - 1 (rows: no vertical shift on the rail).
+            lo, hi = valid_interval(ox, w)
+            lo, hi = max(lo - x0, 0), min(hi - x0, cw)
+            if lo >= hi:
+                continue
+            ix = int(np.floor(ox))
+            fx = np.float32(ox - ix)
+            img = padded[k]
+            sx = x0 + lo + ix
+            n = hi - lo
+            t0 = img[y0:y0 + ch, sx:sx + n]
+            t1 = img[y0:y0 + ch, sx + 1:sx + 1 + n]
+            acc[:, lo:hi] += t0 * (np.float32(1) - fx) + t1 * fx
+            cnt[:, lo:hi] += 1
+        covered = cnt > 0
+        nc = int(covered.sum())
+        if nc == 0 or 2 * nc < cw * ch:
+            return np.inf
+        e = (template[covered] - acc[covered] / cnt[covered]).astype(np.float64)
+        return float(np.mean(e * e))
+
+    return sse
+
+
+def range_search(padded, xs, ref, h, w):
+    sse = make_sse(padded, xs, ref, h, w)
+    fpx = FOCAL_M / PIXEL_M
+    d_lo, d_hi = fpx / Z_MAX, fpx / Z_MIN
+    step = (d_hi - d_lo) / (COARSE - 1)
+    coarse = [sse(d_lo + step * i) for i in range(COARSE)]
+    best = int(np.argmin(coarse))
+    baseline = max(abs(x - xs[ref]) for x in xs)
+    a = d_lo + step * max(best - 1, 0)
+    b = d_lo + step * min(best + 1, COARSE - 1)
+    d, s = fminbnd(sse, a, b, TOL_PX / baseline)
+    if coarse[best] < s:
+        d, s = d_lo + step * best, coarse[best]
+    return fpx / d, d, s
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=5, help="plane timings (median reported)")
@@ -129,6 +263,22 @@ def main():
     how = "timed in full" if len(sample) == 64 else f"{len(sample)} ranges timed, extrapolated x{64 / len(sample):g}"
     print(f"numpy focal stack of 64 ranges: {stack:.2f} s ({how}), "
           f"{h * w * views * 64 / stack / 1e6:.1f} Mpx/s")
+
+    xs, rimgs, rref = rail_set()
+    rh, rw = rimgs[0].shape
+    rpad = [np.pad(im, ((0, 1), (0, 1)), mode="edge") for im in rimgs]
+    z, d, s = range_search(rpad, xs, rref, rh, rw)
+    mlr = PIXEL_M * z * z / (FOCAL_M * (xs.max() - xs.min()))
+    print(f"check: numpy range search {z:.3f} m (truth {PLANE_M} m, MLR {mlr:.3f} m), "
+          f"outermost shift {d * (xs.max() - xs[rref]):.3f} px, SSE {s:.3e}")
+    times = []
+    for _ in range(a.runs):
+        t = time.perf_counter()
+        range_search(rpad, xs, rref, rh, rw)
+        times.append(time.perf_counter() - t)
+    rs = statistics.median(times)
+    print(f"numpy range search ({RAIL_VIEWS} views {rw}x{rh}, chip 32x32, {COARSE} coarse steps + fminbnd): "
+          f"median of {a.runs} {rs * 1e3:.2f} ms")
     print(f"machine load (1/5/15 min): {os.getloadavg()}")
     print("Rust: cargo bench -p lumetric --bench integral -- --warm-up-time 1 --measurement-time 3")
 

@@ -6,6 +6,12 @@
 //!
 //! - `plane`: one bilinear reconstruction (with overlap) at the plane's range.
 //! - `focal_stack_64`: 64 ranges from 25 m to 60 m.
+//! - `range_search_32x32_17views`: one template range search (a 32×32 chip at
+//!   (112, 112) of the reference view) in a second set: 17 views of 256×256 on a
+//!   horizontal rail (1 cm steps, reference the centre view), the same optics
+//!   and texture, the plane at 37.3 m; search over 20–100 m, 64 coarse steps
+//!   in disparity, then the bounded Brent refinement to 0.01 px of the
+//!   outermost view (the defaults of `RangeSearchOptions`).
 //!
 //! Throughput is counted as output pixels × views per second. The views are
 //! the closed-form texture of `scripts/integral_numpy_compare.py` (same
@@ -13,7 +19,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use lumetric::image::Image;
-use lumetric::integral::{focal_stack, reconstruct, ElementalSet, ReconstructOptions, View};
+use lumetric::integral::range::{range_search, RangeSearchOptions, Reliability};
+use lumetric::integral::{focal_stack, reconstruct, ElementalSet, ReconstructOptions, Rect, View};
 
 const SIZE: usize = 512;
 const GRID: usize = 9;
@@ -45,6 +52,22 @@ fn grid_set() -> ElementalSet {
     ElementalSet::new(images, views, FOCAL_M, PIXEL_M, GRID * GRID / 2).expect("set")
 }
 
+const RAIL_VIEWS: usize = 17;
+const RAIL_SIZE: usize = 256;
+
+/// View `k` at `(k − 8)·pitch` on a horizontal rail; image `tex(u + X_k·d, v)`.
+fn rail_set() -> ElementalSet {
+    let d = FOCAL_M / PIXEL_M / PLANE_M;
+    let mut views = Vec::new();
+    let mut images = Vec::new();
+    for k in 0..RAIL_VIEWS {
+        let x = (k as f64 - (RAIL_VIEWS / 2) as f64) * PITCH_M;
+        images.push(Image::from_fn(RAIL_SIZE, RAIL_SIZE, |u, v| tex(u as f64 + x * d, v as f64)));
+        views.push(View { name: format!("k{k}"), position_m: [x, 0.0], correction_px: [0.0; 2] });
+    }
+    ElementalSet::new(images, views, FOCAL_M, PIXEL_M, RAIL_VIEWS / 2).expect("rail set")
+}
+
 fn bench(c: &mut Criterion) {
     let set = grid_set();
     let opts = ReconstructOptions::default();
@@ -57,6 +80,27 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     group.throughput(Throughput::Elements(per_plane * ranges.len() as u64));
     group.bench_function("focal_stack_64", |b| b.iter(|| focal_stack(&set, &ranges, &opts).expect("stack")));
+
+    let rail = rail_set();
+    let chip = Rect::new(112, 112, 32, 32);
+    let search =
+        RangeSearchOptions { z_min_m: 20.0, z_max_m: 100.0, coarse_steps: 64, ..RangeSearchOptions::default() };
+    let e = range_search(&rail, chip, &search).expect("range search");
+    assert_eq!(e.reliability, Reliability::Reliable, "{e:?}");
+    assert!((e.range_m - PLANE_M).abs() <= e.mlr_m, "range {} m, truth {PLANE_M} m", e.range_m);
+    eprintln!(
+        "range search: {:.3} m (truth {PLANE_M} m, MLR {:.3} m), outermost shift {:.3} px, SSE {:.3e}, {} evaluations",
+        e.range_m,
+        e.mlr_m,
+        e.shift_px,
+        e.sse_min,
+        e.curve.len()
+    );
+    group.sample_size(50);
+    group.throughput(Throughput::Elements(1));
+    group.bench_function("range_search_32x32_17views", |b| {
+        b.iter(|| range_search(&rail, chip, &search).expect("range search"))
+    });
     group.finish();
 }
 
