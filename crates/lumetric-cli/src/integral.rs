@@ -281,9 +281,9 @@ fn estimate_json(e: &RangeEstimate) -> serde_json::Value {
 
 fn range_cmd(a: &RangeArgs) -> Result<()> {
     let out = prepare_out_dir(&a.out, &[a.set.set.as_path()])?;
-    let (set, _) = load_set(&a.set)?;
     let rect = rect_arg(&a.template, "template")?;
     let (lo, hi) = interval_arg(&a.z_range)?;
+    let (set, _) = load_set(&a.set)?;
     let opts = RangeSearchOptions {
         z_min_m: lo,
         z_max_m: hi,
@@ -325,8 +325,8 @@ fn range_cmd(a: &RangeArgs) -> Result<()> {
 
 fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
     let out = prepare_out_dir(&a.out, &[a.set.set.as_path()])?;
-    let (set, _) = load_set(&a.set)?;
     let (lo, hi) = interval_arg(&a.z_range)?;
+    let (set, _) = load_set(&a.set)?;
     let mut opts = RangeMapOptions::default();
     opts.search.z_min_m = lo;
     opts.search.z_max_m = hi;
