@@ -99,7 +99,7 @@ pub struct RangeArgs {
     #[arg(long, value_delimiter = ',')]
     pub template: Vec<usize>,
     /// Search interval MIN,MAX, metres.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub z_range: Vec<f64>,
     /// Coarse scan steps (equal in disparity) before the bounded refinement.
     #[arg(long, default_value_t = 64)]
@@ -116,7 +116,7 @@ pub struct RangeMapArgs {
     #[command(flatten)]
     pub set: SetArgs,
     /// Search interval MIN,MAX, metres.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub z_range: Vec<f64>,
     /// Smallest segment ranged, pixels.
     #[arg(long)]
@@ -188,7 +188,8 @@ fn rect_arg(v: &[usize], flag: &str) -> Result<Rect> {
 
 fn interval_arg(v: &[f64]) -> Result<(f64, f64)> {
     match v {
-        [lo, hi] => Ok((*lo, *hi)),
+        [lo, hi] if lo.is_finite() && *lo > 0.0 && hi > lo && hi.is_finite() => Ok((*lo, *hi)),
+        [lo, hi] => bail!("--z-range {lo},{hi}: expected 0 < MIN < MAX in metres (an interval that is not empty)"),
         _ => bail!("--z-range: expected MIN,MAX in metres"),
     }
 }
@@ -280,9 +281,9 @@ fn estimate_json(e: &RangeEstimate) -> serde_json::Value {
 
 fn range_cmd(a: &RangeArgs) -> Result<()> {
     let out = prepare_out_dir(&a.out, &[a.set.set.as_path()])?;
-    let (set, _) = load_set(&a.set)?;
     let rect = rect_arg(&a.template, "template")?;
     let (lo, hi) = interval_arg(&a.z_range)?;
+    let (set, _) = load_set(&a.set)?;
     let opts = RangeSearchOptions {
         z_min_m: lo,
         z_max_m: hi,
@@ -324,8 +325,8 @@ fn range_cmd(a: &RangeArgs) -> Result<()> {
 
 fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
     let out = prepare_out_dir(&a.out, &[a.set.set.as_path()])?;
-    let (set, _) = load_set(&a.set)?;
     let (lo, hi) = interval_arg(&a.z_range)?;
+    let (set, _) = load_set(&a.set)?;
     let mut opts = RangeMapOptions::default();
     opts.search.z_min_m = lo;
     opts.search.z_max_m = hi;
