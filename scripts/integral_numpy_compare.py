@@ -172,10 +172,23 @@ def fminbnd(f, a, b, tol_x, max_iter=100):
     return x, fx
 
 
-def make_sse(padded, xs, ref, h, w):
-    """SSE(d) of the chip against the mean of the other views, vectorised per view."""
+def keys_weights(t):
+    """Keys' cubic-convolution weights (a = -0.5) of the taps -1, 0, 1, 2 at fraction t (lumetric's default)."""
+    a = -0.5
+    near = lambda x: ((a + 2) * x - (a + 3)) * x * x + 1  # noqa: E731
+    far = lambda x: ((a * x - 5 * a) * x + 8 * a) * x - 4 * a  # noqa: E731
+    return [np.float32(far(1 + t)), np.float32(near(t)), np.float32(near(1 - t)), np.float32(far(2 - t))]
+
+
+def make_sse(padded, xs, ref, h, w, cubic=True):
+    """SSE(d) of the chip against the mean of the other views, vectorised per view.
+
+    cubic: sample with Keys' cubic kernel, edge taps clamped (lumetric's default); else bilinear."""
     x0, y0, cw, ch = CHIP
     template = padded[ref][y0:y0 + ch, x0:x0 + cw]
+    # Cubic taps -1..2 by slicing: one edge column on the left, two on the right
+    # (equal to clamping the tap index; made once, outside the timing).
+    wide = [np.pad(im[:h, :w], ((0, 0), (1, 2)), mode="edge") for im in padded] if cubic else None
     others = [k for k in range(len(xs)) if k != ref]
     acc = np.zeros((ch, cw), np.float32)
     cnt = np.zeros((ch, cw), np.uint16)
@@ -195,9 +208,16 @@ def make_sse(padded, xs, ref, h, w):
             img = padded[k]
             sx = x0 + lo + ix
             n = hi - lo
-            t0 = img[y0:y0 + ch, sx:sx + n]
-            t1 = img[y0:y0 + ch, sx + 1:sx + 1 + n]
-            acc[:, lo:hi] += t0 * (np.float32(1) - fx) + t1 * fx
+            if cubic:
+                rows = wide[k][y0:y0 + ch]
+                wk = keys_weights(float(fx))
+                # Tap j of column c is wide column c + j (c − 1 + j, shifted by the pad of one).
+                acc[:, lo:hi] += (wk[0] * rows[:, sx:sx + n] + wk[1] * rows[:, sx + 1:sx + 1 + n]
+                                  + wk[2] * rows[:, sx + 2:sx + 2 + n] + wk[3] * rows[:, sx + 3:sx + 3 + n])
+            else:
+                t0 = img[y0:y0 + ch, sx:sx + n]
+                t1 = img[y0:y0 + ch, sx + 1:sx + 1 + n]
+                acc[:, lo:hi] += t0 * (np.float32(1) - fx) + t1 * fx
             cnt[:, lo:hi] += 1
         covered = cnt > 0
         nc = int(covered.sum())

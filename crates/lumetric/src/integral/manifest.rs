@@ -90,7 +90,12 @@ fn err(path: &Path, why: impl Into<String>) -> IntegralError {
 /// # Errors
 /// The file cannot be read or decoded ([`IntegralError::Manifest`] naming it).
 pub fn read_grey_unit(path: &Path) -> Result<Image<f32>, IntegralError> {
-    let frame = read_frame_with(path, ColorPolicy::ToGrey).map_err(|e| err(path, e.to_string()))?;
+    let frame = read_frame_with(path, ColorPolicy::ToGrey).map_err(|e| {
+        // The reader's message already starts with the path: do not say it twice.
+        let text = e.to_string();
+        let prefix = format!("{}: ", path.display());
+        err(path, text.strip_prefix(&prefix).unwrap_or(&text).to_string())
+    })?;
     Ok(match frame {
         Frame::U8(i) => i.map(|&v| f32::from(v) / 255.0),
         Frame::U16(i) => i.map(|&v| f32::from(v) / 65535.0),

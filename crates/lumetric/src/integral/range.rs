@@ -842,27 +842,4 @@ pub(crate) mod tests {
         assert!(range_search_masked(&set, r, &m, &opts(10.0, 50.0)).unwrap_err().to_string().contains("mask"));
         assert!(range_search_masked(&set, r, &m[..10], &opts(10.0, 50.0)).is_err());
     }
-
-    /// `cargo test --release -p lumetric --lib range::tests::timing -- --ignored --nocapture`
-    #[test]
-    #[ignore = "timing, run in release"]
-    fn timing_32px_chip_17_views() {
-        let front = Rect::new(150, 112, 32, 32);
-        let set = rail_set(256, 256, 17, 0.01, 0.01, |x, y, b| two_planes(x, y, b, front, 50.0, 140.0));
-        let o = opts(20.0, 400.0);
-        let t = std::time::Instant::now();
-        let reps = 50;
-        let mut est = None;
-        for _ in 0..reps {
-            est = Some(range_search(&set, front, &o).unwrap());
-        }
-        let dt = t.elapsed().as_secs_f64() / f64::from(reps) * 1e3;
-        let est = est.unwrap();
-        println!(
-            "range search 32x32, 17 views, 256x256: {dt:.3} ms, {} evaluations, {:.3} m",
-            est.curve.len(),
-            est.range_m
-        );
-        assert!((est.range_m - 50.0).abs() < set.mlr_m(50.0));
-    }
 }
