@@ -4,33 +4,16 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use lumetric::image::Image;
 use lumetric::integral::corrections::{apply, apply_as_positions, estimate_corrections, CorrectionOptions};
 use lumetric::integral::range::{range_search, RangeSearchOptions, Reliability};
-use lumetric::integral::reconstruct::bilinear;
-use lumetric::integral::{reconstruct, ElementalSet, ReconstructOptions, Rect};
+use lumetric::integral::{reconstruct, ReconstructOptions, Rect};
 use lumetric_sim::rail::{
-    occlusion_scene, pearson, rail_positions, ranging_scene, render_rail, seed_camera, RailOptions,
+    crop, occlusion_scene, pearson, rail_positions, ranging_scene, registered, render_rail, seed_camera, RailOptions,
 };
 use serde_json::json;
 
 use crate::demo::DemoArgs;
 use crate::util::{prepare_out_dir, step, write_grey_png, write_json};
-
-fn crop(img: &Image<f32>, r: Rect) -> Vec<f32> {
-    (r.y0..r.y0 + r.height).flat_map(|y| img.row(y)[r.x0..r.x0 + r.width].iter().copied()).collect()
-}
-
-/// View `k` registered to the reference grid at range `z_m` on the pixels of `r`.
-fn registered(set: &ElementalSet, k: usize, z_m: f64, r: Rect) -> Vec<f32> {
-    let o = set.sample_offset_px(k, z_m);
-    let img = &set.images()[k];
-    (r.y0..r.y0 + r.height)
-        .flat_map(|y| {
-            (r.x0..r.x0 + r.width).map(move |x| bilinear(img, x as f64 + o[0], y as f64 + o[1]).unwrap_or(f32::NAN))
-        })
-        .collect()
-}
 
 /// Shrinks a rectangle by `m` pixels on every side.
 fn inset(r: Rect, m: usize) -> Rect {

@@ -389,6 +389,29 @@ pub fn render_rail(
     Ok((set, RailTruth { range_m, position_errors_m: errors, unoccluded, targets }))
 }
 
+/// The pixels of `r` in `img`, row by row (the caller keeps `r` inside the image).
+#[must_use]
+pub fn crop(img: &Image<f32>, r: Rect) -> Vec<f32> {
+    (r.y0..r.y0 + r.height).flat_map(|y| img.row(y)[r.x0..r.x0 + r.width].iter().copied()).collect()
+}
+
+/// View `k` sampled at its offset for range `z_m` on the reference pixels of
+/// `r`, row by row: the elemental image registered to the reference grid at
+/// that range (NaN where the sample falls outside the view). This is how a
+/// single view is compared with a reconstruction.
+#[must_use]
+pub fn registered(set: &ElementalSet, k: usize, z_m: f64, r: Rect) -> Vec<f32> {
+    let o = set.sample_offset_px(k, z_m);
+    let img = &set.images()[k];
+    (r.y0..r.y0 + r.height)
+        .flat_map(|y| {
+            (r.x0..r.x0 + r.width).map(move |x| {
+                lumetric::integral::reconstruct::bilinear(img, x as f64 + o[0], y as f64 + o[1]).unwrap_or(f32::NAN)
+            })
+        })
+        .collect()
+}
+
 /// Pearson correlation of the pairs `(a[i], b[i])` where neither is NaN.
 ///
 /// NaN when the slices differ in length, fewer than two pairs remain, or one

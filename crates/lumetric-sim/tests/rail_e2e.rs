@@ -3,30 +3,12 @@
 
 use std::time::Instant;
 
-use lumetric::integral::reconstruct::bilinear;
-use lumetric::integral::{reconstruct, reconstruct_region, ElementalSet, ReconstructOptions, Rect};
+use lumetric::integral::{reconstruct, reconstruct_region, ReconstructOptions};
 use lumetric::Image;
 use lumetric_sim::rail::{
-    occlusion_scene, pearson, rail_positions, ranging_scene, render_rail, seed_camera, Layer, LayerKind, RailCamera,
-    RailOptions, RailScene, Texture,
+    crop, occlusion_scene, pearson, rail_positions, ranging_scene, registered, render_rail, seed_camera, Layer,
+    LayerKind, RailCamera, RailOptions, RailScene, Texture,
 };
-
-fn crop(img: &Image<f32>, r: Rect) -> Vec<f32> {
-    (r.y0..r.y0 + r.height).flat_map(|y| img.row(y)[r.x0..r.x0 + r.width].iter().copied()).collect()
-}
-
-/// View `k` sampled at its offset for range `z_m` on the reference pixels of
-/// `r`: the elemental image registered to the reference grid at that range
-/// (NaN where the sample falls outside the view).
-fn registered(set: &ElementalSet, k: usize, z_m: f64, r: Rect) -> Vec<f32> {
-    let o = set.sample_offset_px(k, z_m);
-    let img = &set.images()[k];
-    (r.y0..r.y0 + r.height)
-        .flat_map(|y| {
-            (r.x0..r.x0 + r.width).map(move |x| bilinear(img, x as f64 + o[0], y as f64 + o[1]).unwrap_or(f32::NAN))
-        })
-        .collect()
-}
 
 fn centroid(img: &Image<f32>) -> [f64; 2] {
     let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
