@@ -165,6 +165,34 @@ fn ten_virtual_poses_calibrate_to_the_truth() {
         }
         worst
     };
+    // The same over the whole image: each view's board plane extended to fill
+    // the image, a 64×64 grid of pixels cast onto it by the true camera and
+    // reprojected by the estimated camera at the estimated pose.
+    let reproj_image = {
+        let mut worst = 0.0f64;
+        for (i, (_, cap)) in rendered.iter().enumerate() {
+            let board_from_camera = cap.camera_from_board.inverse();
+            for a in 0..=64 {
+                for b in 0..=64 {
+                    let u = f64::from(camera.width - 1) * f64::from(a) / 64.0;
+                    let v = f64::from(camera.height - 1) * f64::from(b) / 64.0;
+                    let ray = camera.ray(u, v).expect("truth ray");
+                    let o = board_from_camera.transform_point(&ray.origin);
+                    let d = board_from_camera.transform_vector(&ray.dir);
+                    if d.z.abs() < 1e-9 {
+                        continue;
+                    }
+                    let q = o + d * (-o.z / d.z);
+                    let e = c.project(&cal.camera_from_board[i].transform_point(&q)).expect("estimate projects");
+                    worst = worst.max((e - nalgebra::Vector2::new(u, v)).norm());
+                }
+            }
+        }
+        worst
+    };
+    println!(
+        "reprojection truth vs estimate, each board plane extended over the whole image: max {reproj_image:.4} px"
+    );
     let s_mm = spec.square_mm;
     let inner_area = [0.0, 0.0, (spec.inner.0 - 1) as f64 * s_mm, (spec.inner.1 - 1) as f64 * s_mm];
     let reproj_inner = reproj_max(inner_area);
