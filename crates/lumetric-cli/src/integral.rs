@@ -121,6 +121,15 @@ pub struct RangeMapArgs {
     /// Smallest segment ranged, pixels.
     #[arg(long)]
     pub min_segment_px: Option<usize>,
+    /// Watershed: Gaussian smoothing before the gradient, px (default 1; larger for noisy texture).
+    #[arg(long)]
+    pub smooth_px: Option<f64>,
+    /// Watershed: h-minima depth as a fraction of the gradient's range (default 0.1; smaller gives more segments).
+    #[arg(long)]
+    pub h_fraction: Option<f64>,
+    /// Watershed: most segments kept (default 256).
+    #[arg(long)]
+    pub max_segments: Option<usize>,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -331,6 +340,15 @@ fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
     opts.search.z_min_m = lo;
     opts.search.z_max_m = hi;
     opts.search.rounding = recon_opts(&a.set).rounding;
+    if let Some(v) = a.smooth_px {
+        opts.watershed.smooth_sigma_px = v;
+    }
+    if let Some(v) = a.h_fraction {
+        opts.watershed.h_fraction = v;
+    }
+    if let Some(v) = a.max_segments {
+        opts.watershed.max_segments = v;
+    }
     if let Some(m) = a.min_segment_px {
         opts.min_segment_px = m;
     }
