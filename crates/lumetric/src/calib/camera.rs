@@ -27,6 +27,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SymmetricEigen, Vector3};
 
+use super::lm;
 use crate::geom::camera::{CameraModel, Distortion, Pose, Projection};
 
 /// Number of intrinsic parameters refined: fx, fy, cx, cy, k1, k2, p1, p2, k3.
@@ -385,6 +386,15 @@ struct Problem<'a> {
     height: u32,
 }
 
+impl lm::LeastSquares for Problem<'_> {
+    fn residuals(&self, params: &DVector<f64>) -> Option<DVector<f64>> {
+        Problem::residuals(self, params)
+    }
+    fn normal_equations(&self, params: &DVector<f64>, r: &DVector<f64>) -> Option<(DMatrix<f64>, DVector<f64>)> {
+        Problem::normal_equations(self, params, r)
+    }
+}
+
 struct LmResult {
     params: DVector<f64>,
     /// JᵀJ at the solution (active parameters; identity rows for fixed ones).
@@ -492,70 +502,20 @@ impl Problem<'_> {
 
     fn levenberg_marquardt(
         &self,
-        mut params: DVector<f64>,
+        params: DVector<f64>,
         active: &[bool],
         max_iterations: usize,
     ) -> Result<LmResult, CalibrationError> {
         let fail = |why: &str| CalibrationError::Refinement { why: why.to_owned() };
-        let mut r = self.residuals(&params).ok_or_else(|| fail("the initial poses put corners behind the camera"))?;
-        let mut cost = r.norm_squared();
-        let mut mu = 1e-3;
-        let mut iterations = 0;
-        let mask = |mut jtj: DMatrix<f64>, mut g: DVector<f64>| {
-            for (i, &a) in active.iter().enumerate() {
-                if !a {
-                    jtj.row_mut(i).fill(0.0);
-                    jtj.column_mut(i).fill(0.0);
-                    jtj[(i, i)] = 1.0;
-                    g[i] = 0.0;
-                }
-            }
-            (jtj, g)
-        };
-        let (mut jtj, mut g) = {
-            let (a, b) = self.normal_equations(&params, &r).ok_or_else(|| fail("a corner lies on the camera plane"))?;
-            mask(a, b)
-        };
-        while iterations < max_iterations {
-            iterations += 1;
-            let mut improved = false;
-            // Try increasing damping until the cost drops (or give up).
-            for _ in 0..20 {
-                let mut a = jtj.clone();
-                for i in 0..a.nrows() {
-                    a[(i, i)] += mu * jtj[(i, i)].max(1e-12);
-                }
-                let Some(chol) = a.cholesky() else {
-                    mu *= 10.0;
-                    continue;
-                };
-                let delta = chol.solve(&(-&g));
-                let trial = &params + &delta;
-                match self.residuals(&trial) {
-                    Some(rt) if rt.norm_squared() < cost => {
-                        let new_cost = rt.norm_squared();
-                        let rel = (cost - new_cost) / cost.max(1e-300);
-                        let step_small = delta.norm() < 1e-12 * (params.norm() + 1e-12);
-                        params = trial;
-                        r = rt;
-                        cost = new_cost;
-                        mu = (mu / 10.0).max(1e-12);
-                        improved = !(rel < 1e-14 || step_small);
-                        break;
-                    }
-                    _ => mu *= 10.0,
-                }
-            }
-            let (a, b) = self.normal_equations(&params, &r).ok_or_else(|| fail("a corner lies on the camera plane"))?;
-            (jtj, g) = mask(a, b);
-            if !improved {
-                break;
-            }
-        }
+        let out = lm::levenberg_marquardt(self, params, active, max_iterations).map_err(|e| match e {
+            lm::LmFailure::Start => fail("the initial poses put corners behind the camera"),
+            lm::LmFailure::NormalEquations => fail("a corner lies on the camera plane"),
+        })?;
+        let params = out.params;
         if !params.iter().all(|c| c.is_finite()) || params[0] <= 0.0 || params[1] <= 0.0 {
             return Err(fail("the focal length left the positive range"));
         }
-        Ok(LmResult { params, jtj, iterations })
+        Ok(LmResult { params, jtj: out.jtj, iterations: out.iterations })
     }
 
     fn report(&self, lm: &LmResult, active: &[bool]) -> CameraCalibration {

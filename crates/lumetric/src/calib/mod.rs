@@ -27,6 +27,7 @@
 
 pub mod camera;
 pub mod chessboard;
+mod lm;
 pub mod lut;
 pub mod mtf;
 pub mod procam;

@@ -42,6 +42,7 @@ use nalgebra::{DMatrix, DVector, Rotation3, SymmetricEigen, Vector3};
 use super::camera::{
     calibrate_camera, BoardView, CalibrationError, CameraCalibOptions, CameraCalibration, IntrinsicsStdErr,
 };
+use super::lm;
 use crate::geom::camera::{CameraModel, Distortion, Pose, Projection};
 use crate::geom::rig::Rig;
 
@@ -258,6 +259,15 @@ struct Joint<'a> {
     projector_size: (u32, u32),
 }
 
+impl lm::LeastSquares for Joint<'_> {
+    fn residuals(&self, params: &DVector<f64>) -> Option<DVector<f64>> {
+        Joint::residuals(self, params)
+    }
+    fn normal_equations(&self, params: &DVector<f64>, r: &DVector<f64>) -> Option<(DMatrix<f64>, DVector<f64>)> {
+        Joint::normal_equations(self, params, r)
+    }
+}
+
 impl Joint<'_> {
     /// Residual count of view `i`: camera then projector coordinates.
     fn view_len(&self, i: usize) -> usize {
@@ -354,68 +364,21 @@ impl Joint<'_> {
 
     fn levenberg_marquardt(
         &self,
-        mut params: DVector<f64>,
+        params: DVector<f64>,
         active: &[bool],
         max_iterations: usize,
     ) -> Result<(DVector<f64>, DMatrix<f64>, usize), CalibrationError> {
         let fail = |why: &str| CalibrationError::Refinement { why: format!("stereo: {why}") };
-        let mut r =
-            self.residuals(&params).ok_or_else(|| fail("the initial poses put corners behind camera or projector"))?;
-        let mut cost = r.norm_squared();
-        let mut mu = 1e-3;
-        let mut iterations = 0;
-        let mask = |(mut jtj, mut g): (DMatrix<f64>, DVector<f64>)| {
-            for (i, &a) in active.iter().enumerate() {
-                if !a {
-                    jtj.row_mut(i).fill(0.0);
-                    jtj.column_mut(i).fill(0.0);
-                    jtj[(i, i)] = 1.0;
-                    g[i] = 0.0;
-                }
-            }
-            (jtj, g)
-        };
-        let behind = "a corner lies on the camera or projector plane";
-        let (mut jtj, mut g) = mask(self.normal_equations(&params, &r).ok_or_else(|| fail(behind))?);
-        while iterations < max_iterations {
-            iterations += 1;
-            let mut improved = false;
-            for _ in 0..20 {
-                let mut a = jtj.clone();
-                for i in 0..a.nrows() {
-                    a[(i, i)] += mu * jtj[(i, i)].max(1e-12);
-                }
-                let Some(chol) = a.cholesky() else {
-                    mu *= 10.0;
-                    continue;
-                };
-                let delta = chol.solve(&(-&g));
-                let trial = &params + &delta;
-                match self.residuals(&trial) {
-                    Some(rt) if rt.norm_squared() < cost => {
-                        let new_cost = rt.norm_squared();
-                        let rel = (cost - new_cost) / cost.max(1e-300);
-                        let step_small = delta.norm() < 1e-12 * (params.norm() + 1e-12);
-                        params = trial;
-                        r = rt;
-                        cost = new_cost;
-                        mu = (mu / 10.0).max(1e-12);
-                        improved = !(rel < 1e-14 || step_small);
-                        break;
-                    }
-                    _ => mu *= 10.0,
-                }
-            }
-            (jtj, g) = mask(self.normal_equations(&params, &r).ok_or_else(|| fail(behind))?);
-            if !improved {
-                break;
-            }
-        }
+        let out = lm::levenberg_marquardt(self, params, active, max_iterations).map_err(|e| match e {
+            lm::LmFailure::Start => fail("the initial poses put corners behind camera or projector"),
+            lm::LmFailure::NormalEquations => fail("a corner lies on the camera or projector plane"),
+        })?;
+        let params = out.params;
         let positive = [0, 1, N_INTR, N_INTR + 1].iter().all(|&i| params[i] > 0.0);
         if !params.iter().all(|c| c.is_finite()) || !positive {
             return Err(fail("a focal length left the positive range"));
         }
-        Ok((params, jtj, iterations))
+        Ok((params, out.jtj, out.iterations))
     }
 
     fn report(
