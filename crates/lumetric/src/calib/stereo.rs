@@ -33,6 +33,13 @@
 //!    denominator counts each device's own). Per-device and per-view RMS are
 //!    defined alike (root of the mean squared 2D distance per corner).
 //!
+//! Camera-only views (an empty projector view) join the camera's separate
+//! calibration and the joint refinement with camera residuals only; the
+//! projector's separate calibration and the initial pose use the views having
+//! projector corners. Their per-view projector RMS is NaN and the outlier
+//! medians skip it; the per-device and stereo RMS count corners, so
+//! camera-only views add to the camera's terms only.
+//!
 //! Errors of the projector's separate calibration come wrapped in
 //! [`CalibrationError::Projector`], so that their view and point indices are
 //! read as projector views.
@@ -89,7 +96,8 @@ pub struct StereoCalibration {
     pub stereo_rms_px: f64,
     /// RMS of each view's camera corners, px.
     pub per_view_camera_rms_px: Vec<f64>,
-    /// RMS of each view's projector corners, px.
+    /// RMS of each view's projector corners, px; NaN for a camera-only view
+    /// (one without projector corners).
     pub per_view_projector_rms_px: Vec<f64>,
     /// The camera calibrated on its own.
     pub initial_camera: CameraCalibration,
@@ -102,7 +110,9 @@ pub struct StereoCalibration {
     pub camera_std_errors: IntrinsicsStdErr,
     /// Standard errors of the projector intrinsics, as for the camera.
     pub projector_std_errors: IntrinsicsStdErr,
-    /// Views whose camera or projector RMS exceeds three times that device's median view RMS.
+    /// Views whose camera or projector RMS exceeds three times that device's
+    /// median view RMS (the projector's median over the views with projector
+    /// corners only).
     pub outlier_views: Vec<usize>,
     /// Levenberg–Marquardt iterations of the joint refinement.
     pub iterations: usize,
@@ -112,8 +122,20 @@ pub struct StereoCalibration {
 /// [module documentation](self). `camera_views[i]` and `projector_views[i]`
 /// are the same board pose; a projector view's `image` holds projector px.
 ///
+/// A projector view with no points (both lists empty) makes view `i` a
+/// **camera-only view** (e.g. a chessboard filling the camera image's corners,
+/// where the projector does not reach): it takes part in the camera's own
+/// calibration and, with its own pose, in the joint refinement (camera
+/// residuals only); the projector's own calibration and the initial
+/// `projector_from_camera` use the views with projector points only, of which
+/// there must be at least three. Error indices of the projector's own
+/// calibration are those of the full view list.
+///
 /// # Errors
-/// View lists of different lengths ([`CalibrationError::ViewCounts`]), any
+/// View lists of different lengths ([`CalibrationError::ViewCounts`]), fewer
+/// than three views with projector points
+/// ([`CalibrationError::TooFewViews`] wrapped in
+/// [`CalibrationError::Projector`]), any
 /// error of either device's separate calibration (too few views or points,
 /// non-finite or collinear points, all views parallel:
 /// [`CalibrationError::Degenerate`]; the projector's wrapped in
@@ -128,11 +150,23 @@ pub fn calibrate_stereo(
     if camera_views.len() != projector_views.len() {
         return Err(CalibrationError::ViewCounts { camera: camera_views.len(), projector: projector_views.len() });
     }
+    // Views with projector corners; the others are camera-only views.
+    let with_projector: Vec<usize> = (0..projector_views.len())
+        .filter(|&i| !(projector_views[i].object.is_empty() && projector_views[i].image.is_empty()))
+        .collect();
+    if with_projector.len() < MIN_PROJECTOR_VIEWS {
+        return Err(CalibrationError::Projector(Box::new(CalibrationError::TooFewViews { got: with_projector.len() })));
+    }
     let initial_camera = calibrate_camera(camera_views, camera_size.0, camera_size.1, &opts.camera)?;
-    let initial_projector = calibrate_camera(projector_views, projector_size.0, projector_size.1, &opts.projector)
-        .map_err(|e| CalibrationError::Projector(Box::new(e)))?;
-    let relative: Vec<Pose> =
-        initial_projector.poses.iter().zip(&initial_camera.poses).map(|(p, c)| p.compose(&c.inverse())).collect();
+    let projector_subset: Vec<BoardView> = with_projector.iter().map(|&i| projector_views[i].clone()).collect();
+    let initial_projector = calibrate_camera(&projector_subset, projector_size.0, projector_size.1, &opts.projector)
+        .map_err(|e| CalibrationError::Projector(Box::new(renumber(e, &with_projector))))?;
+    let relative: Vec<Pose> = initial_projector
+        .poses
+        .iter()
+        .zip(&with_projector)
+        .map(|(p, &i)| p.compose(&initial_camera.poses[i].inverse()))
+        .collect();
     let pfc = robust_mean_pose(&relative);
 
     let n_views = camera_views.len();
@@ -189,6 +223,24 @@ pub fn board_plane_rms(points_mm: &[[f64; 3]]) -> Option<(f64, [f64; 4])> {
     let d = -normal.dot(&c);
     let ss: f64 = points_mm.iter().map(|p| (normal.dot(&Vector3::from(*p)) + d).powi(2)).sum();
     Some(((ss / n).sqrt(), [normal.x, normal.y, normal.z, d]))
+}
+
+/// Fewest views with projector corners (the projector's own calibration needs three).
+const MIN_PROJECTOR_VIEWS: usize = 3;
+
+/// `e` with its view index (of the projector views having corners) turned
+/// into the index of the full view list.
+fn renumber(e: CalibrationError, with_projector: &[usize]) -> CalibrationError {
+    let full = |v: usize| with_projector.get(v).copied().unwrap_or(v);
+    match e {
+        CalibrationError::TooFewPoints { view, got } => CalibrationError::TooFewPoints { view: full(view), got },
+        CalibrationError::Mismatch { view, object, image } => {
+            CalibrationError::Mismatch { view: full(view), object, image }
+        }
+        CalibrationError::NonFinite { view, point } => CalibrationError::NonFinite { view: full(view), point },
+        CalibrationError::Collinear { view } => CalibrationError::Collinear { view: full(view) },
+        other => other,
+    }
 }
 
 fn put_intrinsics(p: &mut DVector<f64>, o: usize, m: &CameraModel) {
@@ -437,7 +489,8 @@ impl Joint<'_> {
             let sc = r.rows(o, 2 * nc).norm_squared();
             let sp = r.rows(o + 2 * nc, 2 * npj).norm_squared();
             per_cam.push((sc / nc as f64).sqrt());
-            per_proj.push((sp / npj as f64).sqrt());
+            // Camera-only views have no projector RMS: NaN, skipped by the medians.
+            per_proj.push(if npj == 0 { f64::NAN } else { (sp / npj as f64).sqrt() });
             ss_cam += sc;
             ss_proj += sp;
             n_cam += nc;
@@ -486,7 +539,7 @@ impl Joint<'_> {
         };
         let mut outlier_views: Vec<usize> = Vec::new();
         for per in [&per_cam, &per_proj] {
-            let m = median(&mut per.clone());
+            let m = median(&mut per.iter().copied().filter(|e| e.is_finite()).collect::<Vec<_>>());
             outlier_views.extend(per.iter().enumerate().filter(|(_, &e)| e > 3.0 * m).map(|(i, _)| i));
         }
         outlier_views.sort_unstable();
@@ -675,6 +728,88 @@ mod tests {
         let rig = to_rig(&cal);
         assert_eq!(rig.projector_from_camera, cal.projector_from_camera);
         assert_eq!(rig.camera, cal.camera);
+    }
+
+    /// `n` camera-only views: boards at 350–450 mm near the image's corners
+    /// and edges, each with at least 30 corners in the camera.
+    fn camera_only(rng: &mut ChaCha8Rng, n: usize, sigma_c: f64) -> Vec<BoardView> {
+        let cam = camera_truth();
+        let spots = [(120.0, 110.0), (1160.0, 110.0), (120.0, 914.0), (1160.0, 914.0), (640.0, 90.0), (90.0, 512.0)];
+        let mut out = Vec::new();
+        while out.len() < n {
+            let (u, v) = spots[out.len() % spots.len()];
+            let tilt = rng.gen_range(20f64..35.0).to_radians();
+            let dir = rng.gen_range(0.0..std::f64::consts::TAU);
+            let r =
+                *Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), rng.gen_range(-0.3..0.3))).matrix();
+            let ray = Vector3::new((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0);
+            let cfb = Pose::new(r, ray * rng.gen_range(350.0..450.0) - r * Vector3::new(80.0, 60.0, 0.0));
+            let c = view(&cam, &cfb, sigma_c, rng);
+            if c.object.len() >= 30 {
+                out.push(c);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn camera_only_views_join_the_camera() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let (sc, sp) = (0.05, 0.1);
+        let (_, mut cv, mut pv) = scene(&mut rng, sc, sp);
+        let extra = camera_only(&mut rng, 4, sc);
+        let n_extra_corners: usize = extra.iter().map(|v| v.object.len()).sum();
+        cv.extend(extra);
+        pv.extend(std::iter::repeat_with(BoardView::default).take(4));
+        let cal = calibrate_stereo(&cv, &pv, (1280, 1024), (1024, 768), &StereoOptions::default()).unwrap();
+        let (c, p, c0, p0) = (cal.camera, cal.projector, camera_truth(), projector_truth());
+        let pct = |a: f64, b: f64| 100.0 * (a / b - 1.0);
+        let (t_true, t_est) = (pfc_truth(), cal.projector_from_camera);
+        let baseline = pct(t_est.translation.norm(), t_true.translation.norm());
+        let rot = t_true.inverse().compose(&t_est).rotation_angle().to_degrees();
+        eprintln!(
+            "with 4 camera-only views ({n_extra_corners} corners): camera fx {:+.4} % fy {:+.4} % cx {:+.3} cy              {:+.3}; projector fx {:+.4} % fy {:+.4} %; baseline {baseline:+.4} %, rotation {rot:.4}°; rms camera              {:.4} projector {:.4} stereo {:.4}",
+            pct(c.fx, c0.fx),
+            pct(c.fy, c0.fy),
+            c.cx - c0.cx,
+            c.cy - c0.cy,
+            pct(p.fx, p0.fx),
+            pct(p.fy, p0.fy),
+            cal.camera_rms_px,
+            cal.projector_rms_px,
+            cal.stereo_rms_px,
+        );
+        assert!(pct(c.fx, c0.fx).abs() < 0.2 && pct(c.fy, c0.fy).abs() < 0.2);
+        assert!((c.cx - c0.cx).abs() < 1.0 && (c.cy - c0.cy).abs() < 1.0);
+        assert!(pct(p.fx, p0.fx).abs() < 0.5 && pct(p.fy, p0.fy).abs() < 0.5);
+        assert!(baseline.abs() < 0.5 && rot < 0.1, "baseline {baseline} %, rotation {rot}°");
+        assert_eq!(cal.camera_from_board.len(), 14);
+        assert_eq!(cal.initial_projector.poses.len(), 10);
+        assert!(cal.per_view_projector_rms_px[10..].iter().all(|e| e.is_nan()));
+        assert!(cal.per_view_projector_rms_px[..10].iter().all(|e| e.is_finite()));
+        assert!(cal.per_view_camera_rms_px.iter().all(|e| e.is_finite()));
+        assert!(cal.outlier_views.is_empty(), "{:?}", cal.outlier_views);
+        // The projector RMS is over the projector corners only, as without camera-only views.
+        let (ss, n) = pv[..10].iter().enumerate().fold((0.0, 0usize), |(s, n), (i, v)| {
+            (s + cal.per_view_projector_rms_px[i].powi(2) * v.object.len() as f64, n + v.object.len())
+        });
+        assert!(((ss / n as f64).sqrt() - cal.projector_rms_px).abs() < 1e-9);
+        assert!((0.85..1.1).contains(&(cal.projector_rms_px / (sp * 2f64.sqrt()))));
+        assert!((0.85..1.1).contains(&(cal.camera_rms_px / (sc * 2f64.sqrt()))));
+        // Too few views with projector points is an error, camera-only views notwithstanding.
+        let mut few = pv.clone();
+        for v in &mut few[2..10] {
+            *v = BoardView::default();
+        }
+        let e = calibrate_stereo(&cv, &few, (1280, 1024), (1024, 768), &StereoOptions::default()).unwrap_err();
+        assert_eq!(e.to_string(), "projector: 2 views, expected at least 3");
+        // Error indices of the projector's calibration are those of the full list.
+        let mut short = pv.clone();
+        short[1] = BoardView::default();
+        short[5].object.truncate(3);
+        short[5].image.truncate(3);
+        let e = calibrate_stereo(&cv, &short, (1280, 1024), (1024, 768), &StereoOptions::default()).unwrap_err();
+        assert_eq!(e.to_string(), "projector: view 5 has 3 points, expected at least 4");
     }
 
     #[test]
