@@ -13,6 +13,11 @@
 //! [`board_object_points`]. [`board_plane_fit`] checks a calibration: it
 //! triangulates a view's decoded pixels inside the board and fits a plane.
 //!
+//! [`calibrate_procam_with`] also takes camera-only views (a frame of the
+//! board without Gray code, e.g. boards in the camera image's corners where
+//! the projector does not reach): their corners join the camera's calibration
+//! only.
+//!
 //! Views are checked before any solving: at least three, all of one camera
 //! size, each correspondence of its white frame's size and of the given
 //! projector size, and at least four projector corners per view. Every error
@@ -49,12 +54,17 @@ pub struct ProCamView {
     pub corr: Correspondence,
 }
 
-/// The result of [`calibrate_procam`].
+/// The result of [`calibrate_procam`] and [`calibrate_procam_with`].
+///
+/// Views are indexed as given: the [`ProCamView`]s first, then the camera-only
+/// views (their index is `views.len() + k`), in these lists and in the
+/// calibration's per-view lists alike.
 #[derive(Debug, Clone)]
 pub struct ProCamCalibration {
     /// Per view, the detected camera corners, px, in [`board_object_points`] order.
     pub corners: Vec<Vec<[f64; 2]>>,
-    /// Per view and corner, its projector coordinates, px (`None`: not mapped).
+    /// Per view and corner, its projector coordinates, px (`None`: not mapped;
+    /// all `None` for a camera-only view).
     pub projector_corners: Vec<Vec<Option<[f64; 2]>>>,
     /// The joint calibration.
     pub calibration: StereoCalibration,
@@ -177,6 +187,31 @@ pub fn calibrate_procam(
     corner_opts: &ProjectorCornerOptions,
     opts: &StereoOptions,
 ) -> Result<ProCamCalibration, ProCamError> {
+    calibrate_procam_with(views, &[], inner, square_mm, projector_size, corner_opts, opts)
+}
+
+/// [`calibrate_procam`] with extra **camera-only views**: `(name, frame)`
+/// pairs of the same board seen by the camera alone (no Gray code, lit by
+/// anything), e.g. boards filling the camera image's corners and edges, where
+/// the projector does not reach, so that the camera's distortion is measured
+/// over the whole image rather than extrapolated. They join the camera's
+/// calibration and the joint refinement (camera corners only; see
+/// [`calibrate_stereo`]); the projector is calibrated from `views`.
+///
+/// # Errors
+/// Those of [`calibrate_procam`], and for a camera-only view: a frame of
+/// another size than the first view's ([`ProCamError::Size`]) or without the
+/// complete board ([`ProCamError::Chessboard`]), both naming the view; its
+/// `index` is `views.len() + k`.
+pub fn calibrate_procam_with(
+    views: &[ProCamView],
+    camera_only: &[(String, Frame)],
+    inner: (usize, usize),
+    square_mm: f64,
+    projector_size: (u32, u32),
+    corner_opts: &ProjectorCornerOptions,
+    opts: &StereoOptions,
+) -> Result<ProCamCalibration, ProCamError> {
     if views.len() < MIN_VIEWS {
         return Err(ProCamError::TooFewViews { got: views.len() });
     }
@@ -210,7 +245,32 @@ pub fn calibrate_procam(
             )));
         }
     }
-    let found: Vec<ViewCorners> = views
+    for (k, (name, frame)) in camera_only.iter().enumerate() {
+        let (vw, vh) = frame.size();
+        if (vw, vh) != (w, h) {
+            return Err(ProCamError::Size {
+                view: name.clone(),
+                index: views.len() + k,
+                width: vw,
+                height: vh,
+                first: views[0].name.clone(),
+                first_width: w,
+                first_height: h,
+            });
+        }
+    }
+    let camera_only_found: Vec<Vec<[f64; 2]>> = camera_only
+        .par_iter()
+        .enumerate()
+        .map(|(k, (name, frame))| {
+            detect_chessboard(frame, inner).map_err(|detail| ProCamError::Chessboard {
+                view: name.clone(),
+                index: views.len() + k,
+                detail,
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let mut found: Vec<ViewCorners> = views
         .par_iter()
         .enumerate()
         .map(|(index, v)| {
@@ -233,6 +293,10 @@ pub fn calibrate_procam(
             Ok((corners, proj))
         })
         .collect::<Result<_, _>>()?;
+    found.extend(camera_only_found.into_iter().map(|c| {
+        let none = vec![None; c.len()];
+        (c, none)
+    }));
     let object = board_object_points(inner, square_mm);
     let camera_views: Vec<BoardView> =
         found.iter().map(|(c, _)| BoardView { object: object.clone(), image: c.clone() }).collect();
@@ -360,6 +424,16 @@ mod tests {
         let e = calibrate_procam(&same, (4, 3), 10.0, (64, 48), &p, &o).unwrap_err();
         assert!(matches!(e, ProCamError::Chessboard { index: 0, .. }), "{e}");
         assert!(e.to_string().starts_with("view a: "), "{e}");
+        let white = |w: usize| Frame::U8(crate::image::Image::new(w, 24, 0u8));
+        let e = calibrate_procam_with(&same, &[("wide".to_string(), white(40))], (4, 3), 10.0, (64, 48), &p, &o)
+            .unwrap_err();
+        assert!(matches!(e, ProCamError::Size { index: 3, .. }), "{e}");
+        assert!(e.to_string().starts_with("view wide: the frames are 40x24"), "{e}");
+        // Camera-only frames are searched first: a board not found names the view.
+        let e = calibrate_procam_with(&same, &[("cam0".to_string(), white(32))], (4, 3), 10.0, (64, 48), &p, &o)
+            .unwrap_err();
+        assert!(matches!(e, ProCamError::Chessboard { index: 3, .. }), "{e}");
+        assert!(e.to_string().starts_with("view cam0: "), "{e}");
         let e = calibrate_procam(&same, (4, 3), 0.0, (64, 48), &p, &o).unwrap_err();
         assert!(matches!(e, ProCamError::Square { .. }), "{e}");
     }
