@@ -434,6 +434,121 @@ pub fn render_board_view(
     })
 }
 
+/// `n` camera_from_board poses for camera-only views (no projector needed):
+/// the whole printed board (margin included) inside the camera image, at
+/// least 10 px from its border, its centre 300–450 mm from the camera (so the
+/// board is big in the image), tilted by 20–40° in a random direction and
+/// turned by up to ±10° about z. Pose `k` goes toward target `k mod 8` of the
+/// image's four corners then its four edge midpoints: of 300 random draws the
+/// one whose outline comes nearest that target is kept. Reproducible for a
+/// `seed`; fewer than `n` come back only if no draw fits (a camera too small
+/// for the board).
+#[must_use]
+pub fn camera_only_poses(spec: &BoardSpec, camera: &CameraModel, n: usize, seed: u64) -> Vec<Pose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
+    let targets = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, 0.0), (w, h / 2.0), (w / 2.0, h), (0.0, h / 2.0)];
+    let [x0, y0, x1, y1] = spec.extent();
+    let [bx, by] = spec.center();
+    let steps = 16;
+    let mut outline = Vec::with_capacity(4 * steps);
+    for k in 0..steps {
+        let f = k as f64 / steps as f64;
+        outline.push((x0 + f * (x1 - x0), y0));
+        outline.push((x1, y0 + f * (y1 - y0)));
+        outline.push((x1 - f * (x1 - x0), y1));
+        outline.push((x0, y1 - f * (y1 - y0)));
+    }
+    let inset = 10.0;
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let (tu, tv) = targets[k % targets.len()];
+        let mut best: Option<(f64, Pose)> = None;
+        for _ in 0..300 {
+            let tilt = rng.gen_range(20.0..40.0f64).to_radians();
+            let dir = rng.gen_range(0.0..std::f64::consts::TAU);
+            let az = rng.gen_range(-10.0..10.0f64).to_radians();
+            let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), az)
+                * nalgebra::Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), 0.0));
+            let r = *rot.matrix();
+            let dist = rng.gen_range(300.0..450.0);
+            // The board centre on the ray of a pixel between the image centre and the target.
+            let f = rng.gen_range(0.3..1.0);
+            let (u, v) = (w / 2.0 + f * (tu - w / 2.0), h / 2.0 + f * (tv - h / 2.0));
+            let Some(ray) = camera.ray(u, v) else { continue };
+            let centre = ray.dir * (dist / ray.dir.z);
+            let pose = Pose::new(r, centre - r * Vector3::new(bx, by, 0.0));
+            let normal = pose.transform_vector(&-Vector3::z());
+            if normal.dot(&-pose.translation) <= 0.0 {
+                continue;
+            }
+            let mut score = f64::INFINITY;
+            let fits = outline.iter().all(|&(x, y)| {
+                let Some(p) = camera.project(&pose.transform_point(&Vector3::new(x, y, 0.0))) else {
+                    return false;
+                };
+                score = score.min((p.x - tu).hypot(p.y - tv));
+                p.x >= inset && p.y >= inset && p.x <= w - inset && p.y <= h - inset
+            });
+            if fits && best.as_ref().is_none_or(|(b, _)| score < *b) {
+                best = Some((score, pose));
+            }
+        }
+        if let Some((_, pose)) = best {
+            out.push(pose);
+        }
+    }
+    out
+}
+
+/// The true inner corners of the board at `camera_from_board` in the camera
+/// image (px, distortion applied), in [`BoardSpec::object_points`] order
+/// (NaN for a corner behind the camera).
+#[must_use]
+pub fn camera_truth_corners(spec: &BoardSpec, camera: &CameraModel, camera_from_board: &Pose) -> Vec<[f64; 2]> {
+    spec.object_points()
+        .iter()
+        .map(|&[x, y]| {
+            camera
+                .project(&camera_from_board.transform_point(&Vector3::new(x, y, 0.0)))
+                .map_or([f64::NAN; 2], |v| [v.x, v.y])
+        })
+        .collect()
+}
+
+/// Renders a camera-only view of the board of `spec` at `camera_from_board`:
+/// one frame of the board under uniform light, no projector (a chessboard
+/// photographed for camera calibration). The light is `opts.ambient`
+/// (radiance units as in [`SimOptions`]: `1.0` lights an albedo-1 surface to
+/// `exposure_dn`, as full white from the projector does one facing it), so
+/// pass a strong one, e.g. `ambient: 1.0`; everything else of `opts` (noise,
+/// exposure, bit depth, seed) applies as in [`VirtualRig`]. The true corners
+/// are [`camera_truth_corners`].
+///
+/// Errors: an ill-formed spec, camera model or options.
+pub fn render_camera_view(
+    spec: &BoardSpec,
+    camera: &CameraModel,
+    camera_from_board: &Pose,
+    opts: &SimOptions,
+) -> Result<Frame, SimError> {
+    spec.validate()?;
+    let plane =
+        Plane { point: camera_from_board.translation, normal: camera_from_board.transform_vector(&-Vector3::z()) };
+    let material = Material::with_albedo(board_albedo(*spec, *camera, *camera_from_board));
+    let scene = Scene::new().with(Shape::Plane(plane), material)?;
+    // A small projector at the camera, facing away and dark: the board gets the ambient light only.
+    let projector = CameraModel::pinhole(16, 16, 20.0);
+    let away = Pose::new(
+        *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI).matrix(),
+        Vector3::zeros(),
+    );
+    let opts = SimOptions { black_level: 0.0, global_fraction: 0.0, ..opts.clone() };
+    let mut rig = VirtualRig::new(scene, *camera, projector, away, opts)?;
+    rig.capture(&lumetric::Image::new(16, 16, 0u8))
+        .map_err(|e| SimError::Device { device: "camera", reason: e.to_string() })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -473,6 +588,42 @@ mod tests {
         let p = projector.project(&pose.transform_point(&Vector3::new(0.0, 0.0, 600.0))).unwrap();
         assert!((p.x - 511.5).abs() < 3.0 && (p.y - 383.5).abs() < 3.0, "{p:?}");
         assert!(camera.distortion.k1 < -0.1 && projector.cy > 0.85 * f64::from(projector.height));
+    }
+
+    #[test]
+    fn camera_only_poses_reach_the_corners_and_render() {
+        let (camera, _, _) = calib_rig_models();
+        let spec = BoardSpec::default();
+        let poses = camera_only_poses(&spec, &camera, 8, 5);
+        assert_eq!(poses.len(), 8);
+        assert_eq!(poses, camera_only_poses(&spec, &camera, 8, 5));
+        let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
+        for (k, p) in poses.iter().enumerate() {
+            let centre = p.transform_point(&Vector3::new(spec.center()[0], spec.center()[1], 0.0));
+            assert!((300.0..=450.0).contains(&centre.z), "{centre:?}");
+            let tilt = p.transform_vector(&Vector3::z()).z.acos().to_degrees();
+            assert!((19.0..=41.0).contains(&tilt), "tilt {tilt}°");
+            let c = camera_truth_corners(&spec, &camera, p);
+            assert!(c.iter().all(|q| q[0] > 0.0 && q[1] > 0.0 && q[0] < w && q[1] < h));
+            if k < 4 {
+                // The corner views' inner corners come within 20 % of the image diagonal of their corner.
+                let (tu, tv) = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)][k];
+                let near = c.iter().map(|q| (q[0] - tu).hypot(q[1] - tv)).fold(f64::INFINITY, f64::min);
+                assert!(near < 0.2 * w.hypot(h), "view {k}: nearest corner {near} px from its target");
+            }
+        }
+        // A rendered view has the checker where the truth says: light and dark squares about corner 0.
+        let opts = SimOptions { ambient: 1.0, ..SimOptions::default() };
+        let frame = render_camera_view(&spec, &camera, &poses[0], &opts).unwrap();
+        let img = frame.to_f32();
+        let s = spec.square_mm;
+        let at = |x: f64, y: f64| {
+            let q = camera.project(&poses[0].transform_point(&Vector3::new(x, y, 0.0))).unwrap();
+            *img.get(q.x.round() as usize, q.y.round() as usize).unwrap()
+        };
+        // Square (1, 1) (between corners 0 and cols + 1) is dark, its neighbour above light, as the albedo says.
+        let (dark, light) = (at(0.5 * s, 0.5 * s), at(0.5 * s, -0.5 * s));
+        assert!(light > 100.0 && dark < 60.0, "light {light} dark {dark}");
     }
 
     #[test]
