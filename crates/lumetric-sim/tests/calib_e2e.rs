@@ -5,13 +5,16 @@
 //! Rendering costs a few seconds per view: run with `cargo test --release`.
 
 use lumetric::calib::camera::CameraCalibOptions;
-use lumetric::calib::procam::{board_plane_fit, calibrate_procam, ProCamView};
+use lumetric::calib::procam::{board_plane_fit, calibrate_procam, calibrate_procam_with, ProCamView};
 use lumetric::calib::projector::ProjectorCornerOptions;
 use lumetric::calib::stereo::{to_rig, StereoOptions};
 use lumetric::codec::gray::GrayCode;
 use lumetric::codec::Codec;
-use lumetric::geom::camera::CameraModel;
-use lumetric_sim::board::{board_poses, calib_rig_models, render_board_view, BoardSpec};
+use lumetric::geom::camera::{CameraModel, Pose};
+use lumetric_sim::board::{
+    board_poses, calib_rig_models, camera_only_poses, camera_truth_corners, render_board_view, render_camera_view,
+    BoardSpec,
+};
 use lumetric_sim::rig::SimOptions;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -256,4 +259,182 @@ fn ten_virtual_poses_calibrate_to_the_truth() {
     assert!(fit.points.len() > 5_000, "points {}", fit.points.len());
     assert!(rms < 0.5, "plane RMS {rms} mm");
     assert!(to_truth < 0.5 && to_truth < 1.2 * rms, "distance to the true plane {to_truth} mm, plane RMS {rms}");
+}
+
+/// Reprojection of truth vs estimate over the whole image: each board plane
+/// (true pose `truth[i]`) extended to fill the image, a 64×64 grid of pixels
+/// cast onto it by the true camera and reprojected by the estimated camera
+/// at the estimated pose `est[i]`; the largest distance, px.
+fn reprojection_over_image(camera: &CameraModel, est_camera: &CameraModel, truth: &[Pose], est: &[Pose]) -> f64 {
+    let mut worst = 0.0f64;
+    for (t, e) in truth.iter().zip(est) {
+        let board_from_camera = t.inverse();
+        for a in 0..=64 {
+            for b in 0..=64 {
+                let u = f64::from(camera.width - 1) * f64::from(a) / 64.0;
+                let v = f64::from(camera.height - 1) * f64::from(b) / 64.0;
+                let ray = camera.ray(u, v).expect("truth ray");
+                let o = board_from_camera.transform_point(&ray.origin);
+                let d = board_from_camera.transform_vector(&ray.dir);
+                if d.z.abs() < 1e-9 {
+                    continue;
+                }
+                let q = o + d * (-o.z / d.z);
+                let p = est_camera.project(&e.transform_point(&q)).expect("estimate projects");
+                worst = worst.max((p - nalgebra::Vector2::new(u, v)).norm());
+            }
+        }
+    }
+    worst
+}
+
+/// The ten projector-lit poses of the test above plus eight camera-only
+/// views (boards at 300–450 mm toward the image's four corners and four edges,
+/// lit by ambient light): the camera's distortion is then measured over the
+/// whole image, not extrapolated.
+#[test]
+fn camera_only_views_fix_the_distortion_over_the_image() {
+    let (camera, projector, pfc) = calib_rig_models();
+    let spec = BoardSpec::default();
+    let codec = GrayCode::new(projector.width, projector.height).unwrap();
+    let poses = board_poses(10, 2024);
+    let n_extra = 8;
+    let extra = camera_only_poses(&spec, &camera, n_extra, 77);
+    assert_eq!((poses.len(), extra.len()), (10, n_extra));
+    let t0 = std::time::Instant::now();
+    let rendered: Vec<_> = poses
+        .par_iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            let opts = SimOptions { seed: 0x5EED + 17 * i as u64, ..SimOptions::default() };
+            let cap = render_board_view(&spec, &camera, &projector, &pfc, pose, &codec, &opts).unwrap();
+            let corr = codec.decode(&cap.frames, &cap.kinds).unwrap();
+            (ProCamView { name: format!("pose_{i}"), white: cap.white.clone(), corr }, cap)
+        })
+        .collect();
+    let camera_only: Vec<(String, lumetric::frames::Frame)> = extra
+        .par_iter()
+        .enumerate()
+        .map(|(k, pose)| {
+            let opts = SimOptions { seed: 0xCA4 + 31 * k as u64, ambient: 1.0, ..SimOptions::default() };
+            (format!("camera_{k}"), render_camera_view(&spec, &camera, pose, &opts).unwrap())
+        })
+        .collect();
+    println!("rendered 10 projector views and 8 camera-only views in {:.1} s", t0.elapsed().as_secs_f64());
+    let views: Vec<ProCamView> = rendered.iter().map(|(v, _)| v.clone()).collect();
+    let opts = StereoOptions {
+        camera: CameraCalibOptions { fix_k3: true, ..CameraCalibOptions::default() },
+        projector: CameraCalibOptions { fix_k3: true, ..CameraCalibOptions::default() },
+        ..StereoOptions::default()
+    };
+    let t1 = std::time::Instant::now();
+    let pc = calibrate_procam_with(
+        &views,
+        &camera_only,
+        spec.inner,
+        spec.square_mm,
+        (projector.width, projector.height),
+        &ProjectorCornerOptions::default(),
+        &opts,
+    )
+    .unwrap();
+    println!("calibrated in {:.2} s", t1.elapsed().as_secs_f64());
+    let cal = &pc.calibration;
+    assert_eq!(pc.corners.len(), 10 + n_extra);
+
+    // Detected camera corners against the truth, over all 18 views.
+    let truth_poses: Vec<Pose> = poses.iter().chain(&extra).copied().collect();
+    let (mut ss, mut n) = (0.0, 0usize);
+    let mut reach = [f64::INFINITY; 4];
+    let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
+    for (i, t) in truth_poses.iter().enumerate() {
+        let truth = camera_truth_corners(&spec, &camera, t);
+        assert_eq!(pc.corners[i].len(), 63, "view {i}: all corners");
+        for (d, t) in pc.corners[i].iter().zip(&truth) {
+            ss += (d[0] - t[0]).powi(2) + (d[1] - t[1]).powi(2);
+            n += 1;
+            for (r, (tu, tv)) in reach.iter_mut().zip([(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]) {
+                *r = r.min((t[0] - tu).hypot(t[1] - tv));
+            }
+        }
+    }
+    let corner_err = (ss / n as f64).sqrt();
+    println!(
+        "nearest detected corner to each image corner: {:.0}, {:.0}, {:.0}, {:.0} px",
+        reach[0], reach[1], reach[2], reach[3]
+    );
+    let c = &cal.camera;
+    let p = &cal.projector;
+    println!(
+        "camera: fx {:.3} ({:+.4} %), fy {:.3} ({:+.4} %), cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), dist {:?}",
+        c.fx,
+        100.0 * (c.fx / camera.fx - 1.0),
+        c.fy,
+        100.0 * (c.fy / camera.fy - 1.0),
+        c.cx,
+        c.cx - camera.cx,
+        c.cy,
+        c.cy - camera.cy,
+        c.distortion.to_array()
+    );
+    println!(
+        "projector: fx {:.3} ({:+.4} %), fy {:.3} ({:+.4} %), cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), dist {:?}",
+        p.fx,
+        100.0 * (p.fx / projector.fx - 1.0),
+        p.fy,
+        100.0 * (p.fy / projector.fy - 1.0),
+        p.cx,
+        p.cx - projector.cx,
+        p.cy,
+        p.cy - projector.cy,
+        p.distortion.to_array()
+    );
+    let map_full = max_mapping_error(&camera, c, None);
+    println!("same-ray mapping error, camera, max over the whole image: {map_full:.4} px");
+    let reproj_projector_boards = reprojection_over_image(&camera, c, &poses, &cal.camera_from_board[..10]);
+    let reproj_camera_boards = reprojection_over_image(&camera, c, &extra, &cal.camera_from_board[10..]);
+    println!(
+        "reprojection truth vs estimate, each board plane extended over the whole image: max {reproj_projector_boards:.4} \
+         px over the 10 projector boards, {reproj_camera_boards:.4} px over the 8 camera-only boards"
+    );
+    let rig = to_rig(cal);
+    let truth_baseline = pfc.inverse().translation.norm();
+    let baseline = rig.baseline_mm();
+    let rot_err = cal.projector_from_camera.compose(&pfc.inverse()).rotation_angle().to_degrees();
+    println!(
+        "baseline {baseline:.3} mm (truth {truth_baseline:.3}, {:+.4} %), rotation error {rot_err:.4}°",
+        100.0 * (baseline / truth_baseline - 1.0)
+    );
+    println!(
+        "RMS: camera {:.4} px, projector {:.4} px, stereo {:.4} px; detected camera corners vs truth {corner_err:.4} px \
+         RMS; camera-only views' camera RMS {:?}",
+        cal.camera_rms_px,
+        cal.projector_rms_px,
+        cal.stereo_rms_px,
+        cal.per_view_camera_rms_px[10..].iter().map(|e| (e * 1e4).round() / 1e4).collect::<Vec<_>>()
+    );
+    assert!(cal.per_view_projector_rms_px[10..].iter().all(|e| e.is_nan()));
+    assert!(cal.outlier_views.is_empty(), "outliers {:?}", cal.outlier_views);
+    // The board's inner corners sit two squares (~100 px at these distances)
+    // inside its printed edge, which stays 10 px inside the image.
+    assert!(reach.iter().all(|&r| r < 250.0), "the camera-only boards reach the image corners: {reach:?}");
+    assert!(rel(c.fx, camera.fx) < 0.002 && rel(c.fy, camera.fy) < 0.002, "camera focal lengths");
+    assert!((c.cx - camera.cx).abs() < 1.0 && (c.cy - camera.cy).abs() < 1.0, "camera principal point");
+    assert!(rel(p.fx, projector.fx) < 0.005 && rel(p.fy, projector.fy) < 0.005, "projector focal lengths");
+    assert!(rel(baseline, truth_baseline) < 0.005, "baseline");
+    assert!(rot_err < 0.1, "rotation error {rot_err}°");
+    let ratio = cal.camera_rms_px / corner_err;
+    assert!((1.0 / 1.5..=1.5).contains(&ratio), "camera RMS / corner noise = {ratio}");
+    // The issue's bar, 0.1 px over the image, is NOT met over the whole image
+    // (it is where boards were: see the test above). Measured: 0.28 px over
+    // the projector boards' planes extended (was 29.6 px without the
+    // camera-only views: k2 is now measured, not extrapolated), 0.44 px over
+    // the camera-only boards' planes extended. What is left is the
+    // extrapolation beyond the outermost inner corners (~180–220 px from the
+    // image corners: the printed margin) and, for the tilted camera-only
+    // planes extended far beyond their boards, their pose errors. Asserted
+    // with margin over the measured figures.
+    assert!(reproj_projector_boards < 0.5, "whole image, projector boards: {reproj_projector_boards} px");
+    assert!(reproj_camera_boards < 0.8, "whole image, camera-only boards: {reproj_camera_boards} px");
+    assert!(map_full < 1.5, "same-ray mapping error over the whole image {map_full} px");
 }
