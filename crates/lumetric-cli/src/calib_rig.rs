@@ -10,7 +10,7 @@ use clap::Args;
 use lumetric::calib::camera::{calibrate_camera, BoardView, CameraCalibOptions, CameraCalibration};
 use lumetric::calib::chessboard::detect_chessboard;
 use lumetric::calib::procam::{
-    board_object_points, board_plane_fit, calibrate_procam, ProCamCalibration, ProCamError, ProCamView, MIN_VIEWS,
+    board_object_points, board_plane_fit, calibrate_procam_with, ProCamCalibration, ProCamError, ProCamView, MIN_VIEWS,
 };
 use lumetric::calib::projector::ProjectorCornerOptions;
 use lumetric::calib::stereo::{to_rig, StereoCalibration, StereoOptions};
@@ -73,6 +73,12 @@ pub struct RigArgs {
     /// Half side of the window of decoded pixels around each corner for its local homography, px.
     #[arg(long, default_value_t = 20)]
     pub window: usize,
+    /// Camera-only views: images of the same board (no Gray code, any light), or folders of
+    /// them, e.g. the board in the camera image's corners and edges where the projector does not
+    /// reach, so that the camera's distortion is measured over the whole image. They calibrate
+    /// the camera only. Put this option after the capture folders.
+    #[arg(long = "camera-views", value_name = "IMG_OR_DIR", num_args = 1..)]
+    pub camera_views: Vec<PathBuf>,
     /// Shared options.
     #[command(flatten)]
     pub common: BoardArgs,
@@ -115,15 +121,57 @@ fn camera_opts(common: &BoardArgs) -> CameraCalibOptions {
     CameraCalibOptions { fix_k3: !common.free_k3, ..CameraCalibOptions::default() }
 }
 
+/// The image files of `paths`: files as given, folders as their images in name order.
+fn image_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            for n in lumetric::io::capture::list_images(p)? {
+                files.push(p.join(n));
+            }
+        } else {
+            files.push(p.clone());
+        }
+    }
+    Ok(files)
+}
+
+/// A view's name from its file: the file stem.
+fn file_name(f: &Path) -> String {
+    f.file_stem().map_or_else(|| f.display().to_string(), |s| s.to_string_lossy().into_owned())
+}
+
 /// Runs `lumetric calibrate rig`.
 pub fn rig(args: &RigArgs) -> Result<()> {
     let t0 = Instant::now();
     if !(args.common.square.is_finite() && args.common.square > 0.0) {
         bail!("--square {}: expected the positive side of one square, mm", args.common.square);
     }
-    let inputs: Vec<&Path> = args.captures.iter().map(PathBuf::as_path).collect();
+    let inputs: Vec<&Path> = args.captures.iter().chain(&args.camera_views).map(PathBuf::as_path).collect();
     let out = prepare_out_dir(&args.common.out, &inputs)?;
     let layout = layout_from_args(args.layout, args.projector)?;
+    let camera_files = image_files(&args.camera_views)?;
+    if !args.camera_views.is_empty() && camera_files.is_empty() {
+        bail!(
+            "--camera-views: no images in {}",
+            args.camera_views.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
+    let mut names: Vec<String> = camera_files.iter().map(|f| file_name(f)).collect();
+    if (1..names.len()).any(|i| names[..i].contains(&names[i])) {
+        // The same file name in several folders: prefix each with its folder.
+        for (n, f) in names.iter_mut().zip(&camera_files) {
+            if let Some(dir) = f.parent().and_then(Path::file_name) {
+                *n = format!("{}_{n}", dir.to_string_lossy());
+            }
+        }
+    }
+    let camera_only: Vec<(String, Frame)> = camera_files
+        .par_iter()
+        .zip(names)
+        .map(|(f, name)| Ok((name, lumetric::io::read_frame_with(f, policy)?)))
+        .collect::<Result<_>>()?;
     if args.captures.len() < MIN_VIEWS {
         bail!("{} capture folders, expected at least {MIN_VIEWS} board poses at different tilts", args.captures.len());
     }
@@ -140,14 +188,23 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         projector: camera_opts(&args.common),
         ..StereoOptions::default()
     };
-    let procam = calibrate_procam(&views, args.common.board, args.common.square, projector_size, &corner_opts, &opts)
-        .map_err(|e| {
+    let procam = calibrate_procam_with(
+        &views,
+        &camera_only,
+        args.common.board,
+        args.common.square,
+        projector_size,
+        &corner_opts,
+        &opts,
+    )
+    .map_err(|e| {
         let at = match &e {
             ProCamError::Chessboard { index, .. } | ProCamError::Size { index, .. } => Some(*index),
             _ => None,
         };
-        match at {
-            Some(i) => anyhow::Error::new(e).context(white_paths[i].display().to_string()),
+        let path = |i: usize| white_paths.get(i).or_else(|| camera_files.get(i - white_paths.len()));
+        match at.and_then(path) {
+            Some(p) => anyhow::Error::new(e).context(p.display().to_string()),
             None => anyhow::Error::new(e).context("calibrating the camera and projector"),
         }
     })?;
@@ -169,7 +226,13 @@ pub fn rig(args: &RigArgs) -> Result<()> {
             object.iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
         draw_view(&out.join(format!("view_{i:02}_{}.png", v.name)), &v.white, &procam.corners[i], &reproj_cam)?;
     }
-    let corners_json = json!({
+    for (k, (name, frame)) in camera_only.iter().enumerate() {
+        let i = views.len() + k;
+        let reproj_cam: Vec<Option<[f64; 2]>> =
+            object.iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
+        draw_view(&out.join(format!("view_{i:02}_{name}.png")), frame, &procam.corners[i], &reproj_cam)?;
+    }
+    let mut corners_json = json!({
         "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square_mm": args.common.square},
         "camera_size": [w, h],
         "projector_size": [projector_size.0, projector_size.1],
@@ -182,9 +245,24 @@ pub fn rig(args: &RigArgs) -> Result<()> {
             "projector_px": procam.projector_corners[i],
         })).collect::<Vec<_>>(),
     });
+    if !camera_only.is_empty() {
+        corners_json["camera_only_views"] = camera_files
+            .iter()
+            .enumerate()
+            .map(|(k, f)| {
+                json!({
+                    "name": camera_only[k].0,
+                    "image": f.canonicalize().unwrap_or_else(|_| f.clone()),
+                    "object_mm": object,
+                    "camera_px": procam.corners[views.len() + k],
+                })
+            })
+            .collect();
+    }
     write_json(&out.join("corners.json"), &corners_json)?;
     let total_s = t0.elapsed().as_secs_f64();
-    let report = rig_report(&views, &procam, &rig, &plane, args, solve_s, total_s);
+    let names: Vec<String> = camera_only.iter().map(|(n, _)| n.clone()).collect();
+    let report = rig_report(&views, &names, &procam, &rig, &plane, args, solve_s, total_s);
     write_json(&out.join("report.json"), &report)?;
     let text = rig_paragraph(&report);
     lumetric::io::write_atomic(&out.join("report.txt"), |f| {
@@ -247,8 +325,13 @@ fn intrinsics_json(c: &CameraModel) -> serde_json::Value {
     })
 }
 
+/// The report; with camera-only views, the per-view lists keep to `views`
+/// and the camera-only views get keys of their own (`outlier_views` indexes
+/// `views_used` then `camera_only_views`).
+#[allow(clippy::too_many_arguments)]
 fn rig_report(
     views: &[ProCamView],
+    camera_only: &[String],
     procam: &ProCamCalibration,
     rig: &Rig,
     plane: &[serde_json::Value],
@@ -258,15 +341,16 @@ fn rig_report(
 ) -> serde_json::Value {
     let cal = &procam.calibration;
     let p = &rig.projector_from_camera;
-    json!({
+    let n = views.len();
+    let mut report = json!({
         "views_used": views.iter().map(|v| v.name.clone()).collect::<Vec<_>>(),
-        "corners_per_view": procam.corners.iter().map(Vec::len).collect::<Vec<_>>(),
-        "projector_corners_per_view": procam.projector_corners.iter().map(|p| p.iter().flatten().count()).collect::<Vec<_>>(),
+        "corners_per_view": procam.corners[..n].iter().map(Vec::len).collect::<Vec<_>>(),
+        "projector_corners_per_view": procam.projector_corners[..n].iter().map(|p| p.iter().flatten().count()).collect::<Vec<_>>(),
         "camera_rms_px": cal.camera_rms_px,
         "projector_rms_px": cal.projector_rms_px,
         "stereo_rms_px": cal.stereo_rms_px,
-        "per_view_camera_rms_px": cal.per_view_camera_rms_px,
-        "per_view_projector_rms_px": cal.per_view_projector_rms_px,
+        "per_view_camera_rms_px": cal.per_view_camera_rms_px[..n],
+        "per_view_projector_rms_px": cal.per_view_projector_rms_px[..n],
         "separate_camera_rms_px": cal.initial_camera.rms_px,
         "separate_projector_rms_px": cal.initial_projector.rms_px,
         "outlier_views": cal.outlier_views,
@@ -280,7 +364,13 @@ fn rig_report(
         "board_plane_rms": plane,
         "solve_s": solve_s,
         "total_s": total_s,
-    })
+    });
+    if !camera_only.is_empty() {
+        report["camera_only_views"] = json!(camera_only);
+        report["camera_only_corners_per_view"] = json!(procam.corners[n..].iter().map(Vec::len).collect::<Vec<_>>());
+        report["camera_only_per_view_camera_rms_px"] = json!(cal.per_view_camera_rms_px[n..]);
+    }
+    report
 }
 
 fn rig_paragraph(r: &serde_json::Value) -> String {
@@ -292,7 +382,7 @@ fn rig_paragraph(r: &serde_json::Value) -> String {
     format!(
         "Calibrated camera and projector from {} views ({} corners each): camera RMS {:.3} px, projector RMS {:.3} px, \
          stereo RMS {:.3} px; camera fx {:.1} fy {:.1} px, projector fx {:.1} fy {:.1} px; baseline {:.2} mm, rotation {:.2}°. \
-         Each board triangulated with this calibration lies within [{}] mm RMS of its plane. {:.2} s in all.",
+         Each board triangulated with this calibration lies within [{}] mm RMS of its plane.{} {:.2} s in all.",
         r["views_used"].as_array().map_or(0, Vec::len),
         r["corners_per_view"][0],
         f("camera_rms_px"),
@@ -305,6 +395,10 @@ fn rig_paragraph(r: &serde_json::Value) -> String {
         f("baseline_mm"),
         f("rotation_deg"),
         planes.join(", "),
+        r["camera_only_views"].as_array().map_or_else(String::new, |a| format!(
+            " The camera also used {} camera-only views (board alone, no projector).",
+            a.len()
+        )),
         f("total_s"),
     )
 }
