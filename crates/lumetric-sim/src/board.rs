@@ -440,7 +440,7 @@ pub fn render_board_view(
 /// board is big in the image), tilted by 20–40° in a random direction and
 /// turned by up to ±10° about z. Pose `k` goes toward target `k mod 8` of the
 /// image's four corners then its four edge midpoints: of 300 random draws the
-/// one whose outline comes nearest that target is kept. Reproducible for a
+/// one whose inner corners come nearest that target is kept. Reproducible for a
 /// `seed`; fewer than `n` come back only if no draw fits (a camera too small
 /// for the board).
 #[must_use]
@@ -482,15 +482,22 @@ pub fn camera_only_poses(spec: &BoardSpec, camera: &CameraModel, n: usize, seed:
             if normal.dot(&-pose.translation) <= 0.0 {
                 continue;
             }
-            let mut score = f64::INFINITY;
             let fits = outline.iter().all(|&(x, y)| {
-                let Some(p) = camera.project(&pose.transform_point(&Vector3::new(x, y, 0.0))) else {
-                    return false;
-                };
-                score = score.min((p.x - tu).hypot(p.y - tv));
-                p.x >= inset && p.y >= inset && p.x <= w - inset && p.y <= h - inset
+                camera
+                    .project(&pose.transform_point(&Vector3::new(x, y, 0.0)))
+                    .is_some_and(|p| p.x >= inset && p.y >= inset && p.x <= w - inset && p.y <= h - inset)
             });
-            if fits && best.as_ref().is_none_or(|(b, _)| score < *b) {
+            if !fits {
+                continue;
+            }
+            // How near the target the inner corners (the measured points) come.
+            let score = spec
+                .object_points()
+                .iter()
+                .filter_map(|&[x, y]| camera.project(&pose.transform_point(&Vector3::new(x, y, 0.0))))
+                .map(|p| (p.x - tu).hypot(p.y - tv))
+                .fold(f64::INFINITY, f64::min);
+            if best.as_ref().is_none_or(|(b, _)| score < *b) {
                 best = Some((score, pose));
             }
         }

@@ -290,8 +290,8 @@ fn reprojection_over_image(camera: &CameraModel, est_camera: &CameraModel, truth
 
 /// The ten projector-lit poses of the test above plus eight camera-only
 /// views (boards at 300–450 mm toward the image's four corners and four edges,
-/// lit by ambient light): the camera's distortion is then measured over the
-/// whole image, not extrapolated.
+/// lit by ambient light): the camera's distortion is then measured out to
+/// the image's corners instead of extrapolated from its centre.
 #[test]
 fn camera_only_views_fix_the_distortion_over_the_image() {
     let (camera, projector, pfc) = calib_rig_models();
@@ -320,7 +320,7 @@ fn camera_only_views_fix_the_distortion_over_the_image() {
             (format!("camera_{k}"), render_camera_view(&spec, &camera, pose, &opts).unwrap())
         })
         .collect();
-    println!("rendered 10 projector views and 8 camera-only views in {:.1} s", t0.elapsed().as_secs_f64());
+    println!("rendered 10 projector views and {n_extra} camera-only views in {:.1} s", t0.elapsed().as_secs_f64());
     let views: Vec<ProCamView> = rendered.iter().map(|(v, _)| v.clone()).collect();
     let opts = StereoOptions {
         camera: CameraCalibOptions { fix_k3: true, ..CameraCalibOptions::default() },
@@ -397,6 +397,25 @@ fn camera_only_views_fix_the_distortion_over_the_image() {
         "reprojection truth vs estimate, each board plane extended over the whole image: max {reproj_projector_boards:.4} \
          px over the 10 projector boards, {reproj_camera_boards:.4} px over the 8 camera-only boards"
     );
+    // Where the boards were: a 40×40 grid inside each board's inner corners,
+    // true camera at the true pose vs estimated camera at the estimated pose.
+    let s_mm = spec.square_mm;
+    let (bx, by) = ((spec.inner.0 - 1) as f64 * s_mm, (spec.inner.1 - 1) as f64 * s_mm);
+    let mut reproj_boards = 0.0f64;
+    for (t, e) in truth_poses.iter().zip(&cal.camera_from_board) {
+        for a in 0..=40 {
+            for b in 0..=40 {
+                let q = Vector3::new(bx * f64::from(a) / 40.0, by * f64::from(b) / 40.0, 0.0);
+                let pt = camera.project(&t.transform_point(&q)).expect("truth projects");
+                let pe = c.project(&e.transform_point(&q)).expect("estimate projects");
+                reproj_boards = reproj_boards.max((pt - pe).norm());
+            }
+        }
+    }
+    println!(
+        "reprojection truth vs estimate inside the inner corners of all {} boards: max {reproj_boards:.4} px",
+        truth_poses.len()
+    );
     let rig = to_rig(cal);
     let truth_baseline = pfc.inverse().translation.norm();
     let baseline = rig.baseline_mm();
@@ -425,15 +444,17 @@ fn camera_only_views_fix_the_distortion_over_the_image() {
     assert!(rot_err < 0.1, "rotation error {rot_err}°");
     let ratio = cal.camera_rms_px / corner_err;
     assert!((1.0 / 1.5..=1.5).contains(&ratio), "camera RMS / corner noise = {ratio}");
-    // The issue's bar, 0.1 px over the image, is NOT met over the whole image
-    // (it is where boards were: see the test above). Measured: 0.28 px over
-    // the projector boards' planes extended (was 29.6 px without the
-    // camera-only views: k2 is now measured, not extrapolated), 0.44 px over
-    // the camera-only boards' planes extended. What is left is the
-    // extrapolation beyond the outermost inner corners (~180–220 px from the
-    // image corners: the printed margin) and, for the tilted camera-only
-    // planes extended far beyond their boards, their pose errors. Asserted
-    // with margin over the measured figures.
+    // The issue's bar, 0.1 px over the image, is met inside all 18 boards,
+    // which now reach within ~140–170 px of the image corners, but NOT over the
+    // whole image. Measured: 0.32 px over the projector boards' planes extended
+    // (29.6 px without the camera-only views: k2 is now measured, not
+    // extrapolated), 0.26 px over the camera-only boards' planes extended
+    // (0.25–0.52 px over other seeds and 16 views). What is left is the
+    // extrapolation beyond the outermost inner corners (the printed margin
+    // keeps them ~2 squares from the image border) and, for planes extended
+    // far beyond their boards, the pose errors. Asserted with margin over the
+    // measured figures.
+    assert!(reproj_boards < 0.1, "reprojection truth vs estimate inside the boards {reproj_boards} px");
     assert!(reproj_projector_boards < 0.5, "whole image, projector boards: {reproj_projector_boards} px");
     assert!(reproj_camera_boards < 0.8, "whole image, camera-only boards: {reproj_camera_boards} px");
     assert!(map_full < 1.5, "same-ray mapping error over the whole image {map_full} px");
