@@ -768,7 +768,7 @@ mod tests {
         let baseline = pct(t_est.translation.norm(), t_true.translation.norm());
         let rot = t_true.inverse().compose(&t_est).rotation_angle().to_degrees();
         eprintln!(
-            "with 4 camera-only views ({n_extra_corners} corners): camera fx {:+.4} % fy {:+.4} % cx {:+.3} cy              {:+.3}; projector fx {:+.4} % fy {:+.4} %; baseline {baseline:+.4} %, rotation {rot:.4}°; rms camera              {:.4} projector {:.4} stereo {:.4}",
+            "with 4 camera-only views ({n_extra_corners} corners): camera fx {:+.4} % fy {:+.4} % cx {:+.3} cy {:+.3}; projector fx {:+.4} % fy {:+.4} %; baseline {baseline:+.4} %, rotation {rot:.4}°; rms camera {:.4} projector {:.4} stereo {:.4}",
             pct(c.fx, c0.fx),
             pct(c.fy, c0.fy),
             c.cx - c0.cx,
