@@ -164,6 +164,14 @@ fn bad_calibration_input_is_a_clear_error() {
     let o = lumetric(&rig_args(&out, &[caps[0].clone(), small, caps[2].clone()]));
     assert_fails_with(&o, &["small", "640x512", &format!("{w}x{h}")]);
 
+    // A camera-only view without a board (the capture's black frame).
+    let mut args = rig_args(&out, &caps);
+    let black_frame = caps[1].join("graycode_41.png");
+    args.push("--camera-views");
+    args.push(s(&black_frame));
+    let o = lumetric(&args);
+    assert_fails_with(&o, &["graycode_41.png", "chessboard"]);
+
     // A degenerate set: the same pose three times.
     let same = vec![caps[0].clone(), caps[0].clone(), caps[0].clone()];
     let o = lumetric(&rig_args(&out, &same));
