@@ -70,10 +70,10 @@ pub struct ReconstructArgs {
     #[command(flatten)]
     pub set: SetArgs,
     /// Ranges to reconstruct at, metres (comma-separated).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub range_m: Vec<f64>,
     /// A focal stack instead: MIN,MAX,COUNT ranges in equal steps of disparity.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub stack: Option<Vec<f64>>,
     /// AOS: the first and last frame index (e.g. 7,24).
     #[arg(long, value_delimiter = ',', default_values_t = [7, 24])]
@@ -239,7 +239,7 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
     let (set, _) = load_set(&a.set)?;
     let mut ranges = a.range_m.clone();
     if let Some(s) = &a.stack {
-        let (lo, hi, n) = (s[0], s[1], s[2]);
+        let [lo, hi, n] = s[..] else { bail!("--stack: expected MIN,MAX,COUNT (metres, metres, a whole number)") };
         if !(lo > 0.0 && hi > lo && n >= 1.0 && n.fract() == 0.0) {
             bail!("--stack {lo},{hi},{n}: expected 0 < MIN < MAX and a whole COUNT ≥ 1");
         }

@@ -220,6 +220,11 @@ fn integral_bad_input_is_named() {
     );
     assert_fails_with(&range("--z-range=30,100", "110,32,32,32"), &["template", "128x96"]);
     assert_fails_with(&lumetric(&["integral", "rangemap", g, "--z-range=0,100", "--out", o]), &["--z-range", "0"]);
+    assert_fails_with(
+        &lumetric(&["integral", "reconstruct", g, "--stack", "30,60", "--out", o]),
+        &["--stack", "COUNT"],
+    );
+    assert_fails_with(&lumetric(&["integral", "reconstruct", g, "--range-m", "-3", "--out", o]), &["-3"]);
 
     let missing = tmp.path().join("nowhere").join("manifest.toml");
     assert_fails_with(
