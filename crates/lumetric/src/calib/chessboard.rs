@@ -87,6 +87,57 @@ pub enum ChessboardError {
         /// Inner corners per column expected.
         rows: usize,
     },
+    /// A partial board was asked for, but too little of it was found.
+    #[error(
+        "chessboard in the {width}x{height} image: {found} corners usable as a part of a {cols}x{rows} board, \
+         expected at least {min} spanning 3 rows and 3 columns"
+    )]
+    TooFewCorners {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+        /// Corners labelled (0 when they do not fit the board).
+        found: usize,
+        /// Corners required.
+        min: usize,
+        /// Inner corners per row of the board.
+        cols: usize,
+        /// Inner corners per column of the board.
+        rows: usize,
+    },
+}
+
+/// The corners of a board seen whole or in part, with their grid labels.
+///
+/// `labels[i] = [c, r]` is the column and row of `corners[i]` on the board:
+/// its object point is `[c·s, r·s]` for square size `s`
+/// ([`BoardCorners::object_points`]). A complete board has the `cols · rows`
+/// corners of [`detect_chessboard`] in its order, labelled row-major. A part of
+/// a board has its labels shifted so that the smallest column and row are 0:
+/// a plain chessboard does not say which part of it is seen, and for
+/// calibration it need not — each view has its own pose, and a shift (or a
+/// turn) of the board's origin is a change of that pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardCorners {
+    /// Sub-pixel corner positions, pixel centres at integers.
+    pub corners: Vec<[f64; 2]>,
+    /// Grid label `[c, r]` of each corner.
+    pub labels: Vec<[usize; 2]>,
+}
+
+impl BoardCorners {
+    /// The corners' object points `[c·s, r·s]` on the board plane (mm for `square_mm`).
+    #[must_use]
+    pub fn object_points(&self, square_mm: f64) -> Vec<[f64; 2]> {
+        self.labels.iter().map(|&[c, r]| [c as f64 * square_mm, r as f64 * square_mm]).collect()
+    }
+
+    /// True when every corner of the `inner = (cols, rows)` board is present.
+    #[must_use]
+    pub fn is_complete(&self, (cols, rows): (usize, usize)) -> bool {
+        self.corners.len() == cols * rows
+    }
 }
 
 /// Detects a chessboard of `inner = (cols, rows)` inner corners in a camera
@@ -95,12 +146,7 @@ pub enum ChessboardError {
 pub fn detect_chessboard(frame: &Frame, inner: (usize, usize)) -> Result<Vec<[f64; 2]>, ChessboardError> {
     match frame {
         Frame::U8(img) => detect_chessboard_u8(img, inner),
-        Frame::U16(img) => {
-            let max = img.as_slice().iter().copied().max().unwrap_or(0).max(1);
-            let scale = 255.0 / f32::from(max);
-            let img8 = img.map(|&v| (f32::from(v) * scale).round().clamp(0.0, 255.0) as u8);
-            detect_chessboard_u8(&img8, inner)
-        }
+        Frame::U16(img) => detect_chessboard_u8(&to_u8(img), inner),
     }
 }
 
@@ -112,7 +158,85 @@ pub fn detect_chessboard(frame: &Frame, inner: (usize, usize)) -> Result<Vec<[f6
 /// not found, or found incomplete, is an error naming the image size and the
 /// expected count.
 pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Vec<[f64; 2]>, ChessboardError> {
+    let (width, height) = img.size();
     let (cols, rows) = inner;
+    let labelled = detect_labelled(img, inner)?;
+    order_grid(&labelled, inner).ok_or_else(|| {
+        let span = |f: fn(&(i64, i64, [f64; 2])) -> i64| {
+            let lo = labelled.iter().map(f).min().unwrap_or(0);
+            let hi = labelled.iter().map(f).max().unwrap_or(-1);
+            usize::try_from(hi - lo + 1).unwrap_or(0)
+        };
+        ChessboardError::WrongCount {
+            width,
+            height,
+            found: labelled.len(),
+            span_u: span(|t| t.0),
+            span_v: span(|t| t.1),
+            cols,
+            rows,
+        }
+    })
+}
+
+/// Detects a chessboard of `inner = (cols, rows)` inner corners that may be
+/// seen only in part (a board running off the image's edge, to measure the
+/// distortion out to the image's corners; OpenCV needs a ChArUco board or
+/// `CALIB_CB_LARGER` for this). 16-bit frames as in [`detect_chessboard`].
+///
+/// A complete board comes back exactly as [`detect_chessboard`] returns it.
+/// Otherwise the labelled corners must fit inside the board (in one of the
+/// orientations that keep its handedness) and number at least `min_corners`
+/// (at least 4), over at least 3 rows and 3 columns; of the orientations that
+/// fit, the one whose column and row directions point most toward the
+/// image's right and down is used, as for a complete board. See
+/// [`BoardCorners`] for the labels.
+///
+/// # Errors
+/// As [`detect_chessboard`], and [`ChessboardError::TooFewCorners`] for a part
+/// too small or not fitting the board.
+pub fn detect_chessboard_partial(
+    frame: &Frame,
+    inner: (usize, usize),
+    min_corners: usize,
+) -> Result<BoardCorners, ChessboardError> {
+    let img8;
+    let img = match frame {
+        Frame::U8(img) => img,
+        Frame::U16(img) => {
+            img8 = to_u8(img);
+            &img8
+        }
+    };
+    let (width, height) = img.size();
+    let (cols, rows) = inner;
+    let labelled = detect_labelled(img, inner)?;
+    if let Some(corners) = order_grid(&labelled, inner) {
+        let labels = (0..rows).flat_map(|r| (0..cols).map(move |c| [c, r])).collect();
+        return Ok(BoardCorners { corners, labels });
+    }
+    let min = min_corners.max(4);
+    let few = |found| ChessboardError::TooFewCorners { width, height, found, min, cols, rows };
+    let part = order_partial(&labelled, inner).ok_or_else(|| few(0))?;
+    let distinct = |k: usize| part.labels.iter().map(|l| l[k]).collect::<std::collections::BTreeSet<_>>().len();
+    if part.corners.len() < min || distinct(0) < 3 || distinct(1) < 3 {
+        return Err(few(part.corners.len()));
+    }
+    Ok(part)
+}
+
+/// 16-bit samples scaled to 8 bits by their largest value.
+fn to_u8(img: &Image<u16>) -> Image<u8> {
+    let max = img.as_slice().iter().copied().max().unwrap_or(0).max(1);
+    let scale = 255.0 / f32::from(max);
+    img.map(|&v| (f32::from(v) * scale).round().clamp(0.0, 255.0) as u8)
+}
+
+/// The calib-targets detection: labelled corners `(u, v, position)`.
+fn detect_labelled(
+    img: &Image<u8>,
+    (cols, rows): (usize, usize),
+) -> Result<Vec<(i64, i64, [f64; 2])>, ChessboardError> {
     let (width, height) = img.size();
     if cols < 2 || rows < 2 {
         return Err(ChessboardError::Pattern { cols, rows });
@@ -133,27 +257,72 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
         }
         Err(e) => return Err(image_err(e.to_string())),
     };
-    let labelled: Vec<(i64, i64, [f64; 2])> = det
+    Ok(det
         .corners
         .iter()
         .map(|c| (i64::from(c.grid.u), i64::from(c.grid.v), [f64::from(c.position.x), f64::from(c.position.y)]))
-        .collect();
-    order_grid(&labelled, inner).ok_or_else(|| {
-        let span = |f: fn(&(i64, i64, [f64; 2])) -> i64| {
-            let lo = labelled.iter().map(f).min().unwrap_or(0);
-            let hi = labelled.iter().map(f).max().unwrap_or(-1);
-            usize::try_from(hi - lo + 1).unwrap_or(0)
-        };
-        ChessboardError::WrongCount {
-            width,
-            height,
-            found: labelled.len(),
-            span_u: span(|t| t.0),
-            span_v: span(|t| t.1),
-            cols,
-            rows,
+        .collect())
+}
+
+/// The four handedness-keeping rotations of a label grid onto `(c, r)`: each
+/// maps `(u, v)` (shifted to start at 0) to `(c, r)`, given the last column
+/// and row indices `(ci, ri)` of the grid it lands on; `true` when it swaps
+/// the axes.
+type GridMap = fn(i64, i64, i64, i64) -> (i64, i64);
+const ROTATIONS: [(bool, GridMap); 4] = [
+    (false, |u, v, _, _| (u, v)),
+    (false, |u, v, ci, ri| (ci - u, ri - v)),
+    (true, |u, v, _, ri| (v, ri - u)),
+    (true, |u, v, ci, _| (ci - v, u)),
+];
+
+/// Labels a part of a `cols` × `rows` board (see [`detect_chessboard_partial`]),
+/// or `None` when no orientation fits it or a label repeats.
+fn order_partial(labelled: &[(i64, i64, [f64; 2])], (cols, rows): (usize, usize)) -> Option<BoardCorners> {
+    let u0 = labelled.iter().map(|t| t.0).min()?;
+    let v0 = labelled.iter().map(|t| t.1).min()?;
+    let eu = labelled.iter().map(|t| t.0).max()? - u0 + 1;
+    let ev = labelled.iter().map(|t| t.1).max()? - v0 + 1;
+    let mut best: Option<(f64, BoardCorners)> = None;
+    for (swap, map) in ROTATIONS {
+        // Extents after the map, and whether they fit the board.
+        let (ec, er) = if swap { (ev, eu) } else { (eu, ev) };
+        if ec > cols as i64 || er > rows as i64 {
+            continue;
         }
-    })
+        let (ci, ri) = (ec - 1, er - 1);
+        let mut seen = std::collections::HashSet::new();
+        let mut corners = Vec::with_capacity(labelled.len());
+        let mut labels = Vec::with_capacity(labelled.len());
+        for &(u, v, p) in labelled {
+            let (c, r) = map(u - u0, v - v0, ci, ri);
+            if !seen.insert((c, r)) {
+                return None;
+            }
+            corners.push(p);
+            labels.push([usize::try_from(c).ok()?, usize::try_from(r).ok()?]);
+        }
+        let score = direction_score(&corners, &labels);
+        if best.as_ref().is_none_or(|(b, _)| score > *b) {
+            best = Some((score, BoardCorners { corners, labels }));
+        }
+    }
+    best.map(|(_, b)| b)
+}
+
+/// How much the column and row directions of a labelled grid point toward
+/// the image's right and down: the sum over grid neighbours of their image
+/// step projected on `(1, 1)`.
+fn direction_score(corners: &[[f64; 2]], labels: &[[usize; 2]]) -> f64 {
+    let at: std::collections::HashMap<[usize; 2], [f64; 2]> =
+        labels.iter().copied().zip(corners.iter().copied()).collect();
+    let mut score = 0.0;
+    for (&[c, r], p) in labels.iter().zip(corners) {
+        for q in [at.get(&[c + 1, r]), at.get(&[c, r + 1])].into_iter().flatten() {
+            score += (q[0] - p[0]) + (q[1] - p[1]);
+        }
+    }
+    score
 }
 
 /// Puts labelled corners `(u, v, position)` (u, v: grid labels with image-handed
@@ -169,17 +338,9 @@ fn order_grid(labelled: &[(i64, i64, [f64; 2])], (cols, rows): (usize, usize)) -
     let eu = usize::try_from(labelled.iter().map(|t| t.0).max()? - u0 + 1).ok()?;
     let ev = usize::try_from(labelled.iter().map(|t| t.1).max()? - v0 + 1).ok()?;
     let (ci, ri) = (cols as i64 - 1, rows as i64 - 1);
-    // The four rotations of the label grid onto (c, r); rotations keep the
-    // handedness, reflections would mirror it. Each maps (u, v) -> (c, r).
-    type Map = fn(i64, i64, i64, i64) -> (i64, i64);
-    let rotations: [(bool, Map); 4] = [
-        (false, |u, v, _, _| (u, v)),
-        (false, |u, v, ci, ri| (ci - u, ri - v)),
-        (true, |u, v, _, ri| (v, ri - u)),
-        (true, |u, v, ci, _| (ci - v, u)),
-    ];
+    // Rotations keep the handedness, reflections would mirror it.
     let mut best: Option<(f64, Vec<[f64; 2]>)> = None;
-    for (swap, map) in rotations {
+    for (swap, map) in ROTATIONS {
         let fits = if swap { (eu, ev) == (rows, cols) } else { (eu, ev) == (cols, rows) };
         if !fits {
             continue;
@@ -311,5 +472,64 @@ mod tests {
         assert!(g.iter().all(|p| p[0].hypot(p[1]) >= d0));
         pts[1].0 = 0;
         assert!(order_grid(&pts, (3, 2)).is_none());
+    }
+
+    /// The truth corner nearest `p` and its `(c, r)` on the 9-column board.
+    fn nearest(truth: &[[f64; 2]], p: [f64; 2]) -> (usize, f64) {
+        truth.iter().enumerate().map(|(i, t)| (i, (t[0] - p[0]).hypot(t[1] - p[1]))).fold((0, f64::MAX), |a, b| {
+            if b.1 < a.1 {
+                b
+            } else {
+                a
+            }
+        })
+    }
+
+    #[test]
+    fn partial_board_is_labelled_consistently() {
+        let (img, truth) = render(9, 7, 28.0, 0.12, 420, 340);
+        // Cut the image through the board's third column and second row.
+        let (x0, y0) = (95usize, 70usize);
+        let crop = Image::from_fn(420 - x0, 340 - y0, |x, y| img[(x + x0, y + y0)]);
+        let shifted: Vec<[f64; 2]> = truth.iter().map(|t| [t[0] - x0 as f64, t[1] - y0 as f64]).collect();
+        // The complete-board detector refuses it; the partial one labels what is there.
+        assert!(matches!(detect_chessboard_u8(&crop, (9, 7)), Err(ChessboardError::WrongCount { .. })));
+        let part = detect_chessboard_partial(&Frame::U8(crop), (9, 7), 12).expect("partial board");
+        let inside = shifted.iter().filter(|t| t[0] > 6.0 && t[1] > 6.0).count();
+        assert!(part.corners.len() >= inside - 2 && part.corners.len() < 63, "{} of {inside}", part.corners.len());
+        // One shift of the labels maps every corner onto its truth.
+        let (i0, _) = nearest(&shifted, part.corners[0]);
+        let (dc, dr) = ((i0 % 9) as i64 - part.labels[0][0] as i64, (i0 / 9) as i64 - part.labels[0][1] as i64);
+        for (p, l) in part.corners.iter().zip(&part.labels) {
+            let (i, d) = nearest(&shifted, *p);
+            assert!(d < 0.1, "corner {p:?} is {d} px from the truth");
+            assert_eq!(((i % 9) as i64 - l[0] as i64, (i / 9) as i64 - l[1] as i64), (dc, dr), "label {l:?}");
+        }
+        assert_eq!(part.labels.iter().map(|l| l[0]).min(), Some(0));
+        assert_eq!(part.labels.iter().map(|l| l[1]).min(), Some(0));
+        // Object points follow the labels.
+        let obj = part.object_points(12.0);
+        assert!(obj.iter().zip(&part.labels).all(|(o, l)| o[0] == 12.0 * l[0] as f64 && o[1] == 12.0 * l[1] as f64));
+    }
+
+    #[test]
+    fn partial_detector_returns_a_complete_board_in_the_usual_order() {
+        let (img, _) = render(9, 7, 28.0, 0.2, 420, 340);
+        let full = detect_chessboard_u8(&img, (9, 7)).expect("board");
+        let part = detect_chessboard_partial(&Frame::U8(img), (9, 7), 12).expect("board");
+        assert!(part.is_complete((9, 7)));
+        assert_eq!(part.corners, full);
+        assert_eq!(part.labels[10], [1, 1]);
+    }
+
+    #[test]
+    fn too_small_a_part_is_an_error() {
+        let (img, _) = render(9, 7, 28.0, 0.12, 420, 340);
+        // Keep about a 2x7 strip of corners.
+        let x0 = 300usize;
+        let crop = Image::from_fn(420 - x0, 340, |x, y| img[(x + x0, y)]);
+        let e = detect_chessboard_partial(&Frame::U8(crop), (9, 7), 12).unwrap_err();
+        assert!(matches!(e, ChessboardError::TooFewCorners { .. } | ChessboardError::NotFound { .. }), "{e}");
+        assert!(e.to_string().contains("120x340"), "{e}");
     }
 }
