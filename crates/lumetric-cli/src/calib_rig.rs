@@ -8,9 +8,9 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use lumetric::calib::camera::{calibrate_camera, BoardView, CameraCalibOptions, CameraCalibration};
-use lumetric::calib::chessboard::detect_chessboard;
+use lumetric::calib::chessboard::BoardCorners;
 use lumetric::calib::procam::{
-    board_object_points, board_plane_fit, calibrate_procam_with, ProCamCalibration, ProCamError, ProCamView, MIN_VIEWS,
+    board_plane_fit, calibrate_procam_with, Board, ProCamCalibration, ProCamError, ProCamView, MIN_VIEWS,
 };
 use lumetric::calib::projector::ProjectorCornerOptions;
 use lumetric::calib::stereo::{to_rig, StereoCalibration, StereoOptions};
@@ -56,6 +56,18 @@ pub struct BoardArgs {
     /// Convert colour images to grey instead of refusing them.
     #[arg(long)]
     pub grey: bool,
+    /// Accept boards seen in part (running off the image), with at least MIN_CORNERS
+    /// corners (`--partial` alone: 12; `--partial=N`: N): put boards into the image's corners and edges,
+    /// where the distortion is largest, without keeping the whole board in view.
+    #[arg(long, value_name = "MIN_CORNERS", num_args = 0..=1, require_equals = true, default_missing_value = "12")]
+    pub partial: Option<usize>,
+}
+
+impl BoardArgs {
+    /// The library's board description.
+    fn board(&self) -> Board {
+        Board { inner: self.board, square_mm: self.square, partial: self.partial }
+    }
 }
 
 /// Options of `lumetric calibrate rig`.
@@ -181,33 +193,24 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         loaded.into_iter().map(|v| (v.white_path, v.view)).unzip();
     let (w, h) = views[0].white.size();
     let projector_size = views[0].corr.projector_size;
-    let object = board_object_points(args.common.board, args.common.square);
     let corner_opts = ProjectorCornerOptions { half_window_px: args.window, ..ProjectorCornerOptions::default() };
     let opts = StereoOptions {
         camera: camera_opts(&args.common),
         projector: camera_opts(&args.common),
         ..StereoOptions::default()
     };
-    let procam = calibrate_procam_with(
-        &views,
-        &camera_only,
-        args.common.board,
-        args.common.square,
-        projector_size,
-        &corner_opts,
-        &opts,
-    )
-    .map_err(|e| {
-        let at = match &e {
-            ProCamError::Chessboard { index, .. } | ProCamError::Size { index, .. } => Some(*index),
-            _ => None,
-        };
-        let path = |i: usize| white_paths.get(i).or_else(|| camera_files.get(i - white_paths.len()));
-        match at.and_then(path) {
-            Some(p) => anyhow::Error::new(e).context(p.display().to_string()),
-            None => anyhow::Error::new(e).context("calibrating the camera and projector"),
-        }
-    })?;
+    let procam = calibrate_procam_with(&views, &camera_only, &args.common.board(), projector_size, &corner_opts, &opts)
+        .map_err(|e| {
+            let at = match &e {
+                ProCamError::Chessboard { index, .. } | ProCamError::Size { index, .. } => Some(*index),
+                _ => None,
+            };
+            let path = |i: usize| white_paths.get(i).or_else(|| camera_files.get(i - white_paths.len()));
+            match at.and_then(path) {
+                Some(p) => anyhow::Error::new(e).context(p.display().to_string()),
+                None => anyhow::Error::new(e).context("calibrating the camera and projector"),
+            }
+        })?;
     let cal = &procam.calibration;
     let solve_s = t0.elapsed().as_secs_f64();
     let rig = to_rig(cal);
@@ -221,15 +224,21 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         .collect::<Result<_>>()?;
 
     write_rig_files(&out, &rig, cal)?;
+    // Each view's object points, from its corners' grid labels (a part of a board has its own).
+    let object: Vec<Vec<[f64; 2]>> = procam
+        .labels
+        .iter()
+        .map(|l| l.iter().map(|&[c, r]| [c as f64 * args.common.square, r as f64 * args.common.square]).collect())
+        .collect();
     for (i, v) in views.iter().enumerate() {
         let reproj_cam: Vec<Option<[f64; 2]>> =
-            object.iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
+            object[i].iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
         draw_view(&out.join(format!("view_{i:02}_{}.png", v.name)), &v.white, &procam.corners[i], &reproj_cam)?;
     }
     for (k, (name, frame)) in camera_only.iter().enumerate() {
         let i = views.len() + k;
         let reproj_cam: Vec<Option<[f64; 2]>> =
-            object.iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
+            object[i].iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
         draw_view(&out.join(format!("view_{i:02}_{name}.png")), frame, &procam.corners[i], &reproj_cam)?;
     }
     let mut corners_json = json!({
@@ -240,7 +249,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         "views": views.iter().enumerate().map(|(i, v)| json!({
             "name": v.name,
             "white_image": white_paths[i].canonicalize().unwrap_or_else(|_| white_paths[i].clone()),
-            "object_mm": object,
+            "object_mm": object[i],
             "camera_px": procam.corners[i],
             "projector_px": procam.projector_corners[i],
         })).collect::<Vec<_>>(),
@@ -253,7 +262,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
                 json!({
                     "name": camera_only[k].0,
                     "image": f.canonicalize().unwrap_or_else(|_| f.clone()),
-                    "object_mm": object,
+                    "object_mm": object[views.len() + k],
                     "camera_px": procam.corners[views.len() + k],
                 })
             })
@@ -464,13 +473,16 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     let inputs: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
     let out = prepare_out_dir(&args.common.out, &inputs)?;
     let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
-    let found: Vec<(Frame, Vec<[f64; 2]>)> = files
+    let board = args.common.board();
+    let found: Vec<(Frame, BoardCorners)> = files
         .par_iter()
         .map(|f| {
             let frame = lumetric::io::read_frame_with(f, policy)?;
-            let c = detect_chessboard(&frame, args.common.board).with_context(|| format!("{}", f.display()))?;
+            let c = board.detect(&frame).with_context(|| format!("{}", f.display()))?;
             Ok((frame, c))
         })
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect::<Result<_>>()?;
     let (w, h) = found[0].0.size();
     for (f, (frame, _)) in files.iter().zip(&found) {
@@ -478,14 +490,16 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
             bail!("{}: {}x{}, the first image is {w}x{h}", f.display(), frame.size().0, frame.size().1);
         }
     }
-    let object = board_object_points(args.common.board, args.common.square);
-    let views: Vec<BoardView> =
-        found.iter().map(|(_, c)| BoardView { object: object.clone(), image: c.clone() }).collect();
+    let views: Vec<BoardView> = found
+        .iter()
+        .map(|(_, c)| BoardView { object: c.object_points(args.common.square), image: c.corners.clone() })
+        .collect();
     let cal: CameraCalibration = calibrate_camera(&views, w as u32, h as u32, &camera_opts(&args.common))?;
     for (i, (f, (frame, c))) in files.iter().zip(&found).enumerate() {
-        let reproj: Vec<Option<[f64; 2]>> = object.iter().map(|o| project(&cal.camera, &cal.poses[i], o)).collect();
+        let reproj: Vec<Option<[f64; 2]>> =
+            views[i].object.iter().map(|o| project(&cal.camera, &cal.poses[i], o)).collect();
         let stem = f.file_stem().map_or_else(|| format!("{i}"), |s| s.to_string_lossy().into_owned());
-        draw_view(&out.join(format!("view_{i:02}_{stem}.png")), frame, c, &reproj)?;
+        draw_view(&out.join(format!("view_{i:02}_{stem}.png")), frame, &c.corners, &reproj)?;
     }
     let mut fs = FileStorage::new("camera");
     let k = cal.camera.k_matrix();
@@ -505,7 +519,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     let s = &cal.std_errors;
     let report = json!({
         "views_used": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
-        "corners_per_view": found.iter().map(|(_, c)| c.len()).collect::<Vec<_>>(),
+        "corners_per_view": found.iter().map(|(_, c)| c.corners.len()).collect::<Vec<_>>(),
         "camera_rms_px": cal.rms_px,
         "per_view_camera_rms_px": cal.per_view_rms_px,
         "outlier_views": cal.outlier_views,

@@ -194,3 +194,53 @@ fn real_kamino410_camera_only() {
     assert!(rms.is_finite() && rms < 0.5, "{rms}");
     assert!(out.join("camera.yml").is_file());
 }
+
+/// The five white frames cut to their left 800 columns: four boards now run
+/// off the image's right edge. Without `--partial` that is an error naming the
+/// image; with it the parts are labelled and calibrate together, and the
+/// camera agrees with the one from the uncut frames.
+#[test]
+fn real_kamino410_boards_cut_by_the_image_edge_calibrate_with_partial() {
+    let Some(caps) = captures() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cut = Vec::new();
+    for (i, c) in caps.iter().enumerate() {
+        let white = as_u8(lumetric::io::read_frame(&c.join("graycode_40.png")).unwrap());
+        let img = lumetric::image::Image::from_fn(800, white.height(), |x, y| white[(x, y)]);
+        let path = tmp.path().join(format!("cut_{i}.png"));
+        lumetric::io::write_png_u8(&path, &img).unwrap();
+        cut.push(path);
+    }
+    let run = |out: &Path, partial: bool| {
+        let mut args = vec!["calibrate", "camera", "--board", "9x7", "--square", "75", "--out", s(out)];
+        if partial {
+            args.push("--partial");
+        }
+        args.extend(cut.iter().map(|p| s(p)));
+        lumetric(&args)
+    };
+    let o = run(&tmp.path().join("whole"), false);
+    assert_fails_with(&o, &["cut_0.png", "63"]);
+    let out = tmp.path().join("partial");
+    let o = run(&out, true);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let counts: Vec<u64> = r["corners_per_view"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    println!("corners per view, cut frames: {counts:?}");
+    assert_eq!(counts.iter().filter(|&&n| n < 63).count(), 4, "{counts:?}");
+    assert!(counts.iter().all(|&n| n >= 12), "{counts:?}");
+    let rms = r["camera_rms_px"].as_f64().unwrap();
+    // Wrongly labelled parts would reproject by whole squares (tens of px).
+    assert!(rms < 0.5, "RMS {rms} px");
+    // The uncut frames' camera: the same focal length within its uncertainty.
+    let full = tmp.path().join("full");
+    let whites: Vec<PathBuf> = caps.iter().map(|c| c.join("graycode_40.png")).collect();
+    let mut args = vec!["calibrate", "camera", "--board", "9x7", "--square", "75", "--out", s(&full)];
+    args.extend(whites.iter().map(|p| s(p)));
+    assert!(lumetric(&args).status.success());
+    let f: serde_json::Value = serde_json::from_slice(&std::fs::read(full.join("report.json")).unwrap()).unwrap();
+    let (fx_cut, fx_full) = (r["camera"]["fx"].as_f64().unwrap(), f["camera"]["fx"].as_f64().unwrap());
+    let se = r["std_errors"]["fx"].as_f64().unwrap().hypot(f["std_errors"]["fx"].as_f64().unwrap());
+    println!("fx cut {fx_cut:.1}, uncut {fx_full:.1}, combined std error {se:.1}; RMS {rms:.4} px");
+    assert!((fx_cut - fx_full).abs() < 4.0 * se, "fx {fx_cut} vs {fx_full} (σ {se})");
+}

@@ -18,6 +18,11 @@
 //! the projector does not reach): their corners join the camera's calibration
 //! only.
 //!
+//! With [`Board::partial`] set, a board may run off the camera image: the
+//! part that is seen is labelled by [`detect_chessboard_partial`], so that
+//! boards can reach the image's corners and edges, where the distortion is
+//! largest (and a complete board cannot go).
+//!
 //! Views are checked before any solving: at least three, all of one camera
 //! size, each correspondence of its white frame's size and of the given
 //! projector size, and at least four projector corners per view. Every error
@@ -26,7 +31,7 @@
 use rayon::prelude::*;
 
 use super::camera::{BoardView, CalibrationError};
-use super::chessboard::{detect_chessboard, ChessboardError};
+use super::chessboard::{detect_chessboard, detect_chessboard_partial, BoardCorners, ChessboardError};
 use super::projector::{projector_corners, ProjectorCornerOptions};
 use super::stereo::{board_plane_rms, calibrate_stereo, StereoCalibration, StereoOptions};
 use crate::codec::{Correspondence, Status};
@@ -35,7 +40,44 @@ use crate::geom::rig::Rig;
 use crate::geom::triangulate::{triangulate, TriangulateError, TriangulateOptions};
 
 /// One view's camera corners and their projector coordinates.
-type ViewCorners = (Vec<[f64; 2]>, Vec<Option<[f64; 2]>>);
+type ViewCorners = (BoardCorners, Vec<Option<[f64; 2]>>);
+
+/// The chessboard of a calibration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Board {
+    /// Inner corners `(cols, rows)`, as OpenCV's `patternSize`.
+    pub inner: (usize, usize),
+    /// Square size, mm (or any length unit: the calibration's lengths follow it).
+    pub square_mm: f64,
+    /// `Some(n)`: accept a board seen in part, with at least `n` corners
+    /// ([`detect_chessboard_partial`]); `None`: every view must show the
+    /// complete board.
+    pub partial: Option<usize>,
+}
+
+impl Board {
+    /// A board that every view shows complete.
+    #[must_use]
+    pub fn complete(inner: (usize, usize), square_mm: f64) -> Self {
+        Self { inner, square_mm, partial: None }
+    }
+
+    /// Finds the board in `frame`: complete, or in part when [`Board::partial`] allows it.
+    ///
+    /// # Errors
+    /// The detector's.
+    pub fn detect(&self, frame: &Frame) -> Result<BoardCorners, ChessboardError> {
+        match self.partial {
+            Some(min) => detect_chessboard_partial(frame, self.inner, min),
+            None => {
+                let corners = detect_chessboard(frame, self.inner)?;
+                let (cols, rows) = self.inner;
+                let labels = (0..rows).flat_map(|r| (0..cols).map(move |c| [c, r])).collect();
+                Ok(BoardCorners { corners, labels })
+            }
+        }
+    }
+}
 
 /// Fewest views (as [`super::camera::calibrate_camera`] needs).
 pub const MIN_VIEWS: usize = 3;
@@ -61,8 +103,11 @@ pub struct ProCamView {
 /// calibration's per-view lists alike.
 #[derive(Debug, Clone)]
 pub struct ProCamCalibration {
-    /// Per view, the detected camera corners, px, in [`board_object_points`] order.
+    /// Per view, the detected camera corners, px: for a complete board in
+    /// [`board_object_points`] order, for a part of one in [`ProCamCalibration::labels`]' order.
     pub corners: Vec<Vec<[f64; 2]>>,
+    /// Per view, each corner's grid label `[c, r]` ([`BoardCorners::labels`]).
+    pub labels: Vec<Vec<[usize; 2]>>,
     /// Per view and corner, its projector coordinates, px (`None`: not mapped;
     /// all `None` for a camera-only view).
     pub projector_corners: Vec<Vec<Option<[f64; 2]>>>,
@@ -187,7 +232,7 @@ pub fn calibrate_procam(
     corner_opts: &ProjectorCornerOptions,
     opts: &StereoOptions,
 ) -> Result<ProCamCalibration, ProCamError> {
-    calibrate_procam_with(views, &[], inner, square_mm, projector_size, corner_opts, opts)
+    calibrate_procam_with(views, &[], &Board::complete(inner, square_mm), projector_size, corner_opts, opts)
 }
 
 /// [`calibrate_procam`] with extra **camera-only views**: `(name, frame)`
@@ -196,7 +241,9 @@ pub fn calibrate_procam(
 /// the projector does not reach, so that the camera's distortion is measured
 /// over the whole image rather than extrapolated. They join the camera's
 /// calibration and the joint refinement (camera corners only; see
-/// [`calibrate_stereo`]); the projector is calibrated from `views`.
+/// [`calibrate_stereo`]); the projector is calibrated from `views`. With
+/// [`Board::partial`], projector and camera-only views alike may show the
+/// board in part.
 ///
 /// # Errors
 /// Those of [`calibrate_procam`], and for a camera-only view: a frame of
@@ -206,12 +253,12 @@ pub fn calibrate_procam(
 pub fn calibrate_procam_with(
     views: &[ProCamView],
     camera_only: &[(String, Frame)],
-    inner: (usize, usize),
-    square_mm: f64,
+    board: &Board,
     projector_size: (u32, u32),
     corner_opts: &ProjectorCornerOptions,
     opts: &StereoOptions,
 ) -> Result<ProCamCalibration, ProCamError> {
+    let square_mm = board.square_mm;
     if views.len() < MIN_VIEWS {
         return Err(ProCamError::TooFewViews { got: views.len() });
     }
@@ -259,67 +306,75 @@ pub fn calibrate_procam_with(
             });
         }
     }
-    let camera_only_found: Vec<Vec<[f64; 2]>> = camera_only
+    let camera_only_found: Vec<BoardCorners> = camera_only
         .par_iter()
         .enumerate()
         .map(|(k, (name, frame))| {
-            detect_chessboard(frame, inner).map_err(|detail| ProCamError::Chessboard {
+            board.detect(frame).map_err(|detail| ProCamError::Chessboard {
                 view: name.clone(),
                 index: views.len() + k,
                 detail,
             })
         })
+        .collect::<Vec<_>>()
+        // The first failing view in order, not the first to fail in time.
+        .into_iter()
         .collect::<Result<_, _>>()?;
     let mut found: Vec<ViewCorners> = views
         .par_iter()
         .enumerate()
         .map(|(index, v)| {
-            let corners = detect_chessboard(&v.white, inner).map_err(|detail| ProCamError::Chessboard {
+            let corners = board.detect(&v.white).map_err(|detail| ProCamError::Chessboard {
                 view: v.name.clone(),
                 index,
                 detail,
             })?;
             let proj: Vec<Option<[f64; 2]>> =
-                projector_corners(&v.corr, &corners, corner_opts).into_iter().map(|c| c.projector).collect();
+                projector_corners(&v.corr, &corners.corners, corner_opts).into_iter().map(|c| c.projector).collect();
             let got = proj.iter().flatten().count();
             if got < MIN_PROJECTOR_CORNERS {
                 return Err(ProCamError::TooFewProjectorCorners {
                     view: v.name.clone(),
                     index,
                     got,
-                    corners: corners.len(),
+                    corners: corners.corners.len(),
                 });
             }
             Ok((corners, proj))
         })
+        .collect::<Vec<_>>()
+        // The first failing view in order, not the first to fail in time.
+        .into_iter()
         .collect::<Result<_, _>>()?;
     found.extend(camera_only_found.into_iter().map(|c| {
-        let none = vec![None; c.len()];
+        let none = vec![None; c.corners.len()];
         (c, none)
     }));
-    let object = board_object_points(inner, square_mm);
     let camera_views: Vec<BoardView> =
-        found.iter().map(|(c, _)| BoardView { object: object.clone(), image: c.clone() }).collect();
+        found.iter().map(|(c, _)| BoardView { object: c.object_points(square_mm), image: c.corners.clone() }).collect();
     let projector_views: Vec<BoardView> = found
         .iter()
-        .map(|(_, p)| {
-            let (o, i): (Vec<_>, Vec<_>) = object.iter().zip(p).filter_map(|(o, p)| p.map(|p| (*o, p))).unzip();
+        .map(|(c, p)| {
+            let (o, i): (Vec<_>, Vec<_>) =
+                c.object_points(square_mm).iter().zip(p).filter_map(|(o, p)| p.map(|p| (*o, p))).unzip();
             BoardView { object: o, image: i }
         })
         .collect();
     let calibration = calibrate_stereo(&camera_views, &projector_views, (w as u32, h as u32), projector_size, opts)?;
-    let (corners, projector_corners) = found.into_iter().unzip();
-    Ok(ProCamCalibration { corners, projector_corners, calibration })
+    let (boards, projector_corners): (Vec<BoardCorners>, Vec<_>) = found.into_iter().unzip();
+    let (corners, labels) = boards.into_iter().map(|b| (b.corners, b.labels)).unzip();
+    Ok(ProCamCalibration { corners, labels, projector_corners, calibration })
 }
 
 /// Triangulates the valid decoded pixels of `corr` ([`Status::Valid`], finite
 /// point) inside the quadrilateral of the board's four outer inner corners
-/// (`corners` in [`board_object_points`] order for `inner = (cols, rows)`)
+/// (`corners` in [`board_object_points`] order for `inner = (cols, rows)`;
+/// for fewer corners, a part of a board, inside their convex hull)
 /// with [`triangulate`] and the default options, and fits a plane with
 /// [`board_plane_rms`].
 ///
 /// # Errors
-/// `corners` not holding `cols·rows` corners (reported as
+/// `corners` holding fewer than 3 or more than `cols·rows` corners (reported as
 /// [`ProCamError::Correspondence`] of view "board"), or a triangulation error
 /// (an invalid rig, a correspondence of another size than the rig's camera).
 pub fn board_plane_fit(
@@ -329,15 +384,19 @@ pub fn board_plane_fit(
     inner: (usize, usize),
 ) -> Result<BoardPlane, ProCamError> {
     let (cols, rows) = inner;
-    if cols < 2 || rows < 2 || corners.len() != cols * rows {
+    if cols < 2 || rows < 2 || corners.len() < 3 || corners.len() > cols * rows {
         return Err(ProCamError::Correspondence {
             view: "board".to_string(),
             index: 0,
-            why: format!("{} corners given, expected {cols}x{rows} = {}", corners.len(), cols * rows),
+            why: format!("{} corners given, expected 3 to {cols}x{rows} = {}", corners.len(), cols * rows),
         });
     }
     let map = triangulate(corr, rig, &TriangulateOptions::default())?;
-    let quad = [corners[0], corners[cols - 1], corners[cols * rows - 1], corners[(rows - 1) * cols]];
+    let quad = if corners.len() == cols * rows {
+        vec![corners[0], corners[cols - 1], corners[cols * rows - 1], corners[(rows - 1) * cols]]
+    } else {
+        convex_hull(corners)
+    };
     let (w, h) = corr.size();
     let mut points = Vec::new();
     for y in 0..h {
@@ -355,11 +414,34 @@ pub fn board_plane_fit(
     Ok(BoardPlane { rms_mm: fit.map(|f| f.0), plane: fit.map(|f| f.1), points })
 }
 
-/// Whether `(x, y)` lies inside the convex quadrilateral `q` (either winding).
-fn inside(q: &[[f64; 2]; 4], x: f64, y: f64) -> bool {
+/// The convex hull of `points`, counter-clockwise in image coordinates
+/// (Andrew's monotone chain; a handful of points, so written here).
+fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut p = points.to_vec();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        for &q in &p {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+        if pass == 0 {
+            p.reverse();
+        }
+    }
+    hull
+}
+
+/// Whether `(x, y)` lies inside the convex polygon `q` (either winding).
+fn inside(q: &[[f64; 2]], x: f64, y: f64) -> bool {
     let mut sign = 0.0f64;
-    for i in 0..4 {
-        let (a, b) = (q[i], q[(i + 1) % 4]);
+    for i in 0..q.len() {
+        let (a, b) = (q[i], q[(i + 1) % q.len()]);
         let c = (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
         if c != 0.0 {
             if sign != 0.0 && c.signum() != sign {
@@ -382,10 +464,29 @@ mod tests {
     }
 
     #[test]
+    fn convex_hull_of_a_grid_is_its_outline() {
+        let mut pts = Vec::new();
+        for r in 0..3 {
+            for c in 0..4 {
+                pts.push([10.0 * c as f64, 10.0 * r as f64]);
+            }
+        }
+        let h = convex_hull(&pts);
+        assert_eq!(h.len(), 4, "{h:?}");
+        for corner in [[0.0, 0.0], [30.0, 0.0], [30.0, 20.0], [0.0, 20.0]] {
+            assert!(h.contains(&corner), "{corner:?} not in {h:?}");
+        }
+        assert!(inside(&h, 15.0, 10.0) && !inside(&h, 31.0, 1.0));
+        // The hull of a triangle's corners plus an interior point is the triangle.
+        let t = convex_hull(&[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [2.0, 2.0]]);
+        assert_eq!(t.len(), 3);
+    }
+
+    #[test]
     fn inside_either_winding() {
         let q = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]];
         let r = [q[3], q[2], q[1], q[0]];
-        for quad in [q, r] {
+        for quad in [q.to_vec(), r.to_vec()] {
             assert!(inside(&quad, 5.0, 5.0));
             assert!(inside(&quad, 0.0, 5.0));
             assert!(!inside(&quad, 11.0, 5.0));
@@ -425,13 +526,12 @@ mod tests {
         assert!(matches!(e, ProCamError::Chessboard { index: 0, .. }), "{e}");
         assert!(e.to_string().starts_with("view a: "), "{e}");
         let white = |w: usize| Frame::U8(crate::image::Image::new(w, 24, 0u8));
-        let e = calibrate_procam_with(&same, &[("wide".to_string(), white(40))], (4, 3), 10.0, (64, 48), &p, &o)
-            .unwrap_err();
+        let b = Board::complete((4, 3), 10.0);
+        let e = calibrate_procam_with(&same, &[("wide".to_string(), white(40))], &b, (64, 48), &p, &o).unwrap_err();
         assert!(matches!(e, ProCamError::Size { index: 3, .. }), "{e}");
         assert!(e.to_string().starts_with("view wide: the frames are 40x24"), "{e}");
         // Camera-only frames are searched first: a board not found names the view.
-        let e = calibrate_procam_with(&same, &[("cam0".to_string(), white(32))], (4, 3), 10.0, (64, 48), &p, &o)
-            .unwrap_err();
+        let e = calibrate_procam_with(&same, &[("cam0".to_string(), white(32))], &b, (64, 48), &p, &o).unwrap_err();
         assert!(matches!(e, ProCamError::Chessboard { index: 3, .. }), "{e}");
         assert!(e.to_string().starts_with("view cam0: "), "{e}");
         let e = calibrate_procam(&same, (4, 3), 0.0, (64, 48), &p, &o).unwrap_err();
