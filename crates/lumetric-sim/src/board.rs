@@ -144,22 +144,28 @@ impl BoardSpec {
 
 /// The calibration rig: `(camera, projector, projector_from_camera)`.
 ///
-/// - camera: 1280×1024, fx 1400, fy 1401.5, principal point (645.3, 508.7),
-///   k1 −0.12, k2 0.08, p1 8·10⁻⁴, p2 −6·10⁻⁴, k3 0;
-/// - projector: 1024×768, fx 1800, fy 1802, principal point (508.4, 700.0)
-///   (near the bottom edge: its image goes up, as a real projector's), k1 0.02;
+/// As a scanner is built: the projector lights everything the camera sees at
+/// the working distances (450–800 mm; [`coverage_poses`] relies on it), so a
+/// lit board can reach the camera image's corners.
+///
+/// - camera: 1280×1024, fx 2600, fy 2602.5 (a 12 mm lens on 4.6 µm pixels),
+///   principal point (645.3, 508.7), k1 −0.2, k2 0.25, p1 8·10⁻⁴,
+///   p2 −6·10⁻⁴, k3 0 (about 14 px of distortion in the image corners);
+/// - projector: 1024×768, fx 1450, fy 1452 (a throw ratio of 1.4), principal
+///   point (508.4, 700.0) (near the bottom edge: its image goes up, as a real
+///   projector's), k1 0.02;
 /// - the projector's centre at (150, 60, 0) mm in the camera frame (a 162 mm
 ///   baseline), turned so that its image centre falls on the camera axis at
-///   600 mm (a rotation of about 14°).
+///   600 mm (a rotation of about 15°).
 #[must_use]
 pub fn calib_rig_models() -> (CameraModel, CameraModel, Pose) {
-    let mut camera = CameraModel::pinhole(1280, 1024, 1400.0);
-    camera.fy = 1401.5;
+    let mut camera = CameraModel::pinhole(1280, 1024, 2600.0);
+    camera.fy = 2602.5;
     camera.cx = 645.3;
     camera.cy = 508.7;
-    camera.distortion = Distortion { k1: -0.12, k2: 0.08, p1: 8e-4, p2: -6e-4, k3: 0.0 };
-    let mut projector = CameraModel::pinhole(1024, 768, 1800.0);
-    projector.fy = 1802.0;
+    camera.distortion = Distortion { k1: -0.2, k2: 0.25, p1: 8e-4, p2: -6e-4, k3: 0.0 };
+    let mut projector = CameraModel::pinhole(1024, 768, 1450.0);
+    projector.fy = 1452.0;
     projector.cx = 508.4;
     projector.cy = 700.0;
     projector.distortion.k1 = 0.02;
@@ -264,15 +270,21 @@ pub fn fully_visible(
     camera_from_board: &Pose,
     inset: f64,
 ) -> bool {
-    let [x0, y0, x1, y1] = spec.extent();
-    let inside = |m: &CameraModel, p: Option<Vector2<f64>>| {
-        p.is_some_and(|p| {
-            p.x >= inset
-                && p.y >= inset
-                && p.x <= f64::from(m.width) - 1.0 - inset
-                && p.y <= f64::from(m.height) - 1.0 - inset
-        })
-    };
+    fully_lit(spec, projector, projector_from_camera, camera_from_board, inset)
+        && outline_inside(spec, camera, &Pose::identity(), camera_from_board, inset)
+}
+
+/// True when the printed board (margin included) at `camera_from_board` faces
+/// both devices and lies at least `inset` px inside the projector's image
+/// (lit all over; the camera may see only a part of it).
+#[must_use]
+pub fn fully_lit(
+    spec: &BoardSpec,
+    projector: &CameraModel,
+    projector_from_camera: &Pose,
+    camera_from_board: &Pose,
+    inset: f64,
+) -> bool {
     // The printed face looks along −z of the board; both devices must be on that side.
     let normal = camera_from_board.transform_vector(&-Vector3::z());
     let origin = camera_from_board.translation;
@@ -280,21 +292,123 @@ pub fn fully_visible(
     if normal.dot(&-origin) <= 0.0 || normal.dot(&(proj_centre - origin)) <= 0.0 {
         return false;
     }
-    // Sample the outline densely: distortion bends straight edges.
+    outline_inside(spec, projector, projector_from_camera, camera_from_board, inset)
+}
+
+/// True when the printed board's outline, sampled densely (distortion bends
+/// straight edges), lands at least `inset` px inside the image of `device`,
+/// whose pose is `device_from_camera`.
+fn outline_inside(
+    spec: &BoardSpec,
+    device: &CameraModel,
+    device_from_camera: &Pose,
+    camera_from_board: &Pose,
+    inset: f64,
+) -> bool {
+    let [x0, y0, x1, y1] = spec.extent();
     let steps = 16;
-    let mut outline = Vec::with_capacity(4 * steps);
-    for k in 0..steps {
+    let (w, h) = (f64::from(device.width) - 1.0 - inset, f64::from(device.height) - 1.0 - inset);
+    (0..steps).all(|k| {
         let f = k as f64 / steps as f64;
-        outline.push((x0 + f * (x1 - x0), y0));
-        outline.push((x1, y0 + f * (y1 - y0)));
-        outline.push((x1 - f * (x1 - x0), y1));
-        outline.push((x0, y1 - f * (y1 - y0)));
-    }
-    outline.iter().all(|&(x, y)| {
-        let pc = camera_from_board.transform_point(&Vector3::new(x, y, 0.0));
-        let pp = projector_from_camera.transform_point(&pc);
-        inside(camera, camera.project(&pc)) && inside(projector, projector.project(&pp))
+        [(x0 + f * (x1 - x0), y0), (x1, y0 + f * (y1 - y0)), (x1 - f * (x1 - x0), y1), (x0, y1 - f * (y1 - y0))]
+            .iter()
+            .all(|&(x, y)| {
+                let pc = camera_from_board.transform_point(&Vector3::new(x, y, 0.0));
+                device
+                    .project(&device_from_camera.transform_point(&pc))
+                    .is_some_and(|p| p.x >= inset && p.y >= inset && p.x <= w && p.y <= h)
+            })
     })
+}
+
+/// `n` camera_from_board poses for a calibration that measures the camera's
+/// distortion over its whole image: the printed board (margin included) lit
+/// by the projector everywhere (at least 10 px inside its image) and facing
+/// both devices, but allowed to run off the camera image, so that its inner
+/// corners reach the image's corners and edges. Calibrate such views with
+/// [`lumetric::calib::procam::Board::partial`].
+///
+/// Pose `k` aims at target `k mod 10`: the image centre (twice), then the four
+/// corners, then the four edge midpoints. The board centre lies 450–750 mm
+/// away on the ray of a pixel between the image centre and the target,
+/// tilted by 15–35° in a random direction and turned by up to ±10° about z;
+/// of 400 draws, the one whose inner corners inside the image (at least 15 px
+/// from its border, at least 24 of them) come nearest the target is kept — a
+/// centre view must show the whole board. Reproducible for a `seed`; fewer
+/// than `n` come back only if no draw fits (a projector that does not cover
+/// the camera).
+#[must_use]
+pub fn coverage_poses(
+    spec: &BoardSpec,
+    camera: &CameraModel,
+    projector: &CameraModel,
+    projector_from_camera: &Pose,
+    n: usize,
+    seed: u64,
+) -> Vec<Pose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
+    let (mw, mh) = (w / 2.0, h / 2.0);
+    let targets = [(mw, mh), (mw, mh), (0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (mw, 0.0), (w, mh), (mw, h), (0.0, mh)];
+    let [bx, by] = spec.center();
+    let inset = 15.0;
+    let in_image = |p: &Vector2<f64>| p.x >= inset && p.y >= inset && p.x <= w - inset && p.y <= h - inset;
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let (tu, tv) = targets[k % targets.len()];
+        let centre_view = (tu, tv) == (mw, mh);
+        let mut best: Option<(f64, Pose)> = None;
+        for _ in 0..400 {
+            let tilt = rng.gen_range(25.0..45.0f64).to_radians();
+            // Off the centre, the board turns about an axis across the direction to
+            // its target (±30°): foreshortened along the image radius, which
+            // tells the principal point from a rotation.
+            let across = (tv - mh).atan2(tu - mw) + std::f64::consts::FRAC_PI_2;
+            let flip = if rng.gen_bool(0.5) { std::f64::consts::PI } else { 0.0 };
+            let dir = if centre_view {
+                rng.gen_range(0.0..std::f64::consts::TAU)
+            } else {
+                across + flip + rng.gen_range(-30.0..30.0f64).to_radians()
+            };
+            let az = rng.gen_range(-10.0..10.0f64).to_radians();
+            let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), az)
+                * nalgebra::Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), 0.0));
+            let r = *rot.matrix();
+            let dist = rng.gen_range(450.0..750.0);
+            let f = if centre_view { rng.gen_range(0.0..0.15) } else { rng.gen_range(0.6..1.1) };
+            let (u, v) = (mw + f * (tu - mw), mh + f * (tv - mh));
+            let Some(ray) = camera.ray(u, v) else { continue };
+            let centre = ray.dir * (dist / ray.dir.z);
+            let pose = Pose::new(r, centre - r * Vector3::new(bx, by, 0.0));
+            if !fully_lit(spec, projector, projector_from_camera, &pose, 10.0) {
+                continue;
+            }
+            if centre_view && !fully_visible(spec, camera, projector, projector_from_camera, &pose, 10.0) {
+                continue;
+            }
+            let seen: Vec<Vector2<f64>> = spec
+                .object_points()
+                .iter()
+                .filter_map(|&[x, y]| camera.project(&pose.transform_point(&Vector3::new(x, y, 0.0))))
+                .filter(in_image)
+                .collect();
+            if seen.len() < 24 {
+                continue;
+            }
+            let score = if centre_view {
+                rng.gen_range(0.0..1.0)
+            } else {
+                seen.iter().map(|p| (p.x - tu).hypot(p.y - tv)).fold(f64::INFINITY, f64::min)
+            };
+            if best.as_ref().is_none_or(|(b, _)| score < *b) {
+                best = Some((score, pose));
+            }
+        }
+        if let Some((_, pose)) = best {
+            out.push(pose);
+        }
+    }
+    out
 }
 
 /// One rendered chessboard view.
@@ -436,8 +550,8 @@ pub fn render_board_view(
 
 /// `n` camera_from_board poses for camera-only views (no projector needed):
 /// the whole printed board (margin included) inside the camera image, at
-/// least 10 px from its border, its centre 300–450 mm from the camera (so the
-/// board is big in the image), tilted by 20–40° in a random direction and
+/// least 10 px from its border, its centre at a distance where the printed
+/// board spans 35–55 % of the image width (big in the image), tilted by 20–40° in a random direction and
 /// turned by up to ±10° about z. Pose `k` goes toward target `k mod 8` of the
 /// image's four corners then its four edge midpoints: of 300 random draws the
 /// one whose inner corners come nearest that target is kept. Reproducible for a
@@ -460,6 +574,8 @@ pub fn camera_only_poses(spec: &BoardSpec, camera: &CameraModel, n: usize, seed:
         outline.push((x0, y1 - f * (y1 - y0)));
     }
     let inset = 10.0;
+    let span = |frac: f64| camera.fx * (x1 - x0) / (frac * f64::from(camera.width));
+    let (near, far) = (span(0.55), span(0.35));
     let mut out = Vec::with_capacity(n);
     for k in 0..n {
         let (tu, tv) = targets[k % targets.len()];
@@ -471,7 +587,7 @@ pub fn camera_only_poses(spec: &BoardSpec, camera: &CameraModel, n: usize, seed:
             let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), az)
                 * nalgebra::Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), 0.0));
             let r = *rot.matrix();
-            let dist = rng.gen_range(300.0..450.0);
+            let dist = rng.gen_range(near..far);
             // The board centre on the ray of a pixel between the image centre and the target.
             let f = rng.gen_range(0.3..1.0);
             let (u, v) = (w / 2.0 + f * (tu - w / 2.0), h / 2.0 + f * (tv - h / 2.0));
@@ -590,7 +706,7 @@ mod tests {
         let baseline = pose.inverse().translation.norm();
         assert!((150.0..=200.0).contains(&baseline), "baseline {baseline}");
         let angle = pose.rotation_angle().to_degrees();
-        assert!((10.0..=15.0).contains(&angle), "rotation {angle}°");
+        assert!((10.0..=17.0).contains(&angle), "rotation {angle}°");
         // The projector's image centre lands on the camera axis at 600 mm.
         let p = projector.project(&pose.transform_point(&Vector3::new(0.0, 0.0, 600.0))).unwrap();
         assert!((p.x - 511.5).abs() < 3.0 && (p.y - 383.5).abs() < 3.0, "{p:?}");
@@ -607,7 +723,8 @@ mod tests {
         let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
         for (k, p) in poses.iter().enumerate() {
             let centre = p.transform_point(&Vector3::new(spec.center()[0], spec.center()[1], 0.0));
-            assert!((300.0..=450.0).contains(&centre.z), "{centre:?}");
+            let width_px = camera.fx * 144.0 / centre.z;
+            assert!((0.35 * 1280.0..=0.55 * 1280.0).contains(&width_px), "{centre:?}");
             let tilt = p.transform_vector(&Vector3::z()).z.acos().to_degrees();
             assert!((19.0..=41.0).contains(&tilt), "tilt {tilt}°");
             let c = camera_truth_corners(&spec, &camera, p);
@@ -631,6 +748,48 @@ mod tests {
         // Square (1, 1) (between corners 0 and cols + 1) is dark, its neighbour above light, as the albedo says.
         let (dark, light) = (at(0.5 * s, 0.5 * s), at(0.5 * s, -0.5 * s));
         assert!(light > 100.0 && dark < 60.0, "light {light} dark {dark}");
+    }
+
+    #[test]
+    fn the_projector_lights_the_whole_camera_image() {
+        let (camera, projector, pfc) = calib_rig_models();
+        let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
+        for z in [450.0, 600.0, 800.0] {
+            for (u, v) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, h / 2.0)] {
+                let ray = camera.ray(u, v).unwrap();
+                let p = projector.project(&pfc.transform_point(&(ray.dir * (z / ray.dir.z)))).unwrap();
+                let inside = p.x > 0.0 && p.y > 0.0 && p.x < 1023.0 && p.y < 767.0;
+                assert!(inside, "camera pixel ({u}, {v}) at {z} mm is projector {p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn coverage_poses_are_lit_and_reach_the_image_corners() {
+        let (camera, projector, pfc) = calib_rig_models();
+        let spec = BoardSpec::default();
+        let poses = coverage_poses(&spec, &camera, &projector, &pfc, 10, 9);
+        assert_eq!(poses.len(), 10);
+        assert_eq!(poses, coverage_poses(&spec, &camera, &projector, &pfc, 10, 9));
+        let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
+        let mut off = 0;
+        for (k, p) in poses.iter().enumerate() {
+            assert!(fully_lit(&spec, &projector, &pfc, p, 10.0), "pose {k} not lit all over");
+            let c = camera_truth_corners(&spec, &camera, p);
+            let seen = c.iter().filter(|q| q[0] >= 15.0 && q[1] >= 15.0 && q[0] <= w - 15.0 && q[1] <= h - 15.0);
+            if k < 2 {
+                assert!(fully_visible(&spec, &camera, &projector, &pfc, p, 10.0), "centre pose {k}");
+            } else if k < 6 {
+                // Some inner corner within 60 px of its image corner, and the board runs off the image.
+                let (tu, tv) = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)][k - 2];
+                let near = seen.clone().map(|q| (q[0] - tu).hypot(q[1] - tv)).fold(f64::INFINITY, f64::min);
+                assert!(near < 60.0, "pose {k}: nearest corner {near} px from its target");
+            }
+            if k >= 2 && seen.count() < 63 {
+                off += 1;
+            }
+        }
+        assert!(off >= 3, "only {off} of the edge and corner poses run off the image");
     }
 
     #[test]
