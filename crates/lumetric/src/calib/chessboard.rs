@@ -125,7 +125,7 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
     }
     let gray = calib_targets::image::GrayImage::from_raw(w, h, img.as_slice().to_vec())
         .ok_or_else(|| image_err("buffer does not match the size".into()))?;
-    let chess_cfg = default_chess_config().with_refiner(ImageRefiner::saddle_point());
+    let chess_cfg = default_chess_config().with_refiner(experiment_refiner());
     let det = match detect_chessboard_best(&gray, &chess_cfg, &ChessboardParams::sweep_default()) {
         Ok(d) => d,
         Err(DetectError::NoDetection { .. }) => {
@@ -138,7 +138,7 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
         .iter()
         .map(|c| (i64::from(c.grid.u), i64::from(c.grid.v), [f64::from(c.position.x), f64::from(c.position.y)]))
         .collect();
-    order_grid(&labelled, inner).ok_or_else(|| {
+    let grid = order_grid(&labelled, inner).ok_or_else(|| {
         let span = |f: fn(&(i64, i64, [f64; 2])) -> i64| {
             let lo = labelled.iter().map(f).min().unwrap_or(0);
             let hi = labelled.iter().map(f).max().unwrap_or(-1);
@@ -153,7 +153,32 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
             cols,
             rows,
         }
-    })
+    })?;
+    Ok(experiment_refine(img, &grid, inner))
+}
+
+// TEMPORARY experiment switch (LUMETRIC_SUBPIX=off | saddle:R | frac,max_half)
+fn experiment_refiner() -> ImageRefiner {
+    let ImageRefiner::SaddlePoint(mut cfg) = ImageRefiner::saddle_point() else { unreachable!() };
+    if let Ok(v) = std::env::var("LUMETRIC_SUBPIX") {
+        if let Some(r) = v.strip_prefix("saddle:") {
+            cfg.radius = r.parse().unwrap();
+        }
+    }
+    ImageRefiner::SaddlePoint(cfg)
+}
+
+fn experiment_refine(img: &Image<u8>, grid: &[[f64; 2]], inner: (usize, usize)) -> Vec<[f64; 2]> {
+    let mut cfg = super::subpix::EdgeFitConfig::default();
+    if let Ok(v) = std::env::var("LUMETRIC_SUBPIX") {
+        if v == "off" || v.starts_with("saddle:") {
+            return grid.to_vec();
+        }
+        let f: Vec<f64> = v.split(',').map(|t| t.parse().unwrap()).collect();
+        cfg.window_frac = f[0];
+        cfg.max_half = f[1] as usize;
+    }
+    super::subpix::refine_grid(img, grid, inner, &cfg)
 }
 
 /// Puts labelled corners `(u, v, position)` (u, v: grid labels with image-handed

@@ -34,6 +34,7 @@ pub mod procam;
 pub mod projector;
 pub mod response;
 pub mod stereo;
+pub mod subpix;
 
 use std::path::PathBuf;
 
