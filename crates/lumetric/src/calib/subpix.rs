@@ -22,14 +22,24 @@
 //!
 //! For orthogonal edges along the pixel axes this is exactly a blurred
 //! checker quadrant seen by square pixels; otherwise the product is an
-//! approximation near the corner that is exact along both edges away from it.
+//! approximation near the corner, and across a tilted edge the pixel's
+//! footprint is a trapezoid rather than a box (see [`edge_profile`]).
 //!
 //! The nine parameters are fitted by Levenberg–Marquardt with the analytic
 //! Jacobian ([`model_and_jacobian`]). Written here rather than taken from a
-//! crate: chess-corners offers only the quadratic saddle fit, and OpenCV's
-//! `cornerSubPix` (gradient orthogonality) is no more accurate on the real
-//! captures (see the tests of the module). Every pixel of the window weighs
-//! the same: a Gaussian window weight was measured to do worse.
+//! crate: chess-corners offers only the quadratic saddle fit. Measured on the
+//! five kamino410 captures (camera RMS reprojection error of
+//! `calibrateCamera`, OpenCV's `findChessboardCornersSB` corners: 0.295 px):
+//! the saddle fit 0.308 px (radius 2, the default; 0.307–0.309 px with radius
+//! 3, 4 or 6), OpenCV's `cornerSubPix` from the same corners 0.307–0.312 px
+//! (windows 3–15 px), this fit 0.296 px with a window of 0.4 squares clamped
+//! to 15 px, 0.287 px with half a square clamped to 30 px (the default),
+//! 0.281 px with 0.7 squares clamped to 40 px. Weighting the window's pixels
+//! by a Gaussian (σ = the half-width) did worse than uniform weights in a
+//! prototype of the fit (0.289 against 0.287 px). On the
+//! virtual rig the error against the truth falls from 0.034 px RMS (saddle)
+//! to 0.006, 0.005 and 0.004 px for those three windows; the widest was not
+//! chosen because it is the nearest to the neighbouring corners.
 //!
 //! A fit that fails, moves the corner by more than
 //! [`EdgeFitConfig::max_move_px`], or ends with an implausible blur or
@@ -234,10 +244,7 @@ fn grid_seed(corners: &[[f64; 2]], (cols, rows): (usize, usize), i: usize, cfg: 
 /// contrast below 2 grey levels, edges closer than ~10° to parallel).
 pub fn fit_corner(img: &Image<u8>, seed: &CornerSeed, cfg: &EdgeFitConfig) -> Option<CornerFit> {
     let patch = Patch::around(img, seed.position, seed.half, cfg.min_half)?;
-    let Some((q, cost)) = patch.fit(patch.start(seed), cfg.max_iterations) else {
-        if std::env::var("SP_DEBUG").is_ok() { eprintln!("DEBUG no convergence at {:?}", seed.position); }
-        return None;
-    };
+    let (q, cost) = patch.fit(patch.start(seed), cfg.max_iterations)?;
     let position = [q[0], q[1]];
     let moved = (position[0] - seed.position[0]).hypot(position[1] - seed.position[1]);
     let sigma = q[4] / std::f64::consts::SQRT_2;
@@ -246,7 +253,6 @@ pub fn fit_corner(img: &Image<u8>, seed: &CornerSeed, cfg: &EdgeFitConfig) -> Op
         && q[8].abs() >= 2.0
         && (q[2] - q[3]).sin().abs() > 0.17;
     if !plausible {
-        if std::env::var("SP_DEBUG").is_ok() { eprintln!("DEBUG implausible at {:?}: moved {moved} sigma {sigma} q {q:?}", seed.position); }
         return None;
     }
     let rms = (cost / patch.pixels.len() as f64).sqrt();
@@ -499,7 +505,9 @@ mod tests {
     fn synthetic_corners_are_found_to_a_few_hundredths_of_a_pixel() {
         let cfg = EdgeFitConfig::default();
         let mut worst: f64 = 0.0;
-        for (k, &(angle, open)) in [(0.0, 1.5708), (0.35, 1.4), (0.8, 1.9), (-0.6, 1.2), (1.2, 1.6)].iter().enumerate() {
+        for (k, &(angle, open)) in
+            [(0.0, std::f64::consts::FRAC_PI_2), (0.35, 1.4), (0.8, 1.9), (-0.6, 1.2), (1.2, 1.6)].iter().enumerate()
+        {
             let p0 = [31.3 + 0.17 * k as f64, 32.62 - 0.23 * k as f64];
             let img = render_corner(p0, angle, open, 1.2, 4.0, 8);
             // a start 0.6 px off, edge directions 3° off
@@ -552,7 +560,7 @@ mod tests {
         let flat = Image::new(64, 64, 128u8);
         let seed = CornerSeed { position: [32.0, 32.0], edge1: [1.0, 0.0], edge2: [0.0, 1.0], half: 10 };
         assert!(fit_corner(&flat, &seed, &cfg).is_none());
-        let img = render_corner([2.0, 30.0], 0.0, 1.5708, 1.0, 0.0, 4);
+        let img = render_corner([2.0, 30.0], 0.0, std::f64::consts::FRAC_PI_2, 1.0, 0.0, 4);
         let seed = CornerSeed { position: [2.0, 30.0], ..seed };
         assert!(fit_corner(&img, &seed, &cfg).is_none(), "a window of 2 px at the border");
     }
