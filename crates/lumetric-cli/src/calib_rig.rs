@@ -531,7 +531,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     write_json(&out.join("report.json"), &report)?;
     for &i in &cal.outlier_views {
         eprintln!(
-            "warning: {} reprojects with {:.3} px RMS, over 3× the median view: check its corners (view PNG) or drop it",
+            "warning: {} reprojects with {:.3} px RMS, over 3× the median view and 0.1 px: check its corners (view PNG) or drop it",
             files[i].display(),
             cal.per_view_rms_px[i]
         );

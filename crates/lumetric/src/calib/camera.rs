@@ -19,7 +19,7 @@
 //! 3. **Report**: RMS over all corners and per view, the standard errors of
 //!    the intrinsics from `(JᵀJ)⁻¹σ²` at the solution (σ² the residual
 //!    variance per coordinate), and the views whose RMS exceeds three times
-//!    the median as outliers.
+//!    the median and [`OUTLIER_MIN_RMS_PX`] as outliers.
 //!
 //! A set of views whose boards are all parallel to one another (the board
 //! only translated, or turned about its own normal) does not determine `K`:
@@ -29,6 +29,24 @@ use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SymmetricEigen, Vector3};
 
 use super::lm;
 use crate::geom::camera::{CameraModel, Distortion, Pose, Projection};
+
+/// A view is reported as an outlier only when its RMS reprojection error
+/// exceeds three times the median view's **and** this many pixels: with
+/// corners found to a few hundredths of a pixel, three times the median is
+/// still an excellent view, not one to check or drop.
+pub const OUTLIER_MIN_RMS_PX: f64 = 0.1;
+
+/// The indices of the outlier views among `per_view_rms_px` (NaN entries,
+/// views without points, never are), given their `median`.
+#[must_use]
+pub fn outliers(per_view_rms_px: &[f64], median: f64) -> Vec<usize> {
+    per_view_rms_px
+        .iter()
+        .enumerate()
+        .filter(|(_, &e)| e > 3.0 * median && e > OUTLIER_MIN_RMS_PX)
+        .map(|(i, _)| i)
+        .collect()
+}
 
 /// Number of intrinsic parameters refined: fx, fy, cx, cy, k1, k2, p1, p2, k3.
 const N_INTR: usize = 9;
@@ -101,7 +119,7 @@ pub struct CameraCalibration {
     pub per_view_rms_px: Vec<f64>,
     /// Standard errors of the intrinsics.
     pub std_errors: IntrinsicsStdErr,
-    /// Views whose RMS exceeds three times the median view RMS.
+    /// Views whose RMS exceeds three times the median view RMS and [`OUTLIER_MIN_RMS_PX`].
     pub outlier_views: Vec<usize>,
     /// Levenberg–Marquardt iterations done.
     pub iterations: usize,
@@ -571,8 +589,7 @@ impl Problem<'_> {
         } else {
             (sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2]) / 2.0
         };
-        let outlier_views =
-            per_view_rms_px.iter().enumerate().filter(|(_, &e)| e > 3.0 * median).map(|(i, _)| i).collect();
+        let outlier_views = outliers(&per_view_rms_px, median);
         CameraCalibration {
             camera,
             poses,
@@ -806,6 +823,14 @@ mod tests {
         assert_eq!(cal.camera.distortion.k3, 0.0);
         assert_eq!(cal.std_errors.k3, 0.0);
         assert!((cal.camera.fx - cam.fx).abs() < 1e-3);
+    }
+
+    #[test]
+    fn outliers_need_three_medians_and_a_tenth_of_a_pixel() {
+        let per = [0.004, 0.005, 0.015, 0.004, f64::NAN, 0.5, 0.005];
+        assert_eq!(outliers(&per, 0.005), vec![5]);
+        assert_eq!(outliers(&[0.2, 0.25, 0.9, 0.22], 0.235), vec![2]);
+        assert!(outliers(&[0.2, 0.25, 0.6, 0.22], 0.235).is_empty());
     }
 
     #[test]

@@ -4,6 +4,12 @@
 //! topological grid labelling, the saddle-point refiner for sub-pixel
 //! positions, a three-configuration sweep). Its positions use the lumetric
 //! convention already: pixel centres at integer coordinates (as OpenCV).
+//! Every corner of the ordered grid is then refined by fitting a blurred
+//! two-edge model in a window of half a square
+//! ([`refine_grid`](super::subpix::refine_grid)): on the kamino410 captures
+//! this lowers the camera RMS reprojection error from 0.308 to 0.287 px
+//! (OpenCV's `findChessboardCornersSB`: 0.295 px), on the virtual rig the
+//! corner error against the truth from 0.034 to 0.005 px RMS.
 //!
 //! # Corner order
 //!
@@ -29,6 +35,7 @@
 use calib_targets::chessboard::ChessboardParams;
 use calib_targets::detect::{default_chess_config, detect_chessboard_best, DetectError, ImageRefiner};
 
+use super::subpix::{refine_grid, refine_labelled, EdgeFitConfig};
 use crate::frames::Frame;
 use crate::image::Image;
 
@@ -161,7 +168,7 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
     let (width, height) = img.size();
     let (cols, rows) = inner;
     let labelled = detect_labelled(img, inner)?;
-    order_grid(&labelled, inner).ok_or_else(|| {
+    let grid = order_grid(&labelled, inner).ok_or_else(|| {
         let span = |f: fn(&(i64, i64, [f64; 2])) -> i64| {
             let lo = labelled.iter().map(f).min().unwrap_or(0);
             let hi = labelled.iter().map(f).max().unwrap_or(-1);
@@ -176,7 +183,10 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
             cols,
             rows,
         }
-    })
+    })?;
+    // The saddle point seeds the model fit, which the grid feeds with edge
+    // directions and square sizes.
+    Ok(refine_grid(img, &grid, inner, &EdgeFitConfig::default()))
 }
 
 /// Detects a chessboard of `inner = (cols, rows)` inner corners that may be
@@ -211,7 +221,8 @@ pub fn detect_chessboard_partial(
     let (width, height) = img.size();
     let (cols, rows) = inner;
     let labelled = detect_labelled(img, inner)?;
-    if let Some(corners) = order_grid(&labelled, inner) {
+    if let Some(grid) = order_grid(&labelled, inner) {
+        let corners = refine_grid(img, &grid, inner, &EdgeFitConfig::default());
         let labels = (0..rows).flat_map(|r| (0..cols).map(move |c| [c, r])).collect();
         return Ok(BoardCorners { corners, labels });
     }
@@ -222,7 +233,8 @@ pub fn detect_chessboard_partial(
     if part.corners.len() < min || distinct(0) < 3 || distinct(1) < 3 {
         return Err(few(part.corners.len()));
     }
-    Ok(part)
+    let corners = refine_labelled(img, &part.corners, &part.labels, &EdgeFitConfig::default());
+    Ok(BoardCorners { corners, labels: part.labels })
 }
 
 /// 16-bit samples scaled to 8 bits by their largest value.

@@ -113,7 +113,7 @@ pub struct StereoCalibration {
     pub projector_std_errors: IntrinsicsStdErr,
     /// Views whose camera or projector RMS exceeds three times that device's
     /// median view RMS (the projector's median over the views with projector
-    /// corners only).
+    /// corners only) and [`super::camera::OUTLIER_MIN_RMS_PX`].
     pub outlier_views: Vec<usize>,
     /// Levenberg–Marquardt iterations of the joint refinement.
     pub iterations: usize,
@@ -503,7 +503,7 @@ impl Joint<'_> {
         let mut outlier_views: Vec<usize> = Vec::new();
         for per in [&per_cam, &per_proj] {
             let m = median(&mut per.iter().copied().filter(|e| e.is_finite()).collect::<Vec<_>>());
-            outlier_views.extend(per.iter().enumerate().filter(|(_, &e)| e > 3.0 * m).map(|(i, _)| i));
+            outlier_views.extend(super::camera::outliers(per, m));
         }
         outlier_views.sort_unstable();
         outlier_views.dedup();
