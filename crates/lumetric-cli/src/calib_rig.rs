@@ -225,21 +225,20 @@ pub fn rig(args: &RigArgs) -> Result<()> {
 
     write_rig_files(&out, &rig, cal)?;
     // Each view's object points, from its corners' grid labels (a part of a board has its own).
-    let object: Vec<Vec<[f64; 2]>> = procam
-        .labels
-        .iter()
-        .map(|l| l.iter().map(|&[c, r]| [c as f64 * args.common.square, r as f64 * args.common.square]).collect())
-        .collect();
+    let object: Vec<Vec<[f64; 2]>> =
+        (0..procam.labels.len()).map(|i| procam.object_points(i, args.common.square)).collect();
     for (i, v) in views.iter().enumerate() {
         let reproj_cam: Vec<Option<[f64; 2]>> =
             object[i].iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
-        draw_view(&out.join(format!("view_{i:02}_{}.png", v.name)), &v.white, &procam.corners[i], &reproj_cam)?;
+        let path = out.join(format!("view_{i:02}_{}.png", v.name));
+        draw_view(&path, &v.white, &procam.corners[i], origin_index(&procam.labels[i]), &reproj_cam)?;
     }
     for (k, (name, frame)) in camera_only.iter().enumerate() {
         let i = views.len() + k;
         let reproj_cam: Vec<Option<[f64; 2]>> =
             object[i].iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
-        draw_view(&out.join(format!("view_{i:02}_{name}.png")), frame, &procam.corners[i], &reproj_cam)?;
+        let path = out.join(format!("view_{i:02}_{name}.png"));
+        draw_view(&path, frame, &procam.corners[i], origin_index(&procam.labels[i]), &reproj_cam)?;
     }
     let mut corners_json = json!({
         "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square_mm": args.common.square},
@@ -414,7 +413,21 @@ fn rig_paragraph(r: &serde_json::Value) -> String {
 
 /// Draws the detected corners (green crosses) and the reprojected ones (red
 /// squares) on the grey frame; corner 0, the board origin, is yellow.
-fn draw_view(path: &Path, frame: &Frame, detected: &[[f64; 2]], reprojected: &[Option<[f64; 2]>]) -> Result<()> {
+/// The index of the labelled origin among a view's corners: label `[0, 0]`,
+/// or for a part of a board the smallest label (row, then column).
+fn origin_index(labels: &[[usize; 2]]) -> usize {
+    (0..labels.len()).min_by_key(|&i| (labels[i][1], labels[i][0])).unwrap_or(0)
+}
+
+/// Draws the detected corners (green, the labelled origin `origin` yellow)
+/// and the reprojected points (red boxes) over the frame.
+fn draw_view(
+    path: &Path,
+    frame: &Frame,
+    detected: &[[f64; 2]],
+    origin: usize,
+    reprojected: &[Option<[f64; 2]>],
+) -> Result<()> {
     let img = frame.to_f32();
     let (w, h) = img.size();
     let max = img.as_slice().iter().copied().fold(1.0f32, f32::max);
@@ -430,7 +443,7 @@ fn draw_view(path: &Path, frame: &Frame, detected: &[[f64; 2]], reprojected: &[O
     let box_ = arm / 2;
     for (i, p) in detected.iter().enumerate() {
         let (x, y) = (p[0].round() as i64, p[1].round() as i64);
-        let c = if i == 0 { [255, 255, 0] } else { [0, 255, 0] };
+        let c = if i == origin { [255, 255, 0] } else { [0, 255, 0] };
         for d in -arm..=arm {
             for t in 0..2 {
                 put(x + d, y + t, c);
@@ -499,7 +512,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
         let reproj: Vec<Option<[f64; 2]>> =
             views[i].object.iter().map(|o| project(&cal.camera, &cal.poses[i], o)).collect();
         let stem = f.file_stem().map_or_else(|| format!("{i}"), |s| s.to_string_lossy().into_owned());
-        draw_view(&out.join(format!("view_{i:02}_{stem}.png")), frame, &c.corners, &reproj)?;
+        draw_view(&out.join(format!("view_{i:02}_{stem}.png")), frame, &c.corners, origin_index(&c.labels), &reproj)?;
     }
     let mut fs = FileStorage::new("camera");
     let k = cal.camera.k_matrix();

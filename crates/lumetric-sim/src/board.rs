@@ -330,8 +330,11 @@ fn outline_inside(
 ///
 /// Pose `k` aims at target `k mod 10`: the image centre (twice), then the four
 /// corners, then the four edge midpoints. The board centre lies 450–750 mm
-/// away on the ray of a pixel between the image centre and the target,
-/// tilted by 15–35° in a random direction and turned by up to ±10° about z;
+/// away on the ray of a pixel from 0.6 to 1.1 of the way from the image
+/// centre to the target (within 0.15 of the centre for a centre view),
+/// tilted by 25–45° — about an axis across the direction to the target
+/// (±30°) off the centre, in a random direction at it — and turned by up
+/// to ±10° about z;
 /// of 400 draws, the one whose inner corners inside the image (at least 15 px
 /// from its border, at least 24 of them) come nearest the target is kept — a
 /// centre view must show the whole board. Reproducible for a `seed`; fewer
@@ -723,7 +726,8 @@ mod tests {
         let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
         for (k, p) in poses.iter().enumerate() {
             let centre = p.transform_point(&Vector3::new(spec.center()[0], spec.center()[1], 0.0));
-            let width_px = camera.fx * 144.0 / centre.z;
+            let [x0, _, x1, _] = spec.extent();
+            let width_px = camera.fx * (x1 - x0) / centre.z;
             assert!((0.35 * 1280.0..=0.55 * 1280.0).contains(&width_px), "{centre:?}");
             let tilt = p.transform_vector(&Vector3::z()).z.acos().to_degrees();
             assert!((19.0..=41.0).contains(&tilt), "tilt {tilt}°");

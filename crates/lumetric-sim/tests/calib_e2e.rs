@@ -4,6 +4,8 @@
 //! accepted), compared with the truth.
 //!
 //! Rendering costs a few seconds per view: run with `cargo test --release`.
+//! `LUMETRIC_POSE_SEED=N` draws the first test's poses from seed `N` instead
+//! of 2024 (BENCHMARKS.md's sweep over seeds 100–119 uses it).
 
 use lumetric::calib::camera::CameraCalibOptions;
 use lumetric::calib::procam::{board_plane_fit, calibrate_procam_with, Board, ProCamView};
@@ -616,14 +618,13 @@ fn camera_only_views_fix_the_distortion_over_the_image() {
     assert!(reach.iter().all(|&r| r < 250.0), "the camera-only boards reach the image corners: {reach:?}");
     assert!(rel(c.fx, camera.fx) < 0.002 && rel(c.fy, camera.fy) < 0.002, "camera focal lengths");
     // Complete boards only, in a long lens's narrow field: the principal
-    // point is the weakest parameter (σ ≈ 0.8 px here). It must agree with
-    // the truth within its own reported uncertainty.
+    // point is the weakest parameter. It must meet the 1 px and
+    // agree with the truth within its own reported uncertainty.
     let se = &cal.camera_std_errors;
     println!("camera std errors: cx {:.3}, cy {:.3} px", se.cx, se.cy);
-    assert!(
-        (c.cx - camera.cx).abs() < 4.0 * se.cx && (c.cy - camera.cy).abs() < 4.0 * se.cy,
-        "camera principal point against its std errors"
-    );
+    let (dcx, dcy) = ((c.cx - camera.cx).abs(), (c.cy - camera.cy).abs());
+    assert!(dcx < 1.0 && dcy < 1.0, "camera principal point {dcx}, {dcy} px");
+    assert!(dcx < 4.0 * se.cx && dcy < 4.0 * se.cy, "camera principal point against its std errors");
     assert!(rel(p.fx, projector.fx) < 0.005 && rel(p.fy, projector.fy) < 0.005, "projector focal lengths");
     assert!(rel(baseline, truth_baseline) < 0.005, "baseline");
     assert!(rot_err < 0.1, "rotation error {rot_err}°");
@@ -633,6 +634,8 @@ fn camera_only_views_fix_the_distortion_over_the_image() {
     // boards did not reach: over the whole image the estimate must get
     // better with them.
     assert!(best_with < best_without, "camera-only views: {best_with} px, without {best_without} px");
+    assert!(best_with < 0.1, "whole image, best pose: {best_with} px");
+    assert!(reproj_boards < 0.1, "truth vs estimate inside the boards {reproj_boards} px");
     let offset = (c.cx - camera.cx).hypot(c.cy - camera.cy);
     assert!(map_full < offset + 0.3, "same-ray error {map_full} px, principal-point offset {offset} px");
 }

@@ -8,8 +8,9 @@
 //! two-edge model in a window of half a square
 //! ([`refine_grid`](super::subpix::refine_grid)): on the kamino410 captures
 //! this lowers the camera RMS reprojection error from 0.308 to 0.287 px
-//! (OpenCV's `findChessboardCornersSB`: 0.295 px), on the virtual rig the
-//! corner error against the truth from 0.034 to 0.005 px RMS.
+//! (OpenCV's `findChessboardCornersSB`: 0.295 px), on the virtual rig's ten
+//! calibration poses the corner error against the truth from 0.043 to
+//! 0.0066 px RMS.
 //!
 //! # Corner order
 //!
@@ -134,6 +135,12 @@ pub struct BoardCorners {
 }
 
 impl BoardCorners {
+    /// A complete board's corners in [`detect_chessboard`]'s order, labelled row-major.
+    #[must_use]
+    pub fn complete(corners: Vec<[f64; 2]>, (cols, rows): (usize, usize)) -> Self {
+        Self { corners, labels: row_major_labels((cols, rows)) }
+    }
+
     /// The corners' object points `[c·s, r·s]` on the board plane (mm for `square_mm`).
     #[must_use]
     pub fn object_points(&self, square_mm: f64) -> Vec<[f64; 2]> {
@@ -199,7 +206,9 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
 /// orientations that keep its handedness) and number at least `min_corners`
 /// (at least 4), over at least 3 rows and 3 columns; of the orientations that
 /// fit, the one whose column and row directions point most toward the
-/// image's right and down is used, as for a complete board. See
+/// image's right and down is used (a complete board instead takes the origin
+/// nearest the image's top-left pixel; the two agree unless the board is
+/// turned by about 45°). See
 /// [`BoardCorners`] for the labels.
 ///
 /// # Errors
@@ -222,9 +231,7 @@ pub fn detect_chessboard_partial(
     let (cols, rows) = inner;
     let labelled = detect_labelled(img, inner)?;
     if let Some(grid) = order_grid(&labelled, inner) {
-        let corners = refine_grid(img, &grid, inner, &EdgeFitConfig::default());
-        let labels = (0..rows).flat_map(|r| (0..cols).map(move |c| [c, r])).collect();
-        return Ok(BoardCorners { corners, labels });
+        return Ok(BoardCorners::complete(refine_grid(img, &grid, inner, &EdgeFitConfig::default()), inner));
     }
     let min = min_corners.max(4);
     let few = |found| ChessboardError::TooFewCorners { width, height, found, min, cols, rows };
@@ -235,6 +242,12 @@ pub fn detect_chessboard_partial(
     }
     let corners = refine_labelled(img, &part.corners, &part.labels, &EdgeFitConfig::default());
     Ok(BoardCorners { corners, labels: part.labels })
+}
+
+/// The labels `[c, r]` of a complete `cols` × `rows` grid, row-major.
+#[must_use]
+pub fn row_major_labels((cols, rows): (usize, usize)) -> Vec<[usize; 2]> {
+    (0..rows).flat_map(|r| (0..cols).map(move |c| [c, r])).collect()
 }
 
 /// 16-bit samples scaled to 8 bits by their largest value.
@@ -276,11 +289,11 @@ fn detect_labelled(
         .collect())
 }
 
-/// The four handedness-keeping rotations of a label grid onto `(c, r)`: each
-/// maps `(u, v)` (shifted to start at 0) to `(c, r)`, given the last column
-/// and row indices `(ci, ri)` of the grid it lands on; `true` when it swaps
-/// the axes.
+/// A map of grid labels `(u, v)` (shifted to start at 0) to `(c, r)`, given
+/// the last column and row indices `(ci, ri)` of the grid it lands on.
 type GridMap = fn(i64, i64, i64, i64) -> (i64, i64);
+/// The four handedness-keeping rotations of a label grid onto `(c, r)`;
+/// `true` when the rotation swaps the axes.
 const ROTATIONS: [(bool, GridMap); 4] = [
     (false, |u, v, _, _| (u, v)),
     (false, |u, v, ci, ri| (ci - u, ri - v)),
@@ -522,6 +535,41 @@ mod tests {
         // Object points follow the labels.
         let obj = part.object_points(12.0);
         assert!(obj.iter().zip(&part.labels).all(|(o, l)| o[0] == 12.0 * l[0] as f64 && o[1] == 12.0 * l[1] as f64));
+    }
+
+    #[test]
+    fn turned_partial_boards_keep_their_handedness() {
+        // Turned by about 90° and 180°, then cut: the labels must be one
+        // handedness-keeping turn and shift of the truth's (c, r).
+        for angle in [1.5f64, 3.1] {
+            let (img, truth) = render(9, 7, 28.0, angle, 420, 420);
+            let (x0, y0) = (0usize, 130usize);
+            let crop = Image::from_fn(420 - x0, 420 - y0, |x, y| img[(x + x0, y + y0)]);
+            let shifted: Vec<[f64; 2]> = truth.iter().map(|t| [t[0] - x0 as f64, t[1] - y0 as f64]).collect();
+            let part = detect_chessboard_partial(&Frame::U8(crop), (9, 7), 12).expect("partial board");
+            assert!(part.corners.len() < 63, "angle {angle}: the cut should hide corners");
+            let idx: Vec<(i64, i64)> = part
+                .corners
+                .iter()
+                .map(|p| {
+                    let (i, d) = nearest(&shifted, *p);
+                    assert!(d < 0.1, "angle {angle}: corner {p:?} is {d} px from the truth");
+                    ((i % 9) as i64, (i / 9) as i64)
+                })
+                .collect();
+            let turns = [[1i64, 0, 0, 1], [-1, 0, 0, -1], [0, -1, 1, 0], [0, 1, -1, 0]];
+            let fits = turns.iter().any(|m| {
+                let at =
+                    |l: [usize; 2]| (m[0] * l[0] as i64 + m[1] * l[1] as i64, m[2] * l[0] as i64 + m[3] * l[1] as i64);
+                let (a0, t0) = (at(part.labels[0]), idx[0]);
+                let off = (t0.0 - a0.0, t0.1 - a0.1);
+                part.labels.iter().zip(&idx).all(|(l, t)| {
+                    let a = at(*l);
+                    (a.0 + off.0, a.1 + off.1) == *t
+                })
+            });
+            assert!(fits, "angle {angle}: labels are not a turn and shift of the truth (mirrored?)");
+        }
     }
 
     #[test]

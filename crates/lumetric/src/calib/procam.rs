@@ -69,12 +69,7 @@ impl Board {
     pub fn detect(&self, frame: &Frame) -> Result<BoardCorners, ChessboardError> {
         match self.partial {
             Some(min) => detect_chessboard_partial(frame, self.inner, min),
-            None => {
-                let corners = detect_chessboard(frame, self.inner)?;
-                let (cols, rows) = self.inner;
-                let labels = (0..rows).flat_map(|r| (0..cols).map(move |c| [c, r])).collect();
-                Ok(BoardCorners { corners, labels })
-            }
+            None => Ok(BoardCorners::complete(detect_chessboard(frame, self.inner)?, self.inner)),
         }
     }
 }
@@ -113,6 +108,18 @@ pub struct ProCamCalibration {
     pub projector_corners: Vec<Vec<Option<[f64; 2]>>>,
     /// The joint calibration.
     pub calibration: StereoCalibration,
+}
+
+impl ProCamCalibration {
+    /// View `i`'s object points `[c·s, r·s]` from its corners' labels, in
+    /// [`ProCamCalibration::corners`]' order (empty for an index out of range).
+    #[must_use]
+    pub fn object_points(&self, i: usize, square_mm: f64) -> Vec<[f64; 2]> {
+        self.labels
+            .get(i)
+            .map(|l| l.iter().map(|&[c, r]| [c as f64 * square_mm, r as f64 * square_mm]).collect())
+            .unwrap_or_default()
+    }
 }
 
 /// A board triangulated with a calibration, against its best-fit plane.
@@ -391,12 +398,19 @@ pub fn board_plane_fit(
             why: format!("{} corners given, expected 3 to {cols}x{rows} = {}", corners.len(), cols * rows),
         });
     }
-    let map = triangulate(corr, rig, &TriangulateOptions::default())?;
     let quad = if corners.len() == cols * rows {
         vec![corners[0], corners[cols - 1], corners[cols * rows - 1], corners[(rows - 1) * cols]]
     } else {
         convex_hull(corners)
     };
+    if quad.len() < 3 {
+        return Err(ProCamError::Correspondence {
+            view: "board".to_string(),
+            index: 0,
+            why: format!("the {} corners given are collinear, expected a part of a board with area", corners.len()),
+        });
+    }
+    let map = triangulate(corr, rig, &TriangulateOptions::default())?;
     let (w, h) = corr.size();
     let mut points = Vec::new();
     for y in 0..h {

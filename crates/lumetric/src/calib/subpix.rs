@@ -32,14 +32,19 @@
 //! `calibrateCamera`, OpenCV's `findChessboardCornersSB` corners: 0.295 px):
 //! the saddle fit 0.308 px (radius 2, the default; 0.307–0.309 px with radius
 //! 3, 4 or 6), OpenCV's `cornerSubPix` from the same corners 0.307–0.312 px
-//! (windows 3–15 px), this fit 0.296 px with a window of 0.4 squares clamped
-//! to 15 px, 0.287 px with half a square clamped to 30 px (the default),
-//! 0.281 px with 0.7 squares clamped to 40 px. Weighting the window's pixels
-//! by a Gaussian (σ = the half-width) did worse than uniform weights in a
-//! prototype of the fit (0.289 against 0.287 px). On the
-//! virtual rig the error against the truth falls from 0.034 px RMS (saddle)
-//! to 0.006, 0.005 and 0.004 px for those three windows; the widest was not
-//! chosen because it is the nearest to the neighbouring corners.
+//! (windows 3–15 px), this fit 0.296 px with a window of 0.35 or 0.4 squares
+//! clamped to 15 px, 0.292 px with 0.4 squares clamped to 20 px, 0.287 px with
+//! half a square clamped to 30 px (the default), 0.281 px with 0.7 squares
+//! clamped to 40 px. Weighting the window's pixels by a Gaussian (σ = the
+//! half-width) did worse than uniform weights in a prototype of the fit
+//! (0.289 against 0.287 px). On the earlier virtual rig (a 1400 px lens,
+//! complete boards) the error against the truth fell from 0.034 px RMS
+//! (saddle) to 0.006, 0.005 and 0.004 px for the 0.4/15, 0.5/30 and 0.7/40
+//! windows; on the present one (`lumetric-sim` `calib_e2e`, 10 poses) from
+//! 0.043 to 0.0066 px with the default. The widest was not chosen: it reaches
+//! toward the neighbouring corners, and made one virtual camera-only view an
+//! outlier. (The alternatives were measured with an experiment switch,
+//! `LUMETRIC_SUBPIX`, in commit d52d8c1, since removed.)
 //!
 //! A fit that fails, moves the corner by more than
 //! [`EdgeFitConfig::max_move_px`], or ends with an implausible blur or
@@ -53,13 +58,14 @@ use crate::image::Image;
 /// Number of model parameters: `x₀, y₀, θ₁, θ₂, s, m, gx, gy, A`.
 pub const N_PARAMS: usize = 9;
 
-/// Tuning of [`refine_grid`].
+/// Tuning of [`refine_grid`] and [`refine_labelled`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgeFitConfig {
     /// Window half-width as a fraction of the local square size in pixels.
     pub window_frac: f64,
-    /// Smallest window half-width, px; a corner whose window would be smaller
-    /// (near the image border) keeps its position.
+    /// Smallest window half-width, px: a corner whose window (from its
+    /// square size) would be smaller, or that has not this much image around
+    /// it, keeps its position.
     pub min_half: usize,
     /// Largest window half-width, px.
     pub max_half: usize,
@@ -211,8 +217,7 @@ pub fn refine_grid(img: &Image<u8>, corners: &[[f64; 2]], inner: (usize, usize),
     if corners.len() != cols * rows || cols < 2 || rows < 2 {
         return corners.to_vec();
     }
-    let labels: Vec<[usize; 2]> = (0..rows).flat_map(|r| (0..cols).map(move |c| [c, r])).collect();
-    refine_labelled(img, corners, &labels, cfg)
+    refine_labelled(img, corners, &super::chessboard::row_major_labels(inner), cfg)
 }
 
 /// Refines corners with grid labels `[c, r]` (a complete board or a part of
@@ -267,7 +272,12 @@ fn labelled_seed(
     let along_row = step(c.checked_sub(1).map(|c| [c, r]), [c + 1, r])?;
     let along_col = step(r.checked_sub(1).map(|r| [c, r]), [c, r + 1])?;
     let square = along_row[0].hypot(along_row[1]).min(along_col[0].hypot(along_col[1]));
-    let half = (cfg.window_frac * square).round().clamp(cfg.min_half as f64, cfg.max_half as f64) as usize;
+    let half = (cfg.window_frac * square).round();
+    if half.is_nan() || half < cfg.min_half as f64 {
+        // Squares this small: a window of `min_half` would hold the neighbouring corners.
+        return None;
+    }
+    let half = half.min(cfg.max_half as f64) as usize;
     Some(CornerSeed { position: corners[i], edge1: along_row, edge2: along_col, half })
 }
 
@@ -358,8 +368,9 @@ impl Patch {
     /// Levenberg–Marquardt (Marquardt's diagonal damping) from `q`: the
     /// fitted parameters and their sum of squared residuals, or `None` if
     /// the start cannot be evaluated or the loop ends without converging.
-    /// Converged: the corner moves by less than 10⁻⁴ px in a step that
-    /// lowers the cost by less than a relative 10⁻⁹, or no damping lowers it.
+    /// Converged: a step moves the corner by less than 10⁻⁴ px (the position
+    /// is what is wanted; the other parameters may still drift), or lowers
+    /// the cost by less than a relative 10⁻¹⁰, or no damping lowers it.
     ///
     /// Hand-written rather than the shared [`super::lm`] loop: fixed-size
     /// 9×9 algebra, residuals and normal equations in one pass over the
