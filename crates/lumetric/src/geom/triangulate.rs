@@ -660,6 +660,15 @@ mod tests {
 
     fn check_all_methods(rig: &Rig, p: Vector3<f64>) -> Result<(), TestCaseError> {
         let (c, q) = project_both(rig, &p);
+        // Points whose camera ray runs (nearly) inside the projector column's
+        // plane have no triangulation angle: the problem is ill-posed there
+        // (with the telecentric projector turned 0.09 rad toward the camera,
+        // every point with x/z ≈ −0.09), and `None` is the right answer.
+        let ray = rig.camera.ray(c.x, c.y).unwrap();
+        let h = f64::from(rig.projector.height - 1);
+        let plane = column_plane_raw(rig, q.x, 0.0, h).unwrap();
+        let sin_angle = plane.normal.normalize().dot(&ray.dir.normalize()).abs();
+        prop_assume!(sin_angle > 1f64.to_radians().sin(), "triangulation angle under 1°");
         let col = triangulate_column(rig, c.x, c.y, q.x).unwrap();
         prop_assert!((col - p).norm() < 1e-6 * p.norm(), "column {col:?} vs {p:?}");
         let (mid, gap) = triangulate_midpoint(rig, c.x, c.y, q.x, q.y).unwrap();
