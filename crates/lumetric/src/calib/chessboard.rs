@@ -204,11 +204,11 @@ pub fn detect_chessboard_u8(img: &Image<u8>, inner: (usize, usize)) -> Result<Ve
 /// A complete board comes back exactly as [`detect_chessboard`] returns it.
 /// Otherwise the labelled corners must fit inside the board (in one of the
 /// orientations that keep its handedness) and number at least `min_corners`
-/// (at least 4), over at least 3 rows and 3 columns; of the orientations that
-/// fit, the one whose column and row directions point most toward the
-/// image's right and down is used (a complete board instead takes the origin
-/// nearest the image's top-left pixel; the two agree unless the board is
-/// turned by about 45°). See
+/// (at least 4), over at least 3 rows and 3 columns. Of the orientations that
+/// fit, the one whose label `[0, 0]` lies nearest the image's top-left pixel
+/// is used — where that corner is not seen, its position extrapolated by an
+/// affine fit of the labels to the corners — the rule of a complete board.
+/// See
 /// [`BoardCorners`] for the labels.
 ///
 /// # Errors
@@ -327,27 +327,28 @@ fn order_partial(labelled: &[(i64, i64, [f64; 2])], (cols, rows): (usize, usize)
             corners.push(p);
             labels.push([usize::try_from(c).ok()?, usize::try_from(r).ok()?]);
         }
-        let score = direction_score(&corners, &labels);
-        if best.as_ref().is_none_or(|(b, _)| score > *b) {
+        let score = origin_distance(&corners, &labels)?;
+        if best.as_ref().is_none_or(|(b, _)| score < *b) {
             best = Some((score, BoardCorners { corners, labels }));
         }
     }
     best.map(|(_, b)| b)
 }
 
-/// How much the column and row directions of a labelled grid point toward
-/// the image's right and down: the sum over grid neighbours of their image
-/// step projected on `(1, 1)`.
-fn direction_score(corners: &[[f64; 2]], labels: &[[usize; 2]]) -> f64 {
-    let at: std::collections::HashMap<[usize; 2], [f64; 2]> =
-        labels.iter().copied().zip(corners.iter().copied()).collect();
-    let mut score = 0.0;
-    for (&[c, r], p) in labels.iter().zip(corners) {
-        for q in [at.get(&[c + 1, r]), at.get(&[c, r + 1])].into_iter().flatten() {
-            score += (q[0] - p[0]) + (q[1] - p[1]);
-        }
+/// How far label `[0, 0]` of a labelled grid lies from the image's top-left
+/// pixel: the translation of the least-squares affine map from labels to
+/// corner positions (the corner itself when seen and the grid is
+/// undistorted). `None` for a degenerate (collinear) set of labels.
+fn origin_distance(corners: &[[f64; 2]], labels: &[[usize; 2]]) -> Option<f64> {
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Matrix3x2::<f64>::zeros();
+    for (p, l) in corners.iter().zip(labels) {
+        let a = nalgebra::Vector3::new(l[0] as f64, l[1] as f64, 1.0);
+        ata += a * a.transpose();
+        atb += a * nalgebra::RowVector2::new(p[0], p[1]);
     }
-    score
+    let x = ata.lu().solve(&atb)?;
+    Some(x[(2, 0)].hypot(x[(2, 1)]))
 }
 
 /// Puts labelled corners `(u, v, position)` (u, v: grid labels with image-handed
@@ -569,6 +570,18 @@ mod tests {
                 })
             });
             assert!(fits, "angle {angle}: labels are not a turn and shift of the truth (mirrored?)");
+        }
+    }
+
+    #[test]
+    fn partial_rule_picks_the_complete_rules_origin() {
+        for angle in [0.2f64, 1.5, 3.1, 4.6] {
+            let (img, _) = render(9, 7, 28.0, angle, 420, 420);
+            let labelled = detect_labelled(&img, (9, 7)).expect("board");
+            let full = order_grid(&labelled, (9, 7)).expect("complete");
+            let part = order_partial(&labelled, (9, 7)).expect("as a part");
+            let at0 = part.labels.iter().position(|l| *l == [0, 0]).expect("label [0, 0]");
+            assert_eq!(part.corners[at0], full[0], "angle {angle}");
         }
     }
 
