@@ -321,6 +321,31 @@ fn outline_inside(
     })
 }
 
+/// A board rotation: turned by `az` about the camera's z after a tilt of
+/// `tilt` about the in-plane axis at angle `dir` (radians).
+fn tilted(tilt: f64, dir: f64, az: f64) -> Matrix3<f64> {
+    let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), az)
+        * nalgebra::Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), 0.0));
+    *rot.matrix()
+}
+
+/// The camera_from_board pose with rotation `r` whose inner-corner centre
+/// lies on the ray of camera pixel `(u, v)` at depth `dist` mm (`None`
+/// when the pixel has no ray).
+fn centred_on_pixel(
+    spec: &BoardSpec,
+    camera: &CameraModel,
+    u: f64,
+    v: f64,
+    dist: f64,
+    r: Matrix3<f64>,
+) -> Option<Pose> {
+    let ray = camera.ray(u, v)?;
+    let centre = ray.dir * (dist / ray.dir.z);
+    let [bx, by] = spec.center();
+    Some(Pose::new(r, centre - r * Vector3::new(bx, by, 0.0)))
+}
+
 /// `n` camera_from_board poses for a calibration that measures the camera's
 /// distortion over its whole image: the printed board (margin included) lit
 /// by the projector everywhere (at least 10 px inside its image) and facing
@@ -353,7 +378,6 @@ pub fn coverage_poses(
     let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
     let (mw, mh) = (w / 2.0, h / 2.0);
     let targets = [(mw, mh), (mw, mh), (0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (mw, 0.0), (w, mh), (mw, h), (0.0, mh)];
-    let [bx, by] = spec.center();
     let inset = 15.0;
     let in_image = |p: &Vector2<f64>| p.x >= inset && p.y >= inset && p.x <= w - inset && p.y <= h - inset;
     let mut out = Vec::with_capacity(n);
@@ -374,15 +398,11 @@ pub fn coverage_poses(
                 across + flip + rng.gen_range(-30.0..30.0f64).to_radians()
             };
             let az = rng.gen_range(-10.0..10.0f64).to_radians();
-            let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), az)
-                * nalgebra::Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), 0.0));
-            let r = *rot.matrix();
+            let r = tilted(tilt, dir, az);
             let dist = rng.gen_range(450.0..750.0);
             let f = if centre_view { rng.gen_range(0.0..0.15) } else { rng.gen_range(0.6..1.1) };
             let (u, v) = (mw + f * (tu - mw), mh + f * (tv - mh));
-            let Some(ray) = camera.ray(u, v) else { continue };
-            let centre = ray.dir * (dist / ray.dir.z);
-            let pose = Pose::new(r, centre - r * Vector3::new(bx, by, 0.0));
+            let Some(pose) = centred_on_pixel(spec, camera, u, v, dist, r) else { continue };
             if !fully_lit(spec, projector, projector_from_camera, &pose, 10.0) {
                 continue;
             }
@@ -565,17 +585,7 @@ pub fn camera_only_poses(spec: &BoardSpec, camera: &CameraModel, n: usize, seed:
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (w, h) = (f64::from(camera.width) - 1.0, f64::from(camera.height) - 1.0);
     let targets = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, 0.0), (w, h / 2.0), (w / 2.0, h), (0.0, h / 2.0)];
-    let [x0, y0, x1, y1] = spec.extent();
-    let [bx, by] = spec.center();
-    let steps = 16;
-    let mut outline = Vec::with_capacity(4 * steps);
-    for k in 0..steps {
-        let f = k as f64 / steps as f64;
-        outline.push((x0 + f * (x1 - x0), y0));
-        outline.push((x1, y0 + f * (y1 - y0)));
-        outline.push((x1 - f * (x1 - x0), y1));
-        outline.push((x0, y1 - f * (y1 - y0)));
-    }
+    let [x0, _, x1, _] = spec.extent();
     let inset = 10.0;
     let span = |frac: f64| camera.fx * (x1 - x0) / (frac * f64::from(camera.width));
     let (near, far) = (span(0.55), span(0.35));
@@ -587,26 +597,17 @@ pub fn camera_only_poses(spec: &BoardSpec, camera: &CameraModel, n: usize, seed:
             let tilt = rng.gen_range(20.0..40.0f64).to_radians();
             let dir = rng.gen_range(0.0..std::f64::consts::TAU);
             let az = rng.gen_range(-10.0..10.0f64).to_radians();
-            let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), az)
-                * nalgebra::Rotation3::new(Vector3::new(tilt * dir.cos(), tilt * dir.sin(), 0.0));
-            let r = *rot.matrix();
+            let r = tilted(tilt, dir, az);
             let dist = rng.gen_range(near..far);
             // The board centre on the ray of a pixel between the image centre and the target.
             let f = rng.gen_range(0.3..1.0);
             let (u, v) = (w / 2.0 + f * (tu - w / 2.0), h / 2.0 + f * (tv - h / 2.0));
-            let Some(ray) = camera.ray(u, v) else { continue };
-            let centre = ray.dir * (dist / ray.dir.z);
-            let pose = Pose::new(r, centre - r * Vector3::new(bx, by, 0.0));
+            let Some(pose) = centred_on_pixel(spec, camera, u, v, dist, r) else { continue };
             let normal = pose.transform_vector(&-Vector3::z());
             if normal.dot(&-pose.translation) <= 0.0 {
                 continue;
             }
-            let fits = outline.iter().all(|&(x, y)| {
-                camera
-                    .project(&pose.transform_point(&Vector3::new(x, y, 0.0)))
-                    .is_some_and(|p| p.x >= inset && p.y >= inset && p.x <= w - inset && p.y <= h - inset)
-            });
-            if !fits {
+            if !outline_inside(spec, camera, &Pose::identity(), &pose, inset) {
                 continue;
             }
             // How near the target the inner corners (the measured points) come.

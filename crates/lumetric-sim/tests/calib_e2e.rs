@@ -165,6 +165,23 @@ fn best_pose_reprojection(truth: &CameraModel, est: &CameraModel, z_mm: f64) -> 
     worst
 }
 
+/// Prints an estimated device against its truth: focal lengths (% error),
+/// principal point (px error), distortion.
+fn print_intrinsics(device: &str, est: &CameraModel, truth: &CameraModel) {
+    println!(
+        "{device}: fx {:.3} ({:+.4} %), fy {:.3} ({:+.4} %), cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), dist {:?}",
+        est.fx,
+        100.0 * (est.fx / truth.fx - 1.0),
+        est.fy,
+        100.0 * (est.fy / truth.fy - 1.0),
+        est.cx,
+        est.cx - truth.cx,
+        est.cy,
+        est.cy - truth.cy,
+        est.distortion.to_array()
+    );
+}
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
@@ -260,30 +277,8 @@ fn ten_virtual_poses_calibrate_to_the_truth() {
 
     let c = &cal.camera;
     let p = &cal.projector;
-    println!(
-        "camera: fx {:.3} ({:+.4} %), fy {:.3} ({:+.4} %), cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), dist {:?}",
-        c.fx,
-        100.0 * (c.fx / camera.fx - 1.0),
-        c.fy,
-        100.0 * (c.fy / camera.fy - 1.0),
-        c.cx,
-        c.cx - camera.cx,
-        c.cy,
-        c.cy - camera.cy,
-        c.distortion.to_array()
-    );
-    println!(
-        "projector: fx {:.3} ({:+.4} %), fy {:.3} ({:+.4} %), cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), dist {:?}",
-        p.fx,
-        100.0 * (p.fx / projector.fx - 1.0),
-        p.fy,
-        100.0 * (p.fy / projector.fy - 1.0),
-        p.cx,
-        p.cx - projector.cx,
-        p.cy,
-        p.cy - projector.cy,
-        p.distortion.to_array()
-    );
+    print_intrinsics("camera", c, &camera);
+    print_intrinsics("projector", p, &projector);
     let all_cam: Vec<[f64; 2]> = rendered.iter().flat_map(|(_, cap)| cap.truth_corners_camera.clone()).collect();
     let all_proj: Vec<[f64; 2]> = rendered.iter().flat_map(|(_, cap)| cap.truth_corners_projector.clone()).collect();
     let se = &cal.camera_std_errors;
@@ -325,28 +320,8 @@ fn ten_virtual_poses_calibrate_to_the_truth() {
     // The same over the whole image: each view's board plane extended to fill
     // the image, a 64×64 grid of pixels cast onto it by the true camera and
     // reprojected by the estimated camera at the estimated pose.
-    let reproj_image = {
-        let mut worst = 0.0f64;
-        for (i, (_, cap)) in rendered.iter().enumerate() {
-            let board_from_camera = cap.camera_from_board.inverse();
-            for a in 0..=64 {
-                for b in 0..=64 {
-                    let u = f64::from(camera.width - 1) * f64::from(a) / 64.0;
-                    let v = f64::from(camera.height - 1) * f64::from(b) / 64.0;
-                    let ray = camera.ray(u, v).expect("truth ray");
-                    let o = board_from_camera.transform_point(&ray.origin);
-                    let d = board_from_camera.transform_vector(&ray.dir);
-                    if d.z.abs() < 1e-9 {
-                        continue;
-                    }
-                    let q = o + d * (-o.z / d.z);
-                    let e = c.project(&est_poses[i].transform_point(&q)).expect("estimate projects");
-                    worst = worst.max((e - nalgebra::Vector2::new(u, v)).norm());
-                }
-            }
-        }
-        worst
-    };
+    let truth_poses: Vec<Pose> = rendered.iter().map(|(_, cap)| cap.camera_from_board).collect();
+    let reproj_image = reprojection_over_image(&camera, c, &truth_poses, &est_poses);
     println!(
         "reprojection truth vs estimate, each board plane extended over the whole image: max {reproj_image:.4} px"
     );
@@ -529,30 +504,8 @@ fn camera_only_views_fix_the_distortion_over_the_image() {
     );
     let c = &cal.camera;
     let p = &cal.projector;
-    println!(
-        "camera: fx {:.3} ({:+.4} %), fy {:.3} ({:+.4} %), cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), dist {:?}",
-        c.fx,
-        100.0 * (c.fx / camera.fx - 1.0),
-        c.fy,
-        100.0 * (c.fy / camera.fy - 1.0),
-        c.cx,
-        c.cx - camera.cx,
-        c.cy,
-        c.cy - camera.cy,
-        c.distortion.to_array()
-    );
-    println!(
-        "projector: fx {:.3} ({:+.4} %), fy {:.3} ({:+.4} %), cx {:.3} ({:+.3} px), cy {:.3} ({:+.3} px), dist {:?}",
-        p.fx,
-        100.0 * (p.fx / projector.fx - 1.0),
-        p.fy,
-        100.0 * (p.fy / projector.fy - 1.0),
-        p.cx,
-        p.cx - projector.cx,
-        p.cy,
-        p.cy - projector.cy,
-        p.distortion.to_array()
-    );
+    print_intrinsics("camera", c, &camera);
+    print_intrinsics("projector", p, &projector);
     let map_full = max_mapping_error(&camera, c, None);
     println!("same-ray mapping error, camera, max over the whole image: {map_full:.4} px");
     let without = calibrate_procam_with(

@@ -144,7 +144,7 @@ impl BoardCorners {
     /// The corners' object points `[c·s, r·s]` on the board plane (mm for `square_mm`).
     #[must_use]
     pub fn object_points(&self, square_mm: f64) -> Vec<[f64; 2]> {
-        self.labels.iter().map(|&[c, r]| [c as f64 * square_mm, r as f64 * square_mm]).collect()
+        label_object_points(&self.labels, square_mm)
     }
 
     /// True when every corner of the `inner = (cols, rows)` board is present.
@@ -242,6 +242,12 @@ pub fn detect_chessboard_partial(
     }
     let corners = refine_labelled(img, &part.corners, &part.labels, &EdgeFitConfig::default());
     Ok(BoardCorners { corners, labels: part.labels })
+}
+
+/// The object points `[c·s, r·s]` of grid labels `[c, r]` for square size `s = square_mm`.
+#[must_use]
+pub fn label_object_points(labels: &[[usize; 2]], square_mm: f64) -> Vec<[f64; 2]> {
+    labels.iter().map(|&[c, r]| [c as f64 * square_mm, r as f64 * square_mm]).collect()
 }
 
 /// The labels `[c, r]` of a complete `cols` × `rows` grid, row-major.

@@ -31,7 +31,9 @@
 use rayon::prelude::*;
 
 use super::camera::{BoardView, CalibrationError};
-use super::chessboard::{detect_chessboard, detect_chessboard_partial, BoardCorners, ChessboardError};
+use super::chessboard::{
+    detect_chessboard, detect_chessboard_partial, label_object_points, BoardCorners, ChessboardError,
+};
 use super::projector::{projector_corners, ProjectorCornerOptions};
 use super::stereo::{board_plane_rms, calibrate_stereo, StereoCalibration, StereoOptions};
 use crate::codec::{Correspondence, Status};
@@ -115,10 +117,7 @@ impl ProCamCalibration {
     /// [`ProCamCalibration::corners`]' order (empty for an index out of range).
     #[must_use]
     pub fn object_points(&self, i: usize, square_mm: f64) -> Vec<[f64; 2]> {
-        self.labels
-            .get(i)
-            .map(|l| l.iter().map(|&[c, r]| [c as f64 * square_mm, r as f64 * square_mm]).collect())
-            .unwrap_or_default()
+        self.labels.get(i).map(|l| label_object_points(l, square_mm)).unwrap_or_default()
     }
 }
 
@@ -359,11 +358,12 @@ pub fn calibrate_procam_with(
     }));
     let camera_views: Vec<BoardView> =
         found.iter().map(|(c, _)| BoardView { object: c.object_points(square_mm), image: c.corners.clone() }).collect();
-    let projector_views: Vec<BoardView> = found
+    // The projector sees the camera views' object points where a corner got projector coordinates.
+    let projector_views: Vec<BoardView> = camera_views
         .iter()
-        .map(|(c, p)| {
-            let (o, i): (Vec<_>, Vec<_>) =
-                c.object_points(square_mm).iter().zip(p).filter_map(|(o, p)| p.map(|p| (*o, p))).unzip();
+        .zip(&found)
+        .map(|(v, (_, p))| {
+            let (o, i): (Vec<_>, Vec<_>) = v.object.iter().zip(p).filter_map(|(o, p)| p.map(|p| (*o, p))).unzip();
             BoardView { object: o, image: i }
         })
         .collect();
