@@ -65,36 +65,23 @@ impl PosedSet {
     /// # Errors
     /// The first problem found, naming the view or field.
     pub fn validate(&self) -> Result<(), IntegralError> {
-        if self.images.is_empty() || self.images.len() != self.views.len() {
-            return Err(IntegralError::Count { images: self.images.len(), views: self.views.len() });
-        }
-        let (w, h) = self.images[0].size();
-        if w == 0 || h == 0 {
-            return Err(IntegralError::Parameter {
-                field: "image size",
-                value: format!("{w}x{h}"),
-                expected: "a non-empty image",
-            });
-        }
-        for (img, v) in self.images.iter().zip(&self.views) {
-            if img.size() != (w, h) {
-                return Err(IntegralError::Size {
-                    name: v.name.clone(),
-                    width: img.width(),
-                    height: img.height(),
-                    set_width: w,
-                    set_height: h,
-                });
-            }
-            let p = &v.camera_from_world;
-            if !(p.rotation.iter().chain(p.translation.iter()).all(|c| c.is_finite())) {
-                return Err(IntegralError::Parameter {
-                    field: "view pose",
-                    value: v.name.clone(),
-                    expected: "a finite rotation and translation",
-                });
-            }
-        }
+        super::check_views(
+            &self.images,
+            &self.views,
+            |v| &v.name,
+            |v| {
+                let p = &v.camera_from_world;
+                if p.rotation.iter().chain(p.translation.iter()).all(|c| c.is_finite()) {
+                    Ok(())
+                } else {
+                    Err(IntegralError::Parameter {
+                        field: "view pose",
+                        value: v.name.clone(),
+                        expected: "a finite rotation and translation",
+                    })
+                }
+            },
+        )?;
         if !(self.f_px.is_finite() && self.f_px > 0.0) {
             return Err(IntegralError::Parameter {
                 field: "f_px",

@@ -147,6 +147,42 @@ pub struct ElementalSet {
     reference: usize,
 }
 
+/// Checks the image and view lists of a set: as many views as images (at
+/// least one), a non-empty first image, every image of its size, and `each`
+/// view valid, view by view in order (a view's size before its own check).
+/// `name` names a view in the size error.
+pub(crate) fn check_views<V>(
+    images: &[Image<f32>],
+    views: &[V],
+    name: impl Fn(&V) -> &str,
+    each: impl Fn(&V) -> Result<(), IntegralError>,
+) -> Result<(), IntegralError> {
+    if images.is_empty() || images.len() != views.len() {
+        return Err(IntegralError::Count { images: images.len(), views: views.len() });
+    }
+    let (w, h) = images[0].size();
+    if w == 0 || h == 0 {
+        return Err(IntegralError::Parameter {
+            field: "image size",
+            value: format!("{w}x{h}"),
+            expected: "a non-empty image",
+        });
+    }
+    for (img, v) in images.iter().zip(views) {
+        if img.size() != (w, h) {
+            return Err(IntegralError::Size {
+                name: name(v).to_string(),
+                width: img.width(),
+                height: img.height(),
+                set_width: w,
+                set_height: h,
+            });
+        }
+        each(v)?;
+    }
+    Ok(())
+}
+
 impl ElementalSet {
     /// Builds a set; every image must have the first one's size.
     ///
@@ -160,35 +196,22 @@ impl ElementalSet {
         pixel_pitch_m: f64,
         reference: usize,
     ) -> Result<Self, IntegralError> {
-        if images.is_empty() || images.len() != views.len() {
-            return Err(IntegralError::Count { images: images.len(), views: views.len() });
-        }
-        let (w, h) = images[0].size();
-        if w == 0 || h == 0 {
-            return Err(IntegralError::Parameter {
-                field: "image size",
-                value: format!("{w}x{h}"),
-                expected: "a non-empty image",
-            });
-        }
-        for (img, v) in images.iter().zip(&views) {
-            if img.size() != (w, h) {
-                return Err(IntegralError::Size {
-                    name: v.name.clone(),
-                    width: img.width(),
-                    height: img.height(),
-                    set_width: w,
-                    set_height: h,
-                });
-            }
-            if !v.position_m.iter().chain(&v.correction_px).all(|c| c.is_finite()) {
-                return Err(IntegralError::Parameter {
-                    field: "view position",
-                    value: format!("{} at {:?} + {:?} px", v.name, v.position_m, v.correction_px),
-                    expected: "finite metres and pixels",
-                });
-            }
-        }
+        check_views(
+            &images,
+            &views,
+            |v| &v.name,
+            |v| {
+                if v.position_m.iter().chain(&v.correction_px).all(|c| c.is_finite()) {
+                    Ok(())
+                } else {
+                    Err(IntegralError::Parameter {
+                        field: "view position",
+                        value: format!("{} at {:?} + {:?} px", v.name, v.position_m, v.correction_px),
+                        expected: "finite metres and pixels",
+                    })
+                }
+            },
+        )?;
         positive("focal_m", focal_m)?;
         positive("pixel_pitch_m", pixel_pitch_m)?;
         if reference >= views.len() {
