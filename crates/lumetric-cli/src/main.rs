@@ -7,6 +7,8 @@ mod demo;
 mod demo_integral;
 mod inspect;
 mod integral;
+#[allow(dead_code)] // Until every command writes through it (this change).
+mod outdir;
 mod patterns;
 mod reconstruct;
 mod simulate;
@@ -14,12 +16,16 @@ mod util;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// lumetric: coded light → correspondences → metric point clouds, meshes, and height maps with uncertainty.
 #[derive(Debug, Parser)]
 #[command(name = "lumetric", version, about = "lumetric: coded light → metric point clouds, meshes, and height maps with uncertainty", long_about = None)]
 struct Cli {
+    /// Raise or lower one resource limit, NAME=VALUE (repeatable), e.g. `--limit views=100000`.
+    /// The names and defaults are in the README's "Limits" section; `LUMETRIC_LIMIT_NAME=VALUE` does the same.
+    #[arg(long = "limit", global = true, value_name = "NAME=VALUE")]
+    limit: Vec<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -48,8 +54,23 @@ enum Command {
     Simulate(simulate::SimulateArgs),
 }
 
+/// The command line with negative numbers accepted after a space (`--square -75`) everywhere.
+fn command_line() -> clap::Command {
+    fn allow_negative(c: clap::Command) -> clap::Command {
+        c.allow_negative_numbers(true).mut_subcommands(allow_negative)
+    }
+    allow_negative(Cli::command())
+}
+
 fn run() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    let matches = command_line().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let mut limits = lumetric::limits::Limits::from_env()?;
+    for setting in &cli.limit {
+        limits.apply(setting)?;
+    }
+    lumetric::limits::set(limits);
+    outdir::install_signal_cleanup();
     match &cli.command {
         Command::Patterns(a) => patterns::run(a),
         Command::Calibrate(c) => calibrate::run(c),
@@ -67,10 +88,67 @@ fn main() -> ExitCode {
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the chain of causes joined, most specific last.
-            let msg: Vec<String> = e.chain().map(ToString::to_string).collect();
-            eprintln!("error: {}", msg.join(": "));
+            eprintln!("error: {}", one_line(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The most characters an error message prints; longer ones are cut in the middle.
+const MAX_MESSAGE: usize = 600;
+
+/// One line: the chain of causes joined, most specific last, each cause once,
+/// newlines folded and a very long message cut in the middle.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in e.chain() {
+        let text: String = cause.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
+        if text.is_empty() || msg.contains(&text) {
+            continue;
+        }
+        // A context that repeats the start of its cause's text: keep the longer one.
+        if !msg.is_empty() && text.contains(msg.as_str()) {
+            msg = text;
+            continue;
+        }
+        if !msg.is_empty() {
+            msg.push_str(": ");
+        }
+        msg.push_str(&text);
+    }
+    cut_middle(&msg, MAX_MESSAGE)
+}
+
+/// `s` if it has at most `max` characters, else its head and tail around "…".
+fn cut_middle(s: &str, max: usize) -> String {
+    let n = s.chars().count();
+    if n <= max {
+        return s.to_string();
+    }
+    let head: String = s.chars().take(max * 2 / 3).collect();
+    let tail: String = s.chars().skip(n - max / 3).collect();
+    format!("{head} … ({} characters cut) … {tail}", n - head.chars().count() - tail.chars().count())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory (os error 2)");
+        let e = anyhow::Error::new(io).context("a.toml: cannot read: No such file or directory (os error 2)");
+        assert_eq!(one_line(&e), "a.toml: cannot read: No such file or directory (os error 2)");
+        let e = anyhow::anyhow!("disk full").context("x.png: cannot write");
+        assert_eq!(one_line(&e), "x.png: cannot write: disk full");
+        let e = anyhow::anyhow!("TOML parse error at line 1\n  |\n1 | a = \n  |    ^\nexpected value");
+        assert!(!one_line(&e).contains('\n'));
+    }
+
+    #[test]
+    fn long_messages_are_cut() {
+        let long = "x".repeat(1_000_000);
+        let m = one_line(&anyhow::anyhow!("{long}"));
+        assert!(m.len() < 1000 && m.contains("characters cut"), "{}", m.len());
     }
 }

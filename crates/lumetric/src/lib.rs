@@ -36,6 +36,7 @@ pub mod hw;
 pub mod image;
 pub mod integral;
 pub mod io;
+pub mod limits;
 pub mod metrology;
 mod simd;
 

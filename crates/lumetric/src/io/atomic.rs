@@ -7,11 +7,29 @@ use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 use super::IoError;
 
 /// Distinguishes temporary names of concurrent writes within one process.
 static COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Temporary files being written now, so that a signal handler can remove them.
+static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    PENDING.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Removes every temporary file that a [`write_atomic`] of this process is writing now.
+///
+/// For a SIGINT/SIGTERM handler that exits straight after: the writers' final
+/// renames then fail, so no half-written file ever appears under a final name.
+pub fn remove_pending_temps() {
+    for p in pending().drain(..) {
+        let _ = fs::remove_file(p);
+    }
+}
 
 /// The temporary name used for `path`: `.<name>.<pid>.<n>.tmp` in the same directory,
 /// so the final rename never crosses file systems.
@@ -40,7 +58,15 @@ fn temp_path(path: &Path) -> PathBuf {
 pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> Result<(), IoError> {
     let tmp = temp_path(path);
     let wrap = |source| IoError::Write { path: path.to_path_buf(), source };
-    let file = File::create(&tmp).map_err(wrap)?;
+    pending().push(tmp.clone());
+    let forget = |tmp: &Path| pending().retain(|p| p != tmp);
+    let file = match File::create(&tmp) {
+        Ok(f) => f,
+        Err(e) => {
+            forget(&tmp);
+            return Err(wrap(e));
+        }
+    };
     let result = (|| {
         let mut w = BufWriter::new(file);
         f(&mut w)?;
@@ -52,8 +78,10 @@ pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> io::Res
     })();
     if let Err(e) = result {
         let _ = fs::remove_file(&tmp);
+        forget(&tmp);
         return Err(wrap(e));
     }
+    forget(&tmp);
     Ok(())
 }
 

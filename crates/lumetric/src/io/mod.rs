@@ -19,6 +19,7 @@ pub mod manifest;
 pub mod obj;
 pub mod ply;
 pub mod preview;
+pub mod text;
 
 pub use atomic::write_atomic;
 pub use error::IoError;
