@@ -144,7 +144,7 @@ impl Limits {
         for lim in Limit::ALL {
             let var = lim.env_var();
             if let Ok(text) = std::env::var(&var) {
-                l.set(lim, parse_bound(&text).ok_or_else(|| LimitError::BadSetting { what: var, text })?);
+                l.set(lim, parse_bound(&text).ok_or(LimitError::BadSetting { what: var, text })?);
             }
         }
         Ok(l)
@@ -290,7 +290,7 @@ pub fn check_product(what: &str, factors: &[u64], limit: Limit) -> Result<u64, L
 /// Checks a span given as a float (e.g. `--search-px`): it must be finite and within the bound.
 pub fn check_span(what: &str, value: f64, limit: Limit) -> Result<(), LimitError> {
     let max = get().max(limit);
-    if !(value.abs() <= max as f64) {
+    if value.is_nan() || value.abs() > max as f64 {
         let value = (value.is_finite() && value.abs() < u64::MAX as f64).then(|| value.abs().ceil() as u64);
         return Err(LimitError::Exceeded { what: what.to_string(), value, limit, max });
     }
