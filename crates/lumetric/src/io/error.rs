@@ -61,6 +61,9 @@ pub enum IoError {
     /// Frames that cannot form one capture; the message names the offending file.
     #[error("{0}")]
     Stack(#[from] crate::frames::FrameStackError),
+    /// A size in the file's header is over the limits policy.
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
     /// Data handed to a writer that does not fit the format (e.g. a buffer of the wrong length).
     #[error("{}: cannot write: {reason}", path.display())]
     BadData {
@@ -95,7 +98,7 @@ impl IoError {
             | IoError::Colour { path, .. }
             | IoError::Unsupported { path, .. }
             | IoError::BadData { path, .. } => Some(path),
-            IoError::Stack(_) => None,
+            IoError::Stack(_) | IoError::Limit(_) => None,
         }
     }
 }

@@ -61,6 +61,13 @@ pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
     io::Seek::rewind(&mut file).map_err(|e| IoError::read(path, e))?;
     let mut dec = Decoder::new(BufReader::new(file)).map_err(|e| tiff_err(path, e))?;
     let (w, h) = dec.dimensions().map_err(|e| tiff_err(path, e))?;
+    // The header's size is checked before any sample is read; the decoder's own
+    // buffer limit then follows the policy (8 bytes a sample at most: f64).
+    crate::limits::check_pixels(&path.display().to_string(), u64::from(w), u64::from(h))?;
+    let mut tl = tiff::decoder::Limits::default();
+    tl.decoding_buffer_size = usize::try_from(u64::from(w) * u64::from(h) * 8).unwrap_or(usize::MAX);
+    tl.intermediate_buffer_size = tl.decoding_buffer_size;
+    let mut dec = dec.with_limits(tl);
     let ct = dec.colortype().map_err(|e| tiff_err(path, e))?;
     if !matches!(ct, ColorType::Gray(_)) {
         return Err(IoError::Unsupported {
@@ -113,8 +120,12 @@ pub fn read_pfm(path: &Path) -> Result<Image<f32>, IoError> {
 
 /// Reads a grey (`Pf`, one plane) or colour (`PF`, three planes R, G, B) PFM.
 pub fn read_pfm_channels(path: &Path) -> Result<Vec<Image<f32>>, IoError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::read(path, e))?;
-    parse_pfm(path, &bytes)
+    let file = File::open(path).map_err(|e| IoError::read(path, e))?;
+    // A PFM holds at most the pixel limit's three-channel floats plus a short header: read no more.
+    let max = crate::limits::get().max(crate::limits::Limit::FramePixels).saturating_mul(12).saturating_add(4096);
+    let mut bytes = Vec::new();
+    io::Read::read_to_end(&mut io::Read::take(file, max), &mut bytes).map_err(|e| IoError::read(path, e))?;
+    pfm_from_bytes(path, &bytes)
 }
 
 /// Splits the PFM header into its four tokens and returns them with the data offset.
@@ -135,7 +146,11 @@ fn pfm_header(bytes: &[u8]) -> Option<([&str; 4], usize)> {
     Some((tokens, i + 1))
 }
 
-fn parse_pfm(path: &Path, bytes: &[u8]) -> Result<Vec<Image<f32>>, IoError> {
+/// Parses PFM `bytes` (grey or colour) into planes; `path` only names the file in errors.
+///
+/// The header's width and height are checked against the pixel limit before
+/// anything is allocated.
+pub fn pfm_from_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<Image<f32>>, IoError> {
     let bad = |reason: String| IoError::corrupt(path, "PFM", reason);
     if !(bytes.starts_with(b"Pf") || bytes.starts_with(b"PF")) {
         return Err(IoError::Unsupported {
@@ -151,18 +166,23 @@ fn parse_pfm(path: &Path, bytes: &[u8]) -> Result<Vec<Image<f32>>, IoError> {
         "PF" => 3,
         m => return Err(bad(format!("magic '{m}', expected 'Pf' or 'PF'"))),
     };
-    let w: usize = w.parse().map_err(|_| bad(format!("width '{w}', expected a whole number")))?;
-    let h: usize = h.parse().map_err(|_| bad(format!("height '{h}', expected a whole number")))?;
+    let w: u32 = w.parse().map_err(|_| bad(format!("width '{w}', expected a whole number")))?;
+    let h: u32 = h.parse().map_err(|_| bad(format!("height '{h}', expected a whole number")))?;
     let scale: f32 = scale.parse().map_err(|_| bad(format!("scale '{scale}', expected a number")))?;
     if scale == 0.0 || !scale.is_finite() {
         return Err(bad(format!("scale {scale}, expected a non-zero number (its sign gives the byte order)")));
     }
     let little = scale < 0.0;
-    let n =
-        w.checked_mul(h).and_then(|n| n.checked_mul(channels)).ok_or_else(|| bad(format!("{w}x{h} is too large")))?;
+    if w == 0 || h == 0 {
+        return Err(bad(format!("{w}x{h}, expected a width and height of at least 1")));
+    }
+    crate::limits::check_pixels(&path.display().to_string(), u64::from(w), u64::from(h))?;
+    // Within the pixel limit (< 2^40), so these products fit in usize on 64-bit targets.
+    let (w, h) = (w as usize, h as usize);
+    let n = w * h * channels;
     let data = bytes.get(offset..).unwrap_or(&[]);
-    if data.len() < n * 4 {
-        return Err(bad(format!("{} data bytes, {w}x{h}x{channels} needs {}", data.len(), n * 4)));
+    if data.len() / 4 < n {
+        return Err(bad(format!("{} data bytes, {w}x{h}x{channels} needs {}", data.len(), n as u64 * 4)));
     }
     let mut planes: Vec<Image<f32>> = (0..channels).map(|_| Image::new(w, h, 0.0)).collect();
     for (i, b) in data[..n * 4].chunks_exact(4).enumerate() {
@@ -255,6 +275,11 @@ mod tests {
             (b"Pf\n2 2\n-1\n\0\0\0\0", "4 data bytes, 2x2x1 needs 16"),
             (b"Pf\n2", "header ends early"),
             (b"P6\n", "not a PFM file"),
+            // width·height·4 wraps 64 bits: over the limit, never an allocation.
+            (b"Pf\n4294967295 4294967295\n-1\n\0\0\0\0", "over the limit"),
+            (b"PF\n100000 100000\n-1\n\0\0\0\0", "over the limit"),
+            (b"Pf\n0 5\n-1\n", "0x5, expected a width and height of at least 1"),
+            (b"Pf\n99999999999 1\n-1\n", "width '99999999999', expected a whole number"),
         ] {
             std::fs::write(&p, content).unwrap();
             let e = read_pfm(&p).unwrap_err().to_string();

@@ -33,18 +33,110 @@ pub fn read_frame(path: &Path) -> Result<Frame, IoError> {
 }
 
 /// Reads one frame, converting colour to grey if `policy` says so.
+///
+/// The header's size is checked against [`crate::limits`] before any pixel is decoded.
 pub fn read_frame_with(path: &Path, policy: ColorPolicy) -> Result<Frame, IoError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::read(path, e))?;
+    let bytes = read_image_bytes(path)?;
     decode_frame(path, &bytes, policy)
+}
+
+/// The bytes of an image file, refusing one larger than any frame within the pixel limit could be.
+fn read_image_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
+    let file = std::fs::File::open(path).map_err(|e| IoError::read(path, e))?;
+    // 8 bytes a pixel (16-bit RGBA, uncompressed) plus headers bounds every file of an allowed frame.
+    let max = crate::limits::get().max(crate::limits::Limit::FramePixels).saturating_mul(8).saturating_add(1 << 20);
+    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+    if len > max {
+        return Err(IoError::Unsupported {
+            path: path.to_path_buf(),
+            got: format!("a {len}-byte file"),
+            want: format!("at most {max} bytes for a frame within the pixel limit (raise it with --limit frame_pixels=N)"),
+        });
+    }
+    let mut bytes = Vec::with_capacity(usize::try_from(len).unwrap_or(0));
+    io::Read::read_to_end(&mut io::Read::take(file, max), &mut bytes).map_err(|e| IoError::read(path, e))?;
+    Ok(bytes)
+}
+
+/// The size and grey sample bytes (1 or 2) that a frame file will decode to, from its header alone.
+///
+/// Checks the size against the pixel limit; reads only the first bytes of the file.
+pub fn frame_header(path: &Path) -> Result<FrameHeader, IoError> {
+    let file = std::fs::File::open(path).map_err(|e| IoError::read(path, e))?;
+    let mut head = Vec::new();
+    // Headers of PNG and BMP sit in the first bytes; TIFF's IFD may be anywhere, so read the file.
+    io::Read::read_to_end(&mut io::Read::take(file, 64 << 10), &mut head).map_err(|e| IoError::read(path, e))?;
+    let (format, name) = sniff(&head).ok_or_else(|| IoError::NotImage { path: path.to_path_buf() })?;
+    let owned;
+    let bytes: &[u8] = if format == ImageFormat::Tiff { owned = read_image_bytes(path)?; &owned } else { &head };
+    let mut reader = image::ImageReader::with_format(io::Cursor::new(bytes), format);
+    // The header alone is read; the size is checked against lumetric's limits just below.
+    reader.no_limits();
+    let decoder = reader.into_decoder().map_err(|e| IoError::corrupt(path, name, e.to_string()))?;
+    let (w, h) = image::ImageDecoder::dimensions(&decoder);
+    crate::limits::check_pixels(&path.display().to_string(), u64::from(w), u64::from(h))?;
+    let colour = image::ImageDecoder::color_type(&decoder);
+    let bytes_per_sample = if colour.bytes_per_pixel() > colour.channel_count() { 2 } else { 1 };
+    Ok(FrameHeader { width: w, height: h, bytes_per_sample })
+}
+
+/// What a frame file's header says, before its pixels are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameHeader {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Bytes of each grey sample once read: 1 (8-bit) or 2 (16-bit).
+    pub bytes_per_sample: u8,
 }
 
 /// Reads every file of a capture, in parallel, into one [`FrameStack`].
 ///
-/// Files that differ in size or bit depth from the first are an error naming the file.
+/// Every header is read first: a capture whose frames are over the limits (pixels
+/// per frame, bytes in all) is refused before any pixel is decoded, and a frame
+/// whose size differs from the others is named (the odd one, not the majority).
 pub fn read_frames(paths: &[PathBuf], policy: ColorPolicy) -> Result<FrameStack, IoError> {
+    let headers = paths.par_iter().map(|p| frame_header(p)).collect::<Result<Vec<_>, _>>()?;
+    check_capture(paths, &headers)?;
     let frames = paths.par_iter().map(|p| read_frame_with(p, policy)).collect::<Result<Vec<_>, _>>()?;
     let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
     Ok(FrameStack::from_frames(frames, &names)?)
+}
+
+/// Checks the headers of a capture: one size for all (naming the odd frame), and the total within the limit.
+fn check_capture(paths: &[PathBuf], headers: &[FrameHeader]) -> Result<(), IoError> {
+    let size = |h: &FrameHeader| (h.width, h.height);
+    if let Some(first) = headers.first() {
+        // The size most frames have is the capture's; the first frame that differs is named.
+        let mut counts: Vec<((u32, u32), usize)> = Vec::new();
+        for h in headers {
+            match counts.iter_mut().find(|(s, _)| *s == size(h)) {
+                Some((_, n)) => *n += 1,
+                None => counts.push((size(h), 1)),
+            }
+        }
+        let (want, _) = counts.iter().copied().max_by_key(|&(s, n)| (n, s == size(first))).unwrap_or((size(first), 0));
+        if let Some((p, h)) = paths.iter().zip(headers).find(|(_, h)| size(h) != want) {
+            return Err(IoError::Stack(crate::frames::FrameStackError::Size {
+                name: p.display().to_string(),
+                got_w: h.width as usize,
+                got_h: h.height as usize,
+                want_w: want.0 as usize,
+                want_h: want.1 as usize,
+            }));
+        }
+    }
+    let mut total: u64 = 0;
+    for h in headers {
+        total = total.saturating_add(u64::from(h.width) * u64::from(h.height) * u64::from(h.bytes_per_sample));
+    }
+    let what = match paths.first().and_then(|p| p.parent()) {
+        Some(dir) => format!("{} ({} frames)", dir.display(), paths.len()),
+        None => format!("the capture ({} frames)", paths.len()),
+    };
+    crate::limits::check(&what, total, crate::limits::Limit::CaptureBytes)?;
+    Ok(())
 }
 
 /// The formats read here, found from the content.
@@ -74,7 +166,17 @@ fn is_palette(bytes: &[u8], format: ImageFormat) -> bool {
 /// Decodes an in-memory file; `path` only names it in errors.
 fn decode_frame(path: &Path, bytes: &[u8], policy: ColorPolicy) -> Result<Frame, IoError> {
     let (format, name) = sniff(bytes).ok_or_else(|| IoError::NotImage { path: path.to_path_buf() })?;
-    let img = image::load_from_memory_with_format(bytes, format).map_err(|e| match e {
+    let corrupt = |e: image::ImageError| IoError::corrupt(path, name, e.to_string());
+    let mut reader = image::ImageReader::with_format(io::Cursor::new(bytes), format);
+    // The header alone is read; the size is checked against lumetric's limits just below.
+    reader.no_limits();
+    let mut decoder = reader.into_decoder().map_err(corrupt)?;
+    let (w, h) = image::ImageDecoder::dimensions(&decoder);
+    crate::limits::check_pixels(&path.display().to_string(), u64::from(w), u64::from(h))?;
+    let mut il = image::Limits::default();
+    il.max_alloc = Some(u64::from(w) * u64::from(h) * 8 + (1 << 20));
+    image::ImageDecoder::set_limits(&mut decoder, il).map_err(corrupt)?;
+    let img = DynamicImage::from_decoder(decoder).map_err(|e| match e {
         image::ImageError::Unsupported(u) => IoError::Unsupported {
             path: path.to_path_buf(),
             got: format!("{name} with {u}"),
@@ -217,6 +319,69 @@ mod tests {
 
     fn ramp8(w: usize, h: usize) -> Image<u8> {
         Image::from_fn(w, h, |x, y| (x * 7 + y * 13) as u8)
+    }
+
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = !0u32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 == 1 { (c >> 1) ^ 0xEDB8_8320 } else { c >> 1 };
+            }
+        }
+        !c
+    }
+
+    /// A small valid PNG whose IHDR then claims `w` x `h` (with a correct CRC).
+    fn png_claiming(dir: &Path, name: &str, w: u32, h: u32) -> PathBuf {
+        let p = dir.join(name);
+        write_png_u8(&p, &ramp8(4, 4)).unwrap();
+        let mut b = fs::read(&p).unwrap();
+        b[16..20].copy_from_slice(&w.to_be_bytes());
+        b[20..24].copy_from_slice(&h.to_be_bytes());
+        let crc = crc32(&b[12..29]);
+        b[29..33].copy_from_slice(&crc.to_be_bytes());
+        fs::write(&p, &b).unwrap();
+        p
+    }
+
+    #[test]
+    fn a_header_over_the_pixel_limit_is_refused_before_decoding() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = png_claiming(dir.path(), "huge.png", 2_000_000_000, 2_000_000_000);
+        let e = read_frame(&p).unwrap_err().to_string();
+        assert!(e.contains("huge.png") && e.contains("over the limit") && e.contains("frame_pixels"), "{e}");
+        let e = frame_header(&p).unwrap_err().to_string();
+        assert!(e.contains("over the limit"), "{e}");
+        // Within the limit, the same lie is a corrupt file, not an allocation of the claimed size.
+        let p = png_claiming(dir.path(), "lie.png", 12_000, 12_000);
+        let e = read_frame(&p).unwrap_err().to_string();
+        assert!(e.contains("lie.png") && e.contains("corrupt"), "{e}");
+    }
+
+    #[test]
+    fn a_capture_over_the_byte_limit_is_refused_from_its_headers() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = png_claiming(dir.path(), "f.png", 12_000, 12_000);
+        // 80 frames of 144 Mpx is 11.5 GB of 8-bit samples: over the 8 GiB default, refused before decoding.
+        let paths = vec![p; 80];
+        let e = read_frames(&paths, ColorPolicy::Strict).unwrap_err().to_string();
+        assert!(e.contains("80 frames") && e.contains("capture_bytes"), "{e}");
+    }
+
+    #[test]
+    fn the_odd_frame_is_named_not_the_majority() {
+        let dir = tempfile::tempdir().unwrap();
+        let odd = dir.path().join("a_odd.png");
+        write_png_u8(&odd, &ramp8(5, 4)).unwrap();
+        let mut paths = vec![odd];
+        for i in 0..3 {
+            let p = dir.path().join(format!("b{i}.png"));
+            write_png_u8(&p, &ramp8(6, 4)).unwrap();
+            paths.push(p);
+        }
+        let e = read_frames(&paths, ColorPolicy::Strict).unwrap_err().to_string();
+        assert!(e.contains("a_odd.png is 5x4, the capture is 6x4"), "{e}");
     }
 
     #[test]

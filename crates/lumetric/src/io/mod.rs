@@ -23,7 +23,7 @@ pub mod text;
 
 pub use atomic::write_atomic;
 pub use error::IoError;
-pub use float_map::{read_pfm, read_pfm_channels, read_tiff_f32, write_pfm, write_tiff_f32};
+pub use float_map::{pfm_from_bytes, read_pfm, read_pfm_channels, read_tiff_f32, write_pfm, write_tiff_f32};
 pub use image_io::{
     read_frame, read_frame_with, read_frames, write_frame_png, write_png_u16, write_png_u8, write_rgb_png, ColorPolicy,
 };
