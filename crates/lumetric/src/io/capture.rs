@@ -144,7 +144,20 @@ pub fn list_images(dir: &Path) -> Result<Vec<String>, CaptureError> {
 /// Loads a capture folder: `capture.toml` when there, else the `layout` over the
 /// folder's images in natural order. With both, the layout wins (the manifest
 /// may describe the patterns of another set).
+///
+/// Frames listed outside the folder (absolute paths, `..` above it, or symlinks
+/// that lead out of it) are refused; [`load_capture_with`] can allow them.
 pub fn load_capture(dir: &Path, layout: Option<Layout>, policy: ColorPolicy) -> Result<Capture, CaptureError> {
+    load_capture_with(dir, layout, policy, false)
+}
+
+/// As [`load_capture`]; `allow_outside_paths` accepts frames the manifest lists outside its folder.
+pub fn load_capture_with(
+    dir: &Path,
+    layout: Option<Layout>,
+    policy: ColorPolicy,
+    allow_outside_paths: bool,
+) -> Result<Capture, CaptureError> {
     if !dir.is_dir() {
         return Err(CaptureError::NotADir(dir.to_path_buf()));
     }
@@ -171,17 +184,27 @@ pub fn load_capture(dir: &Path, layout: Option<Layout>, policy: ColorPolicy) -> 
                     CaptureError::NoManifest(dir.to_path_buf())
                 });
             }
-            let text = std::fs::read_to_string(&manifest_path)
-                .map_err(|e| IoError::Read { path: manifest_path.clone(), source: e })?;
+            let text = crate::limits::read_text(&manifest_path).map_err(|e| ManifestError::Toml(e.to_string()))?;
             let name = manifest_path.display().to_string();
-            (Manifest::parse(&text, &name)?, name)
+            (Manifest::parse_with(&text, &name, allow_outside_paths)?, name)
         }
     };
     let kinds = manifest.kinds()?;
     let files: Vec<PathBuf> = manifest.frames.iter().map(|f| dir.join(&f.file)).collect();
+    let real_dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
     for (path, kind) in files.iter().zip(&kinds) {
         if !path.is_file() {
             return Err(CaptureError::MissingFrame { path: path.clone(), manifest: source, what: describe(kind) });
+        }
+        let real = path.canonicalize().unwrap_or_else(|_| path.clone());
+        if !allow_outside_paths && !real.starts_with(&real_dir) {
+            return Err(CaptureError::Manifest(ManifestError::Field {
+                field: format!("{source}: the {} frame {}", describe(kind), path.display()),
+                why: format!(
+                    "leads to {} outside the capture folder (a symlink?); pass --allow-outside-paths to allow it",
+                    real.display()
+                ),
+            }));
         }
     }
     let frames = read_frames(&files, policy)?;

@@ -50,7 +50,9 @@ fn read_image_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
         return Err(IoError::Unsupported {
             path: path.to_path_buf(),
             got: format!("a {len}-byte file"),
-            want: format!("at most {max} bytes for a frame within the pixel limit (raise it with --limit frame_pixels=N)"),
+            want: format!(
+                "at most {max} bytes for a frame within the pixel limit (raise it with --limit frame_pixels=N)"
+            ),
         });
     }
     let mut bytes = Vec::with_capacity(usize::try_from(len).unwrap_or(0));
@@ -68,7 +70,12 @@ pub fn frame_header(path: &Path) -> Result<FrameHeader, IoError> {
     io::Read::read_to_end(&mut io::Read::take(file, 64 << 10), &mut head).map_err(|e| IoError::read(path, e))?;
     let (format, name) = sniff(&head).ok_or_else(|| IoError::NotImage { path: path.to_path_buf() })?;
     let owned;
-    let bytes: &[u8] = if format == ImageFormat::Tiff { owned = read_image_bytes(path)?; &owned } else { &head };
+    let bytes: &[u8] = if format == ImageFormat::Tiff {
+        owned = read_image_bytes(path)?;
+        &owned
+    } else {
+        &head
+    };
     let mut reader = image::ImageReader::with_format(io::Cursor::new(bytes), format);
     // The header alone is read; the size is checked against lumetric's limits just below.
     reader.no_limits();

@@ -353,22 +353,29 @@ impl Manifest {
     }
 
     /// Parses and validates a manifest; `name` (the file) prefixes every error.
+    ///
+    /// TOML errors read `FILE:LINE:COL: reason` on one line.
     pub fn parse(text: &str, name: &str) -> Result<Self, ManifestError> {
-        let m: Manifest = toml::from_str(text).map_err(|e| {
-            // toml's message spans several lines with a source excerpt; keep the first.
-            let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
-            let at = e.span().map(|s| line_of(text, s.start)).map(|l| format!(" (line {l})")).unwrap_or_default();
-            ManifestError::Toml(format!("{name}: {msg}{at}"))
-        })?;
-        m.validate().map_err(|e| match e {
+        Self::parse_with(text, name, false)
+    }
+
+    /// As [`Manifest::parse`]; `allow_outside_paths` accepts frame files outside the manifest's folder.
+    pub fn parse_with(text: &str, name: &str, allow_outside_paths: bool) -> Result<Self, ManifestError> {
+        let m: Manifest = crate::io::text::parse_toml(std::path::Path::new(name), text).map_err(ManifestError::Toml)?;
+        m.validate_with(allow_outside_paths).map_err(|e| match e {
             ManifestError::Field { field, why } => ManifestError::Field { field: format!("{name}: {field}"), why },
             other => other,
         })?;
         Ok(m)
     }
 
-    /// Checks values that the TOML types cannot.
+    /// Checks values that the TOML types cannot; frame files must stay inside the manifest's folder.
     pub fn validate(&self) -> Result<(), ManifestError> {
+        self.validate_with(false)
+    }
+
+    /// As [`Manifest::validate`]; `allow_outside_paths` accepts frame files outside the folder.
+    pub fn validate_with(&self, allow_outside_paths: bool) -> Result<(), ManifestError> {
         let bad = |field: &str, why: String| Err(ManifestError::Field { field: field.into(), why });
         if self.version != MANIFEST_VERSION {
             return bad("version", format!("{} is not supported, expected {MANIFEST_VERSION}", self.version));
@@ -383,6 +390,11 @@ impl Manifest {
         if w == 0 || h == 0 || w > 65536 || h > 65536 {
             return bad("codec.projector", format!("{w}x{h}, expected 1..=65536 in each direction"));
         }
+        crate::limits::check_pixels("codec.projector", u64::from(w), u64::from(h))
+            .map_err(|e| ManifestError::Field { field: "codec.projector".into(), why: e.to_string() })?;
+        if let Some(d) = &self.decode {
+            d.validate()?;
+        }
         if self.frames.is_empty() {
             return bad("frame", "no [[frame]] entry, expected one per captured frame".into());
         }
@@ -396,7 +408,10 @@ impl Manifest {
                 if bit >= n {
                     return bad(
                         &format!("frame[{i}].bit"),
-                        format!("{bit}, expected 0..{n} for a projector {size} px along {axis:?}"),
+                        format!(
+                            "{bit}, expected 0..{n} for a projector {size} px along {}",
+                            if axis == Axis::X { "x" } else { "y" }
+                        ),
                     );
                 }
             }
@@ -412,6 +427,9 @@ impl Manifest {
             }
             if f.file.is_empty() {
                 return bad(&format!("frame[{i}].file"), "empty, expected a file name".into());
+            }
+            if let Some(why) = leaves_folder(&f.file).filter(|_| !allow_outside_paths) {
+                return bad(&format!("frame[{i}].file"), format!("\"{}\" {why}", f.file));
             }
             if let Some(j) = seen.insert(f.file.clone(), i) {
                 return bad(&format!("frame[{i}].file"), format!("\"{}\" is also frame[{j}]", f.file));
@@ -542,8 +560,64 @@ impl Manifest {
     }
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
+/// Why a path written in a manifest leaves the manifest's folder (`None` when it stays inside).
+///
+/// Lexical: absolute paths, drive or UNC prefixes, and `..` that climbs above
+/// the folder. Symlinks are checked when the file is opened
+/// ([`crate::io::capture::load_capture_with`]).
+#[must_use]
+pub fn leaves_folder(file: &str) -> Option<&'static str> {
+    use std::path::Component;
+    let mut depth: i64 = 0;
+    for c in std::path::Path::new(file).components() {
+        match c {
+            Component::Prefix(_) | Component::RootDir => {
+                return Some("is an absolute path; frames must be inside the manifest's folder (pass --allow-outside-paths to allow it)")
+            }
+            Component::ParentDir => depth -= 1,
+            Component::Normal(_) => depth += 1,
+            Component::CurDir => {}
+        }
+        if depth < 0 {
+            return Some("leaves the manifest's folder (pass --allow-outside-paths to allow it)");
+        }
+    }
+    None
+}
+
+impl DecodeSection {
+    /// Each threshold must be a finite number, not negative (a ratio or residual: positive).
+    pub fn validate(&self) -> Result<(), ManifestError> {
+        let fields = [
+            ("decode.shadow", self.shadow, false),
+            ("decode.contrast", self.contrast, false),
+            ("decode.min_modulation", self.min_modulation, false),
+            ("decode.global_ratio", self.global_ratio, true),
+            ("decode.max_unwrap_residual_rad", self.max_unwrap_residual_rad, true),
+        ];
+        for (field, v, positive) in fields {
+            if let Some(v) = v {
+                if let Err(why) = check_threshold(v, positive) {
+                    return Err(ManifestError::Field { field: field.into(), why });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A threshold: finite and at least 0 (`positive`: above 0). The reason names the value as given.
+pub fn check_threshold(v: f32, positive: bool) -> Result<(), String> {
+    if !v.is_finite() {
+        return Err(format!("{v} is not a number, expected a finite threshold"));
+    }
+    if positive && v <= 0.0 {
+        return Err(format!("{v}, expected a number above 0"));
+    }
+    if v < 0.0 {
+        return Err(format!("{v}, expected 0 or more"));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -566,8 +640,42 @@ mod tests {
     fn unknown_key_is_named() {
         let text = "version = 1\nfoo = 3\n[codec]\nname = \"gray\"\nprojector = [8, 8]\n";
         let e = Manifest::parse(text, "capture.toml").unwrap_err().to_string();
-        assert!(e.starts_with("capture.toml: unknown field `foo`"), "{e}");
+        assert!(e.starts_with("capture.toml:2:1: unknown field `foo`"), "{e}");
         assert!(!e.contains('\n'));
+    }
+
+    #[test]
+    fn thresholds_that_are_not_numbers_are_refused() {
+        let base = "version = 1\n[codec]\nname = \"gray\"\nprojector = [8, 8]\n[[frame]]\nfile = \"a.png\"\nkind = \"white\"\n";
+        for (decode, want) in [
+            ("shadow = nan", "decode.shadow: NaN is not a number"),
+            ("contrast = -1.0", "decode.contrast: -1, expected 0 or more"),
+            ("global_ratio = 0.0", "decode.global_ratio: 0, expected a number above 0"),
+            ("min_modulation = inf", "decode.min_modulation: inf is not a number"),
+            ("max_unwrap_residual_rad = -inf", "decode.max_unwrap_residual_rad: -inf is not a number"),
+        ] {
+            let e = Manifest::parse(&format!("{base}[decode]\n{decode}\n"), "c.toml").unwrap_err().to_string();
+            assert!(e.starts_with(&format!("c.toml: {want}")), "{e} lacks {want}");
+            assert_eq!(
+                e.split(", expected a finite").next().unwrap(),
+                format!("c.toml: {want}").split(", expected a finite").next().unwrap()
+            );
+        }
+        assert!(Manifest::parse(&format!("{base}[decode]\nshadow = 0.0\n"), "c.toml").is_ok());
+    }
+
+    #[test]
+    fn frame_paths_that_leave_the_folder_are_refused_unless_allowed() {
+        let base = "version = 1\n[codec]\nname = \"gray\"\nprojector = [8, 8]\n";
+        for file in ["../../etc/passwd", "/etc/hostname", "a/../../b.png"] {
+            let text = format!("{base}[[frame]]\nfile = \"{file}\"\nkind = \"white\"\n");
+            let e = Manifest::parse(&text, "c.toml").unwrap_err().to_string();
+            assert!(e.starts_with("c.toml: frame[0].file: ") && e.contains("--allow-outside-paths"), "{e}");
+            assert!(Manifest::parse_with(&text, "c.toml", true).is_ok());
+        }
+        for file in ["a.png", "sub/a.png", "sub/../a.png", "./a.png"] {
+            assert_eq!(leaves_folder(file), None, "{file}");
+        }
     }
 
     #[test]
@@ -577,7 +685,7 @@ mod tests {
             &format!("{base}[[frame]]\nfile = \"a.png\"\nkind = \"gray\"\naxis = \"x\"\nbit = 3\n"),
             "c.toml",
         );
-        assert_eq!(e.unwrap_err().to_string(), "c.toml: frame[0].bit: 3, expected 0..3 for a projector 8 px along X");
+        assert_eq!(e.unwrap_err().to_string(), "c.toml: frame[0].bit: 3, expected 0..3 for a projector 8 px along x");
         let e = Manifest::parse(&format!("{base}[[frame]]\nfile = \"a.png\"\nkind = \"grey\"\n"), "c.toml");
         assert!(e.unwrap_err().to_string().contains("frame[0].kind: \"grey\" is not a frame kind"));
         let e = Manifest::parse(base, "c.toml").unwrap_err().to_string();
