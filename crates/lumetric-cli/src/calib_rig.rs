@@ -26,7 +26,8 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use crate::decode::{layout_from_args, LayoutArg};
-use crate::util::{parse_size, prepare_out_dir, write_json};
+use crate::outdir::OutDir;
+use crate::util::{parse_size, write_json};
 
 /// Parses `COLSxROWS` inner corners (e.g. `9x7`).
 fn parse_board(s: &str) -> Result<(usize, usize), String> {
@@ -160,9 +161,16 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         bail!("--square {}: expected the positive side of one square, mm", args.common.square);
     }
     let inputs: Vec<&Path> = args.captures.iter().chain(&args.camera_views).map(PathBuf::as_path).collect();
-    let out = prepare_out_dir(&args.common.out, &inputs)?;
+    lumetric::limits::check_count(
+        "calibrate rig (captures and --camera-views)",
+        inputs.len(),
+        lumetric::limits::Limit::Views,
+    )?;
+    let mut out = OutDir::new(&args.common.out, &inputs)?;
     let layout = layout_from_args(args.layout, args.projector)?;
     let camera_files = image_files(&args.camera_views)?;
+    lumetric::limits::check_count("--camera-views", camera_files.len(), lumetric::limits::Limit::Views)?;
+    out.add_inputs(&camera_files)?;
     if !args.camera_views.is_empty() && camera_files.is_empty() {
         bail!(
             "--camera-views: no images in {}",
@@ -223,7 +231,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         .map(|(v, c)| board_plane(v, c, &rig, args.common.board, args.common.square))
         .collect::<Result<_>>()?;
 
-    write_rig_files(&out, &rig, cal)?;
+    write_rig_files(out.path(), &rig, cal)?;
     // Each view's object points, from its corners' grid labels (a part of a board has its own).
     let object: Vec<Vec<[f64; 2]>> =
         (0..procam.labels.len()).map(|i| procam.object_points(i, args.common.square)).collect();
@@ -276,6 +284,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
     lumetric::io::write_atomic(&out.join("report.txt"), |f| {
         std::io::Write::write_all(f, format!("{text}\n").as_bytes())
     })?;
+    out.commit("calibrate rig")?;
     println!("{text}");
     Ok(())
 }
@@ -483,8 +492,10 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     if files.len() < 3 {
         bail!("{} images, expected at least 3 views of the board at different tilts", files.len());
     }
+    lumetric::limits::check_count("calibrate camera images", files.len(), lumetric::limits::Limit::Views)?;
     let inputs: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
-    let out = prepare_out_dir(&args.common.out, &inputs)?;
+    let mut out = OutDir::new(&args.common.out, &inputs)?;
+    out.add_inputs(&files)?;
     let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
     let board = args.common.board();
     let found: Vec<(Frame, BoardCorners)> = files
@@ -542,6 +553,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
         "total_s": t0.elapsed().as_secs_f64(),
     });
     write_json(&out.join("report.json"), &report)?;
+    let out = out.commit("calibrate camera")?;
     for &i in &cal.outlier_views {
         eprintln!(
             "warning: {} reprojects with {:.3} px RMS, over 3× the median view and 0.1 px: check its corners (view PNG) or drop it",

@@ -6,13 +6,14 @@ use anyhow::{Context, Result};
 use clap::Args;
 use lumetric::codec::phase::PhaseMaps;
 use lumetric::codec::{AnyCodec, Codec, Correspondence, Status};
-use lumetric::io::capture::{load_capture, Capture};
+use lumetric::io::capture::{load_capture_with, Capture};
 use lumetric::io::manifest::Layout;
 use lumetric::io::preview::{write_label_png, write_preview, Colormap, PreviewOptions, STATUS_PALETTE};
 use lumetric::io::{write_tiff_f32, ColorPolicy};
 use serde_json::json;
 
-use crate::util::{parse_size, prepare_out_dir, write_json};
+use crate::outdir::OutDir;
+use crate::util::{parse_size, write_json};
 
 /// Frame orders for folders without a capture.toml.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -54,9 +55,12 @@ pub struct DecodeArgs {
     /// Convert colour frames to grey instead of refusing them.
     #[arg(long)]
     pub grey: bool,
+    /// Accept frame files that capture.toml lists outside its folder (absolute paths, `..`, symlinks out).
+    #[arg(long)]
+    pub allow_outside_paths: bool,
     /// Decode the frames, already in memory, this many times and report the best
     /// time (`decode_best_s` in decode.json): a benchmark on your own data.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub repeat: u32,
     /// Print the summary as JSON.
     #[arg(long)]
@@ -113,10 +117,38 @@ pub struct Decoded {
     pub codec: AnyCodec,
 }
 
+/// Checks the threshold flags: finite and not negative (`--global-ratio`: above 0).
+pub fn check_flags(flags: Flags) -> Result<()> {
+    let (shadow, contrast, global, modulation) = flags;
+    for (flag, v, positive) in [
+        ("--shadow", shadow, false),
+        ("--contrast", contrast, false),
+        ("--global-ratio", global, true),
+        ("--min-modulation", modulation, false),
+    ] {
+        if let Some(v) = v {
+            lumetric::io::manifest::check_threshold(v, positive).map_err(|why| anyhow::anyhow!("{flag}: {why}"))?;
+        }
+    }
+    Ok(())
+}
+
 /// Loads and decodes a capture folder.
 pub fn decode_folder(dir: &Path, layout: Option<Layout>, grey: bool, flags: Flags) -> Result<Decoded> {
+    decode_folder_with(dir, layout, grey, flags, false)
+}
+
+/// As [`decode_folder`]; `allow_outside_paths` accepts frames listed outside the capture folder.
+pub fn decode_folder_with(
+    dir: &Path,
+    layout: Option<Layout>,
+    grey: bool,
+    flags: Flags,
+    allow_outside_paths: bool,
+) -> Result<Decoded> {
+    check_flags(flags)?;
     let policy = if grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
-    let capture = load_capture(dir, layout, policy)?;
+    let capture = load_capture_with(dir, layout, policy, allow_outside_paths)?;
     let codec = configured_codec(&capture, flags)?;
     let ctx = || format!("{}", dir.display());
     let (corr, phase) = match &codec {
@@ -192,7 +224,11 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
     let layout = layout_from_args(args.layout, args.projector)?;
     let t0 = std::time::Instant::now();
     let flags = (args.shadow, args.contrast, args.global_ratio, args.min_modulation);
-    let Decoded { mut corr, phase, capture, codec } = decode_folder(&args.capture, layout, args.grey, flags)?;
+    check_flags(flags)?;
+    let mut out = OutDir::new(&args.out, &[&args.capture])?;
+    let Decoded { mut corr, phase, capture, codec } =
+        decode_folder_with(&args.capture, layout, args.grey, flags, args.allow_outside_paths)?;
+    out.add_inputs(&capture.files)?;
     let load_and_decode_s = t0.elapsed().as_secs_f64();
     let mut best = f64::INFINITY;
     if args.repeat > 1 {
@@ -209,10 +245,9 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
             best = best.min(t.elapsed().as_secs_f64());
         }
     }
-    let out = prepare_out_dir(&args.out, &[&args.capture])?;
-    let mut summary = write_correspondence(&out, &corr)?;
+    let mut summary = write_correspondence(out.path(), &corr)?;
     if let Some(maps) = &phase {
-        write_phase_maps(&out, maps)?;
+        write_phase_maps(out.path(), maps)?;
         summary["files"]["phase"] = json!("phase.tiff");
         summary["files"]["modulation"] = json!("modulation.tiff");
     }
@@ -231,6 +266,7 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
     let manifest = capture.manifest.to_toml_string();
     lumetric::io::write_atomic(&out.join("capture.toml"), |w| std::io::Write::write_all(w, manifest.as_bytes()))?;
     write_json(&out.join("decode.json"), &summary)?;
+    let out = out.commit("decode")?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

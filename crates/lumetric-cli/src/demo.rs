@@ -13,7 +13,8 @@ use lumetric::io::preview::{write_preview, Colormap, PreviewOptions};
 use lumetric_sim::eval::{run_gray_scan, GrayScan};
 use serde_json::json;
 
-use crate::util::{prepare_out_dir, step, write_json};
+use crate::outdir::OutDir;
+use crate::util::{step, write_json};
 
 /// Options of `lumetric demo`.
 #[derive(Debug, Args)]
@@ -55,7 +56,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         return crate::demo_integral::run(args);
     }
     let t0 = Instant::now();
-    let out = prepare_out_dir(&args.out, &[])?;
+    let out = OutDir::new(&args.out, &[])?;
     let pb = step("ray casting the demo scene (1280x1024 camera, 1024x768 projector)");
     let opts = lumetric_sim::SimOptions { seed: args.seed, ..lumetric_sim::SimOptions::default() };
     opts.validate()?;
@@ -67,7 +68,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let tri = TriangulateOptions { method: Method::Column, ..TriangulateOptions::default() };
     let scan = run_gray_scan(&mut rig, &codec, &tri, setup_s)?;
     pb.set_message("writing cloud, mesh and previews");
-    let files = write_outputs(&out, &scan, rig.ground_truth(), args)?;
+    let files = write_outputs(out.path(), &scan, rig.ground_truth(), args)?;
     pb.finish_and_clear();
     let elapsed_s = t0.elapsed().as_secs_f64();
 
@@ -82,6 +83,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     report["sim_options"] = json!(format!("{:?}", rig.options()));
     report["files"] = json!(files);
     write_json(&out.join("report.json"), &report)?;
+    let out = out.commit("demo")?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -54,10 +54,17 @@ enum Command {
     Simulate(simulate::SimulateArgs),
 }
 
-/// The command line with negative numbers accepted after a space (`--square -75`) everywhere.
+/// The command line with negative numbers accepted after a space everywhere: a
+/// number (`--square -75`) and a list that starts with one (`--z-range-mm -5,10`).
 fn command_line() -> clap::Command {
     fn allow_negative(c: clap::Command) -> clap::Command {
-        c.allow_negative_numbers(true).mut_subcommands(allow_negative)
+        let lists: Vec<String> =
+            c.get_arguments().filter(|a| a.get_value_delimiter().is_some()).map(|a| a.get_id().to_string()).collect();
+        let mut c = c.allow_negative_numbers(true);
+        for id in lists {
+            c = c.mut_arg(id, |a| a.allow_hyphen_values(true));
+        }
+        c.mut_subcommands(allow_negative)
     }
     allow_negative(Cli::command())
 }

@@ -134,10 +134,7 @@ impl InputGuard {
             bail!("{flag} {}: is an input file; choose another {flag} so no input is overwritten", out.display());
         }
         if self.dirs.contains(&r) {
-            bail!(
-                "{flag} {}: is the folder of the input; choose another {flag} so no input is overwritten",
-                out.display()
-            );
+            bail!("{flag} {}: is an input folder; choose another {flag} so no input is overwritten", out.display());
         }
         Ok(())
     }
@@ -355,7 +352,7 @@ mod tests {
         let img = set.join("v0.png");
         std::fs::write(&img, b"png").unwrap();
         let e = OutDir::new(&set.join("../set/."), &[&img]).unwrap_err().to_string();
-        assert!(e.contains("folder of the input"), "{e}");
+        assert!(e.contains("is an input folder"), "{e}");
         let e = check_out_file(&img, &InputGuard::new(&[&set, &img]), "--out").unwrap_err().to_string();
         assert!(e.contains("is an input"), "{e}");
         // A symlink to the input folder is the input folder.

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use lumetric::codec::{Correspondence, Status};
 use lumetric::frames::Frame;
@@ -14,7 +14,8 @@ use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
 use lumetric::io::preview::{write_preview, PreviewOptions};
 use serde_json::json;
 
-use crate::util::{parse_size, prepare_out_dir, write_json};
+use crate::outdir::{has_output, OutDir};
+use crate::util::{parse_size, positive, write_json};
 
 /// Triangulation method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -61,9 +62,11 @@ pub struct ReconstructArgs {
     pub obj: bool,
 }
 
+/// A map of the decode folder, when the run recorded in the folder wrote it (a stale
+/// file of an earlier run, or one dropped in by hand, is not read).
 fn read_optional_map(dir: &Path, name: &str) -> Result<Option<Image<f32>>> {
     let p = dir.join(name);
-    if p.is_file() {
+    if has_output(dir, name) {
         Ok(Some(lumetric::io::read_tiff_f32(&p)?))
     } else {
         Ok(None)
@@ -73,10 +76,12 @@ fn read_optional_map(dir: &Path, name: &str) -> Result<Option<Image<f32>>> {
 /// Reads the maps `lumetric decode` wrote back into a correspondence.
 pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
     let manifest_path = dir.join("capture.toml");
-    let text = std::fs::read_to_string(&manifest_path).with_context(|| {
-        format!("{}: cannot read (expected the folder `lumetric decode` wrote)", manifest_path.display())
-    })?;
-    let manifest = Manifest::parse(&text, &manifest_path.display().to_string())?;
+    if !manifest_path.is_file() {
+        bail!("{}: missing, expected the folder `lumetric decode` wrote", manifest_path.display());
+    }
+    let text = lumetric::limits::read_text(&manifest_path)?;
+    // The frames it lists stay where the capture was; they are not read here.
+    let manifest = Manifest::parse_with(&text, &manifest_path.display().to_string(), true)?;
     let proj_x = read_optional_map(dir, "proj_x.tiff")?;
     let proj_y = read_optional_map(dir, "proj_y.tiff")?;
     if proj_x.is_none() && proj_y.is_none() {
@@ -109,6 +114,23 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
     if let Some(bad) = status.as_slice().iter().find(|&&s| Status::from_code(s).is_none()) {
         bail!("{}: status code {bad} is not one lumetric writes (0..=6)", status_path.display());
     }
+    // A valid pixel must hold a finite projector coordinate.
+    for (name, m) in [("proj_x.tiff", &proj_x), ("proj_y.tiff", &proj_y)] {
+        if let Some(m) = m {
+            let bad = m
+                .as_slice()
+                .iter()
+                .zip(status.as_slice())
+                .filter(|&(v, &s)| s == Status::Valid as u8 && !v.is_finite())
+                .count();
+            if bad > 0 {
+                bail!(
+                    "{}: {bad} pixels that status.png marks valid hold no finite coordinate, expected the maps `lumetric decode` writes",
+                    dir.join(name).display()
+                );
+            }
+        }
+    }
     let [pw, ph] = manifest.codec.projector;
     Ok(Correspondence { proj_x, proj_y, status, quality, texture, projector_size: (pw, ph) })
 }
@@ -116,22 +138,39 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
 /// Runs `lumetric reconstruct`.
 pub fn run(args: &ReconstructArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
+    positive("--max-ray-gap-mm", args.max_ray_gap_mm)?;
+    positive("--max-edge-ratio", args.max_edge_ratio)?;
+    let z_range_mm = match args.z_range_mm.as_deref() {
+        Some(&[a, b]) if a.is_finite() && a >= 0.0 && b > a => (a, b),
+        Some(v) => bail!(
+            "--z-range-mm {}: expected MIN,MAX in mm with 0 <= MIN < MAX",
+            v.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
+        ),
+        None => (0.0, f64::INFINITY),
+    };
+    let out = OutDir::new(&args.out, &[&args.decoded, &args.rig])?;
     let corr = read_correspondence(&args.decoded)?;
     let rig = Rig::load_with(&args.rig, args.projector_size.or(Some(corr.projector_size)))?;
-    let out = prepare_out_dir(&args.out, &[&args.decoded, &args.rig])?;
     let method = match args.method {
         MethodArg::Auto => Method::Auto,
         MethodArg::Column => Method::Column,
         MethodArg::Midpoint => Method::Midpoint,
     };
-    let z_range_mm = match args.z_range_mm.as_deref() {
-        Some([a, b]) if a < b => (*a, *b),
-        Some(v) => bail!("--z-range-mm {v:?}: expected MIN,MAX with MIN < MAX"),
-        None => (0.0, f64::INFINITY),
-    };
     let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap_mm, z_range_mm };
     let points = triangulate::triangulate(&corr, &rig, &opts)?;
     let cloud = triangulate::point_cloud(&points, &corr);
+    if cloud.is_empty() {
+        let valid = corr.valid_count();
+        if valid == 0 {
+            bail!("{}: no valid pixel in status.png, so no point to triangulate", args.decoded.display());
+        }
+        bail!(
+            "{}: none of the {valid} valid pixels triangulated with the rig {}: check the rig (baseline, projector size{}) and --z-range-mm",
+            args.decoded.display(),
+            args.rig.display(),
+            if args.projector_size.is_some() { ", --projector-size" } else { "" }
+        );
+    }
     let mesh =
         triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
@@ -157,6 +196,7 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
         "elapsed_s": t0.elapsed().as_secs_f64(),
     });
     write_json(&out.join("reconstruct.json"), &summary)?;
+    let out = out.commit("reconstruct")?;
     println!(
         "{} points, {} triangles, depth {zmin:.1}..{zmax:.1} mm; cloud.ply, mesh.ply, depth.png in {}",
         cloud.len(),

@@ -11,7 +11,8 @@ use lumetric::codec::{AnyCodec, Axis, Codec};
 use lumetric::frames::FrameStack;
 use lumetric::io::manifest::{CameraSection, Manifest};
 
-use crate::util::{prepare_out_dir, step};
+use crate::outdir::OutDir;
+use crate::util::step;
 
 /// Built-in scenes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -54,7 +55,8 @@ pub struct SimulateArgs {
 
 /// Runs `lumetric simulate`.
 pub fn run(args: &SimulateArgs) -> Result<()> {
-    let out = prepare_out_dir(&args.out, &[])?;
+    let inputs: Vec<&std::path::Path> = args.lut.as_deref().into_iter().collect();
+    let out = OutDir::new(&args.out, &inputs)?;
     let pb = step("simulating a capture");
     let base = if args.noiseless { lumetric_sim::SimOptions::noiseless() } else { lumetric_sim::SimOptions::default() };
     let opts = lumetric_sim::SimOptions { seed: args.seed, ..base };
@@ -100,6 +102,7 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     lumetric::io::write_tiff_f32(&out.join("truth_depth.tiff"), &truth.depth)?;
     lumetric::io::write_png_u8(&out.join("truth_lit.png"), &truth.lit.map(|&l| if l { 255 } else { 0 }))?;
     pb.finish_and_clear();
+    let out = out.commit("simulate")?;
     println!(
         "wrote {} frames ({cw}x{ch}), capture.toml, rig.toml and truth_*.tiff to {}; next: lumetric decode {} --out DECODED",
         frames.len(),

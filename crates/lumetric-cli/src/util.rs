@@ -36,6 +36,14 @@ pub fn prepare_out_dir(out: &Path, inputs: &[&Path]) -> Result<PathBuf> {
     Ok(out.to_path_buf())
 }
 
+/// Refuses a flag value that is not a finite number above 0, naming the flag.
+pub fn positive(flag: &str, v: f64) -> Result<()> {
+    if !(v.is_finite() && v > 0.0) {
+        bail!("{flag}: must be a positive number, got {v}");
+    }
+    Ok(())
+}
+
 /// A spinner for a long step: drawn on a terminal, silent in a pipe.
 pub fn step(msg: &str) -> ProgressBar {
     let pb = ProgressBar::new_spinner();

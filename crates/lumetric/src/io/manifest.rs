@@ -390,7 +390,7 @@ impl Manifest {
         if w == 0 || h == 0 || w > 65536 || h > 65536 {
             return bad("codec.projector", format!("{w}x{h}, expected 1..=65536 in each direction"));
         }
-        crate::limits::check_pixels("codec.projector", u64::from(w), u64::from(h))
+        crate::limits::check_pixels(&format!("{w}x{h}"), u64::from(w), u64::from(h))
             .map_err(|e| ManifestError::Field { field: "codec.projector".into(), why: e.to_string() })?;
         if let Some(d) = &self.decode {
             d.validate()?;
