@@ -97,8 +97,9 @@ impl Limit {
         match self {
             // 16384 x 10000: beyond any machine-vision sensor sold today (150 Mpx medium format fits).
             Limit::FramePixels => 164_000_000,
-            // 8 GiB of decoded frames: a third of the machine's memory.
-            Limit::CaptureBytes => 8 << 30,
+            // 4 GiB of decoded frames (60 frames of 16-bit 34 Mpx): a decode then peaks
+            // near 4 GiB plus ~31 bytes per camera pixel, well inside 24 GB.
+            Limit::CaptureBytes => 4 << 30,
             Limit::Views => 10_000,
             Limit::Planes => 4_096,
             Limit::Steps => 1_024,

@@ -370,7 +370,7 @@ mod tests {
     fn a_capture_over_the_byte_limit_is_refused_from_its_headers() {
         let dir = tempfile::tempdir().unwrap();
         let p = png_claiming(dir.path(), "f.png", 12_000, 12_000);
-        // 80 frames of 144 Mpx is 11.5 GB of 8-bit samples: over the 8 GiB default, refused before decoding.
+        // 80 frames of 144 Mpx is 11.5 GB of 8-bit samples: over the 4 GiB default, refused before decoding.
         let paths = vec![p; 80];
         let e = read_frames(&paths, ColorPolicy::Strict).unwrap_err().to_string();
         assert!(e.contains("80 frames") && e.contains("capture_bytes"), "{e}");
