@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use lumetric::codec::phase::PhaseMaps;
 use lumetric::codec::{AnyCodec, Codec, Correspondence, Status};
@@ -219,6 +219,22 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
     }))
 }
 
+/// Why no pixel decoded: the most common status, with what to check.
+fn no_valid_reason(corr: &Correspondence) -> String {
+    let counts = corr.status_counts();
+    let (w, h) = corr.size();
+    let top = Status::ALL.into_iter().max_by_key(|&s| counts[s as usize]).unwrap_or(Status::Shadow);
+    let hint = match top {
+        Status::Shadow => "white − black is below --shadow everywhere: is the projector on, the exposure long enough, the frame order right?",
+        Status::LowContrast => "the patterns barely differ from their inverses: check focus, exposure and --contrast / --min-modulation",
+        Status::Saturated => "the frames are saturated: shorten the exposure",
+        Status::OutOfRange => "the codes fall outside the projector: check the projector size and the manifest's frame order",
+        Status::Global => "global light dominates: check --global-ratio",
+        Status::Unwrap | Status::Valid => "the phase does not unwrap consistently: check the fringe counts in capture.toml",
+    };
+    format!("no valid pixel: {} of {} pixels are {}; {hint}", counts[top as usize], w * h, top.name())
+}
+
 /// Runs `lumetric decode`.
 pub fn run(args: &DecodeArgs) -> Result<()> {
     let layout = layout_from_args(args.layout, args.projector)?;
@@ -229,6 +245,9 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
     let Decoded { mut corr, phase, capture, codec } =
         decode_folder_with(&args.capture, layout, args.grey, flags, args.allow_outside_paths)?;
     out.add_inputs(&capture.files)?;
+    if corr.valid_count() == 0 {
+        bail!("{}: {}", args.capture.display(), no_valid_reason(&corr));
+    }
     let load_and_decode_s = t0.elapsed().as_secs_f64();
     let mut best = f64::INFINITY;
     if args.repeat > 1 {

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use lumetric::codec::{Correspondence, Status};
 use lumetric::frames::Frame;
@@ -157,7 +157,8 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
         MethodArg::Midpoint => Method::Midpoint,
     };
     let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap_mm, z_range_mm };
-    let points = triangulate::triangulate(&corr, &rig, &opts)?;
+    let points = triangulate::triangulate(&corr, &rig, &opts)
+        .with_context(|| format!("{} with the rig {}", args.decoded.display(), args.rig.display()))?;
     let cloud = triangulate::point_cloud(&points, &corr);
     if cloud.is_empty() {
         let valid = corr.valid_count();

@@ -289,3 +289,16 @@ fn ctrl_c_leaves_no_temporary_file_and_no_half_output() {
     }
     assert!(interrupted > 0, "no run was interrupted: the delays are too long for this machine");
 }
+
+#[test]
+fn a_capture_where_no_pixel_decodes_is_an_error_with_the_reason() {
+    let (tmp, cap) = small_capture();
+    for n in names(&cap).into_iter().filter(|n| n.starts_with("frame_")) {
+        let f = lumetric::io::read_frame(&cap.join(&n)).unwrap();
+        let (w, h) = f.size();
+        lumetric::io::write_png_u8(&cap.join(&n), &lumetric::image::Image::new(w, h, 0u8)).unwrap();
+    }
+    let out = tmp.path().join("out");
+    let o = lumetric(&["decode", s(&cap), "--out", s(&out)]);
+    assert_refused(&o, &["no valid pixel: 81920 of 81920 pixels are shadow", "projector on"], &out);
+}

@@ -45,6 +45,20 @@ fn tiff_err(path: &Path, e: TiffError) -> IoError {
     }
 }
 
+/// A TIFF colour type in words, for messages.
+fn describe_colour(ct: ColorType) -> String {
+    match ct {
+        ColorType::Gray(b) => format!("{b}-bit grey"),
+        ColorType::GrayA(b) => format!("{b}-bit grey+alpha"),
+        ColorType::RGB(b) => format!("{b}-bit RGB"),
+        ColorType::RGBA(b) => format!("{b}-bit RGBA"),
+        ColorType::CMYK(b) => format!("{b}-bit CMYK"),
+        ColorType::YCbCr(b) => format!("{b}-bit YCbCr"),
+        ColorType::Palette(b) => format!("{b}-bit palette"),
+        _ => "multi-channel".into(),
+    }
+}
+
 /// Reads a one-channel TIFF into an `f32` map: 32/64-bit float samples as they are,
 /// 8/16-bit integer samples converted to their grey level.
 pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
@@ -72,7 +86,7 @@ pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
     if !matches!(ct, ColorType::Gray(_)) {
         return Err(IoError::Unsupported {
             path: path.to_path_buf(),
-            got: format!("{ct:?} TIFF"),
+            got: format!("{} TIFF", describe_colour(ct)),
             want: "a one-channel grey TIFF".into(),
         });
     }
@@ -84,7 +98,7 @@ pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
         _ => {
             return Err(IoError::Unsupported {
                 path: path.to_path_buf(),
-                got: format!("{ct:?} integer TIFF"),
+                got: format!("{} TIFF", describe_colour(ct)),
                 want: "32/64-bit float or 8/16-bit grey samples".into(),
             })
         }

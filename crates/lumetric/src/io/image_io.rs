@@ -269,7 +269,12 @@ fn to_frame(path: &Path, img: DynamicImage, policy: ColorPolicy, palette: bool) 
         other => {
             return Err(IoError::Unsupported {
                 path: path.to_path_buf(),
-                got: format!("{:?} samples", other.color()),
+                got: format!(
+                    "{}-channel {}-bit{} samples",
+                    other.color().channel_count(),
+                    8 * other.color().bytes_per_pixel() / other.color().channel_count().max(1),
+                    if other.color().has_color() { " colour" } else { "" }
+                ),
                 want: "8- or 16-bit grey (float maps: read_tiff_f32 or read_pfm)".into(),
             })
         }
