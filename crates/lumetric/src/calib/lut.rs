@@ -13,7 +13,9 @@
 //! table = [25, 37, 45, …]              # 256 values 0..=255, non-decreasing
 //! ```
 //!
-//! Reading checks every field and names the file and the field on error.
+//! Reading checks every field and names the file and the field on error; a syntax
+//! error is `FILE:LINE:COL: reason`. [`Lut::from_toml`] parses text (no file needed);
+//! [`Lut::load`] reads a file through [`crate::limits::read_text`] (size-checked).
 
 use std::io::Write;
 use std::path::Path;
@@ -154,18 +156,24 @@ impl Lut {
         s
     }
 
-    /// Parses the file text; `path` only names the source in errors.
+    /// Parses the file text; `path` only names the source in errors. The entry point for
+    /// LUT text that is not in a file (and for fuzzing).
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, CalibError> {
         let err = |field: &str, why: String| CalibError::LutFile { path: path.to_path_buf(), field: field.into(), why };
-        let doc: toml::Table = text.parse().map_err(|e: toml::de::Error| err("toml", e.message().to_string()))?;
+        let len = u64::try_from(text.len()).unwrap_or(u64::MAX);
+        crate::limits::check(&path.display().to_string(), len, crate::limits::Limit::TextBytes)
+            .map_err(|e| CalibError::TextFile(e.into()))?;
+        let doc: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| CalibError::LutSyntax(crate::io::text::toml_message(path, text, &e)))?;
         if let Some(k) = doc.get("kind") {
             if k.as_str() != Some("lumetric-lut") {
-                return Err(err("kind", format!("{k}, expected \"lumetric-lut\"")));
+                return Err(err("kind", format!("{}, expected \"lumetric-lut\"", short(&k.to_string()))));
             }
         }
         if let Some(v) = doc.get("version") {
             if v.as_integer() != Some(1) {
-                return Err(err("version", format!("{v}, expected 1")));
+                return Err(err("version", format!("{}, expected 1", short(&v.to_string()))));
             }
         }
         let ints = |field: &str, v: &toml::Value| -> Result<Vec<u8>, CalibError> {
@@ -173,10 +181,10 @@ impl Lut {
                 v.as_array().ok_or_else(|| err(field, format!("{}, expected an array of integers", v.type_str())))?;
             arr.iter()
                 .enumerate()
-                .map(|(i, x)| match x.as_integer() {
-                    Some(n) if (0..=255).contains(&n) => Ok(n as u8),
-                    Some(n) => Err(err(field, format!("entry {i} is {n}, expected 0..=255"))),
-                    None => Err(err(field, format!("entry {i} is {x}, expected an integer 0..=255"))),
+                .map(|(i, x)| match x.as_integer().map(u8::try_from) {
+                    Some(Ok(n)) => Ok(n),
+                    Some(Err(_)) => Err(err(field, format!("entry {i} is {x}, expected 0..=255"))),
+                    None => Err(err(field, format!("entry {i} is {}, expected an integer 0..=255", short(&x.to_string())))),
                 })
                 .collect()
         };
@@ -205,7 +213,14 @@ impl Lut {
                     }
                     (lo, hi)
                 }
-                other => return Err(err("perceivable_range", format!("{other:?}, expected [lo, hi] with lo <= hi"))),
+                other => {
+                    let shown: Vec<String> = other.iter().take(8).map(u8::to_string).collect();
+                    let more = if other.len() > 8 { ", …" } else { "" };
+                    return Err(err(
+                        "perceivable_range",
+                        format!("[{}{more}], expected [lo, hi] with lo <= hi", shown.join(", ")),
+                    ));
+                }
             },
         };
         let perceived_range_dn = match doc.get("perceived_range_dn") {
@@ -218,7 +233,12 @@ impl Lut {
                 });
                 match f {
                     Some(xs) => Some((xs[0], xs[1])),
-                    None => return Err(err("perceived_range_dn", format!("{v}, expected [min, max] in DN"))),
+                    None => {
+                        return Err(err(
+                            "perceived_range_dn",
+                            format!("{}, expected [min, max] in DN (finite numbers)", short(&v.to_string())),
+                        ))
+                    }
                 }
             }
         };
@@ -232,11 +252,18 @@ impl Lut {
         Ok(())
     }
 
-    /// Reads a LUT file.
+    /// Reads a LUT file (size-checked, UTF-8 checked).
     pub fn load(path: &Path) -> Result<Self, CalibError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| crate::io::IoError::Read { path: path.to_path_buf(), source })?;
+        let text = crate::limits::read_text(path)?;
         Self::from_toml(&text, path)
+    }
+}
+
+/// At most 60 characters of user text, for messages.
+fn short(s: &str) -> String {
+    match s.char_indices().nth(60) {
+        None => s.to_string(),
+        Some((cut, _)) => format!("{}…", &s[..cut]),
     }
 }
 
@@ -369,7 +396,8 @@ mod tests {
         let e = Lut::from_toml("table = 3", p).unwrap_err().to_string();
         assert!(e.contains("integer, expected an array"), "{e}");
         let e = Lut::from_toml("nope", p).unwrap_err().to_string();
-        assert!(e.starts_with("/x/lut.toml: field `toml`"), "{e}");
+        assert!(e.starts_with("/x/lut.toml:1:5: "), "{e}");
+        assert!(!e.contains('\n'), "{e}");
         let e = Lut::from_toml(&format!("perceivable_range = [10, 200]\n{}", table(&ok)), p).unwrap_err().to_string();
         assert!(e.contains("field `perceivable_range`") && e.contains("spans 0..255"), "{e}");
         let e = Lut::from_toml(&format!("kind = \"x\"\n{}", table(&ok)), p).unwrap_err().to_string();

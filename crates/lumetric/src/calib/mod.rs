@@ -98,6 +98,12 @@ pub enum CalibError {
         /// What is wrong and what was expected.
         why: String,
     },
+    /// A LUT file is not TOML: `FILE:LINE:COL: reason`.
+    #[error("{0}")]
+    LutSyntax(String),
+    /// A text file cannot be read, is too large or is not UTF-8.
+    #[error(transparent)]
+    TextFile(#[from] crate::limits::TextFileError),
     /// The rig failed.
     #[error(transparent)]
     Hw(#[from] HwError),

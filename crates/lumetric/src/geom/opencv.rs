@@ -15,11 +15,19 @@
 //!
 //! Block sequences (`- item`) and flow mappings (`{ a: 1 }`) are not supported and are
 //! reported as parse errors with their line.
+//!
+//! Both readers are iterative and run in time linear in the file: mappings nest at most
+//! [`Limit::Nesting`] levels (a deeper file is refused with its line), duplicate keys are
+//! found through a hash set, and line numbers come from a table of line starts. Files are
+//! read through [`limits::read_text`] (size-checked). Errors are one line,
+//! `FILE:LINE: reason`.
 
+use std::collections::{HashMap, HashSet};
 use std::fmt::Write as _;
 use std::path::Path;
 
 use super::rig::RigError;
+use crate::limits::{self, Limit};
 
 /// A dense matrix entry (`!!opencv-matrix`), row-major.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,10 +54,16 @@ impl FsMatrix {
     #[must_use]
     pub fn get(&self, r: usize, c: usize) -> Option<f64> {
         if r < self.rows && c < self.cols {
-            self.data.get(r * self.cols + c).copied()
+            self.data.get(r.checked_mul(self.cols)?.checked_add(c)?).copied()
         } else {
             None
         }
+    }
+
+    /// True when `data` holds exactly `rows * cols` values.
+    #[must_use]
+    pub fn is_consistent(&self) -> bool {
+        self.rows.checked_mul(self.cols) == Some(self.data.len())
     }
 }
 
@@ -68,6 +82,25 @@ pub enum FsNode {
     Seq(Vec<FsNode>),
     /// A mapping other than a matrix, entries in file order.
     Map(Vec<(String, FsNode)>),
+}
+
+impl Drop for FsNode {
+    /// Drops nested sequences and mappings with an explicit stack, so that no depth of
+    /// nesting (whatever `--limit nesting` allows) can overflow the call stack.
+    fn drop(&mut self) {
+        fn take_children(node: &mut FsNode, stack: &mut Vec<FsNode>) {
+            match node {
+                FsNode::Seq(items) => stack.append(items),
+                FsNode::Map(entries) => stack.extend(std::mem::take(entries).into_iter().map(|(_, v)| v)),
+                _ => {}
+            }
+        }
+        let mut stack = Vec::new();
+        take_children(self, &mut stack);
+        while let Some(mut node) = stack.pop() {
+            take_children(&mut node, &mut stack);
+        }
+    }
 }
 
 impl FsNode {
@@ -104,47 +137,70 @@ impl FsNode {
     }
 }
 
-/// The top-level entries of an OpenCV FileStorage file, in file order.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// The top-level entries of an OpenCV FileStorage file, in file order, with an index by name.
+#[derive(Debug, Clone, Default)]
 pub struct FileStorage {
     /// Where it came from (a file name), used in error messages.
     pub source: String,
     /// `name → value`, in file order; names are unique.
-    pub entries: Vec<(String, FsNode)>,
+    entries: Vec<(String, FsNode)>,
+    /// `name → position in entries`.
+    index: HashMap<String, usize>,
+}
+
+impl PartialEq for FileStorage {
+    fn eq(&self, other: &Self) -> bool {
+        self.source == other.source && self.entries == other.entries
+    }
 }
 
 impl FileStorage {
     /// An empty storage named `source`.
     #[must_use]
     pub fn new(source: impl Into<String>) -> Self {
-        Self { source: source.into(), entries: Vec::new() }
+        Self { source: source.into(), entries: Vec::new(), index: HashMap::new() }
+    }
+
+    /// The entries, in file order.
+    #[must_use]
+    pub fn entries(&self) -> &[(String, FsNode)] {
+        &self.entries
+    }
+
+    /// The names of the entries, in file order.
+    pub fn keys(&self) -> impl Iterator<Item = &str> {
+        self.entries.iter().map(|(k, _)| k.as_str())
     }
 
     /// The value stored under `key`.
     #[must_use]
     pub fn get(&self, key: &str) -> Option<&FsNode> {
-        self.entries.iter().find(|(k, _)| k == key).map(|(_, v)| v)
+        self.index.get(key).and_then(|&i| self.entries.get(i)).map(|(_, v)| v)
     }
 
     /// Stores `node` under `key`, replacing an existing entry in place.
     pub fn insert(&mut self, key: impl Into<String>, node: FsNode) {
         let key = key.into();
-        if let Some(slot) = self.entries.iter_mut().find(|(k, _)| *k == key) {
+        if let Some(slot) = self.index.get(&key).and_then(|&i| self.entries.get_mut(i)) {
             slot.1 = node;
         } else {
+            self.index.insert(key.clone(), self.entries.len());
             self.entries.push((key, node));
         }
     }
 
-    /// The matrix under `key`, which must be `rows`×`cols`.
+    /// The matrix under `key`, which must be `rows`×`cols` (with `rows * cols` values).
     pub fn matrix(&self, key: &str, rows: usize, cols: usize) -> Result<&FsMatrix, RigError> {
         match self.get(key) {
             None => Err(RigError::MissingKey { source_name: self.source.clone(), key: key.to_string() }),
-            Some(FsNode::Matrix(m)) if m.rows == rows && m.cols == cols => Ok(m),
+            Some(FsNode::Matrix(m)) if m.rows == rows && m.cols == cols && m.is_consistent() => Ok(m),
             Some(other) => Err(RigError::KeyShape {
                 source_name: self.source.clone(),
                 key: key.to_string(),
                 got: match other {
+                    FsNode::Matrix(m) if !m.is_consistent() => {
+                        format!("a {}x{} matrix with {} values", m.rows, m.cols, m.data.len())
+                    }
                     FsNode::Matrix(m) => format!("{}x{}", m.rows, m.cols),
                     _ => other.kind(),
                 },
@@ -166,15 +222,15 @@ impl FileStorage {
         }
     }
 
-    /// Reads a file, YAML or XML by its content.
+    /// Reads a file, YAML or XML by its content; the size is checked against
+    /// [`Limit::TextBytes`] first. Errors name the file as given.
     pub fn read(path: &Path) -> Result<Self, RigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| RigError::Io { path: path.display().to_string(), source })?;
-        let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-        Self::parse(&text, &name)
+        let text = limits::read_text(path)?;
+        Self::parse(&text, &path.display().to_string())
     }
 
-    /// Parses YAML or XML, chosen by the first non-blank characters.
+    /// Parses YAML or XML, chosen by the first non-blank characters. `source` names the
+    /// text in errors. This is the entry point for text that is not in a file (and for fuzzing).
     pub fn parse(text: &str, source: &str) -> Result<Self, RigError> {
         if looks_like_xml(text) {
             Self::parse_xml(text, source)
@@ -185,32 +241,23 @@ impl FileStorage {
 
     /// Parses the YAML dialect `cv2.FileStorage` writes.
     pub fn parse_yaml(text: &str, source: &str) -> Result<Self, RigError> {
+        limits::check(source, u64::try_from(text.len()).unwrap_or(u64::MAX), Limit::TextBytes)?;
         let lines = logical_lines(text, source)?;
-        let mut pos = 0;
-        let entries = parse_block_map(&lines, &mut pos, 0, source)?;
-        if let Some(l) = lines.get(pos) {
-            return Err(parse_err(source, l.number, "unexpected indentation"));
-        }
-        Ok(Self { source: source.to_string(), entries })
+        let entries = parse_yaml_lines(&lines, source)?;
+        Ok(Self::from_parsed(source, entries))
     }
 
     /// Parses the XML dialect `cv2.FileStorage` writes.
     pub fn parse_xml(text: &str, source: &str) -> Result<Self, RigError> {
-        let mut p = XmlParser { text, pos: 0, source };
-        p.skip_misc()?;
-        let root = p.element()?;
-        if root.name != "opencv_storage" {
-            return Err(parse_err(
-                source,
-                p.line_at(0),
-                &format!("root element is <{}>, expected <opencv_storage>", root.name),
-            ));
-        }
-        let entries = match xml_to_node(&root, source)? {
-            FsNode::Map(m) => m,
-            _ => Vec::new(),
-        };
-        Ok(Self { source: source.to_string(), entries })
+        limits::check(source, u64::try_from(text.len()).unwrap_or(u64::MAX), Limit::TextBytes)?;
+        let entries = XmlParser::new(text, source).document()?;
+        Ok(Self::from_parsed(source, entries))
+    }
+
+    /// Entries already known to have unique names.
+    fn from_parsed(source: &str, entries: Vec<(String, FsNode)>) -> Self {
+        let index = entries.iter().enumerate().map(|(i, (k, _))| (k.clone(), i)).collect();
+        Self { source: source.to_string(), entries, index }
     }
 
     /// Writes YAML that `cv2.FileStorage` reads (`%YAML:1.0`, `!!opencv-matrix`).
@@ -243,6 +290,37 @@ fn parse_err(source: &str, line: usize, message: &str) -> RigError {
     RigError::Parse { source_name: source.to_string(), line, message: message.to_string() }
 }
 
+/// At most 60 characters of user text, for messages (a 1 MB key is not echoed whole).
+fn short(s: &str) -> String {
+    const MAX: usize = 60;
+    match s.char_indices().nth(MAX) {
+        None => s.to_string(),
+        Some((cut, _)) => format!("{}…", &s[..cut]),
+    }
+}
+
+/// Refuses a mapping nested `depth` levels deep when that is over [`Limit::Nesting`].
+fn check_depth(source: &str, line: usize, what: &str, depth: usize) -> Result<(), RigError> {
+    let depth = u64::try_from(depth).unwrap_or(u64::MAX);
+    limits::check(&format!("{source}:{line}: {what}"), depth, Limit::Nesting).map_err(RigError::from)
+}
+
+/// Adds `(key, node)` to a mapping under construction; a repeated key is an error.
+fn push_unique(
+    entries: &mut Vec<(String, FsNode)>,
+    seen: &mut HashSet<String>,
+    key: String,
+    node: FsNode,
+    source: &str,
+    line: usize,
+) -> Result<(), RigError> {
+    if !seen.insert(key.clone()) {
+        return Err(parse_err(source, line, &format!("duplicate key {}", short(&key))));
+    }
+    entries.push((key, node));
+    Ok(())
+}
+
 // ---------------------------------------------------------------- YAML reading
 
 /// One YAML line after joining flow sequences that span lines.
@@ -255,7 +333,7 @@ struct Line {
 /// Drops headers, comments and blanks; joins lines while a `[` is open.
 fn logical_lines(text: &str, source: &str) -> Result<Vec<Line>, RigError> {
     let mut out: Vec<Line> = Vec::new();
-    let mut open: Option<(Line, i32)> = None;
+    let mut open: Option<(Line, i64)> = None;
     for (i, raw) in text.lines().enumerate() {
         let number = i + 1;
         let raw = if i == 0 { raw.trim_start_matches('\u{feff}') } else { raw };
@@ -292,14 +370,14 @@ fn logical_lines(text: &str, source: &str) -> Result<Vec<Line>, RigError> {
         }
     }
     if let Some((line, _)) = open {
-        return Err(parse_err(source, line.number, "unclosed '['"));
+        return Err(parse_err(source, line.number, "'[' is not closed before the end of the file"));
     }
     Ok(out)
 }
 
 /// Net count of `[` minus `]` outside quotes.
-fn bracket_depth(s: &str) -> i32 {
-    let mut depth = 0;
+fn bracket_depth(s: &str) -> i64 {
+    let mut depth = 0i64;
     let mut quote = false;
     for c in s.chars() {
         match c {
@@ -312,18 +390,45 @@ fn bracket_depth(s: &str) -> i32 {
     depth
 }
 
-fn parse_block_map(
-    lines: &[Line],
-    pos: &mut usize,
+/// A block mapping being read: its indentation, its entries, and the key that owns it.
+struct YamlFrame {
     indent: usize,
-    source: &str,
-) -> Result<Vec<(String, FsNode)>, RigError> {
-    let mut entries: Vec<(String, FsNode)> = Vec::new();
-    while let Some(line) = lines.get(*pos) {
-        if line.indent < indent {
-            break;
+    entries: Vec<(String, FsNode)>,
+    seen: HashSet<String>,
+    /// `(key, tag, line)` of the parent entry this mapping is the value of; `None` at the top.
+    owner: Option<(String, Option<String>, usize)>,
+}
+
+impl YamlFrame {
+    fn new(indent: usize, owner: Option<(String, Option<String>, usize)>) -> Self {
+        Self { indent, entries: Vec::new(), seen: HashSet::new(), owner }
+    }
+}
+
+/// Closes the innermost mapping and stores it in its parent.
+fn close_yaml_frame(stack: &mut Vec<YamlFrame>, source: &str) -> Result<(), RigError> {
+    let Some(frame) = stack.pop() else { return Ok(()) };
+    let Some((key, tag, line)) = frame.owner else { return Ok(()) };
+    let node = if tag.as_deref() == Some("opencv-matrix") {
+        FsNode::Matrix(map_to_matrix(&key, frame.entries, source, line)?)
+    } else {
+        FsNode::Map(frame.entries)
+    };
+    match stack.last_mut() {
+        Some(parent) => push_unique(&mut parent.entries, &mut parent.seen, key, node, source, line),
+        None => Ok(()),
+    }
+}
+
+/// The top-level mapping of the logical lines, read with an explicit stack of open mappings.
+fn parse_yaml_lines(lines: &[Line], source: &str) -> Result<Vec<(String, FsNode)>, RigError> {
+    let mut stack = vec![YamlFrame::new(0, None)];
+    for (i, line) in lines.iter().enumerate() {
+        while stack.len() > 1 && stack.last().is_some_and(|f| line.indent < f.indent) {
+            close_yaml_frame(&mut stack, source)?;
         }
-        if line.indent > indent {
+        let Some(top) = stack.last_mut() else { break };
+        if line.indent != top.indent {
             return Err(parse_err(source, line.number, "unexpected indentation"));
         }
         if line.text.starts_with("- ") || line.text == "-" {
@@ -331,51 +436,45 @@ fn parse_block_map(
         }
         let (key, rest) =
             split_key(&line.text).ok_or_else(|| parse_err(source, line.number, "expected 'key: value'"))?;
-        let number = line.number;
-        *pos += 1;
         let (tag, rest) = match rest.strip_prefix("!!") {
             Some(t) => {
                 let (tag, r) = t.split_once(char::is_whitespace).unwrap_or((t, ""));
-                (Some(tag.to_string()), r.trim().to_string())
+                (Some(tag.to_string()), r.trim())
             }
-            None => (None, rest.to_string()),
+            None => (None, rest),
         };
-        let node = if rest.is_empty() {
-            let child_indent = match lines.get(*pos) {
-                Some(next) if next.indent > indent => next.indent,
-                _ => return Err(parse_err(source, number, &format!("key {key} has no value"))),
+        if rest.is_empty() {
+            let child_indent = match lines.get(i + 1) {
+                Some(next) if next.indent > line.indent => next.indent,
+                _ => return Err(parse_err(source, line.number, &format!("key {} has no value", short(&key)))),
             };
-            let map = parse_block_map(lines, pos, child_indent, source)?;
-            if tag.as_deref() == Some("opencv-matrix") {
-                FsNode::Matrix(map_to_matrix(&key, map, source, number)?)
-            } else {
-                FsNode::Map(map)
-            }
+            check_depth(source, line.number, &format!("key {}", short(&key)), stack.len() + 1)?;
+            stack.push(YamlFrame::new(child_indent, Some((key, tag, line.number))));
         } else {
-            parse_flow_value(&rest, source, number)?
-        };
-        if entries.iter().any(|(k, _)| *k == key) {
-            return Err(parse_err(source, number, &format!("duplicate key {key}")));
+            let node = parse_flow_value(rest, source, line.number)?;
+            push_unique(&mut top.entries, &mut top.seen, key, node, source, line.number)?;
         }
-        entries.push((key, node));
     }
-    Ok(entries)
+    while stack.len() > 1 {
+        close_yaml_frame(&mut stack, source)?;
+    }
+    Ok(stack.pop().map(|f| f.entries).unwrap_or_default())
 }
 
 /// Splits `key: rest` at the first `: ` (or a trailing `:`), outside quotes.
-fn split_key(text: &str) -> Option<(String, String)> {
+fn split_key(text: &str) -> Option<(String, &str)> {
     let (key, rest) = if let Some(stripped) = text.strip_prefix('"') {
         let end = stripped.find('"')?;
-        let after = stripped[end + 1..].trim_start().strip_prefix(':')?;
-        (stripped[..end].to_string(), after)
+        let after = stripped.get(end + 1..)?.trim_start().strip_prefix(':')?;
+        (stripped.get(..end)?.to_string(), after)
     } else {
         let idx = text.find(": ").or_else(|| text.ends_with(':').then(|| text.len() - 1))?;
-        (text[..idx].trim().to_string(), &text[idx + 1..])
+        (text.get(..idx)?.trim().to_string(), text.get(idx + 1..)?)
     };
     if key.is_empty() {
         return None;
     }
-    Some((key, rest.trim().to_string()))
+    Some((key, rest.trim()))
 }
 
 fn parse_flow_value(text: &str, source: &str, line: usize) -> Result<FsNode, RigError> {
@@ -416,11 +515,11 @@ fn split_commas(s: &str) -> Vec<&str> {
 
 /// A scalar: quoted string, `.Inf`/`.Nan`, integer, real, or a plain string.
 fn parse_scalar(t: &str) -> FsNode {
-    if t.len() >= 2 && t.starts_with('"') && t.ends_with('"') {
-        return FsNode::Str(unescape(&t[1..t.len() - 1]));
+    if let Some(inner) = t.strip_prefix('"').and_then(|r| r.strip_suffix('"')) {
+        return FsNode::Str(unescape(inner));
     }
-    if t.len() >= 2 && t.starts_with('\'') && t.ends_with('\'') {
-        return FsNode::Str(t[1..t.len() - 1].replace("''", "'"));
+    if let Some(inner) = t.strip_prefix('\'').and_then(|r| r.strip_suffix('\'')) {
+        return FsNode::Str(inner.replace("''", "'"));
     }
     match t {
         ".Inf" | ".inf" | "+.Inf" => return FsNode::Real(f64::INFINITY),
@@ -457,12 +556,30 @@ fn unescape(s: &str) -> String {
     out
 }
 
+/// The element type of an OpenCV `dt` code: its name and the range of its values
+/// (`None` for floating point).
+fn dt_range(code: char) -> Option<(&'static str, Option<(f64, f64)>)> {
+    Some(match code {
+        'u' => ("8-bit unsigned", Some((0.0, 255.0))),
+        'c' => ("8-bit signed", Some((-128.0, 127.0))),
+        'w' => ("16-bit unsigned", Some((0.0, 65535.0))),
+        's' => ("16-bit signed", Some((-32768.0, 32767.0))),
+        'i' => ("32-bit signed", Some((-2_147_483_648.0, 2_147_483_647.0))),
+        'f' | 'h' | 'd' => ("floating-point", None),
+        _ => return None,
+    })
+}
+
 fn map_to_matrix(key: &str, map: Vec<(String, FsNode)>, source: &str, line: usize) -> Result<FsMatrix, RigError> {
+    let key = short(key);
+    let err = |message: String| parse_err(source, line, &format!("matrix {key}: {message}"));
     let field = |name: &str| map.iter().find(|(k, _)| k == name).map(|(_, v)| v);
     let dim = |name: &str| -> Result<usize, RigError> {
         match field(name) {
-            Some(FsNode::Int(n)) if *n >= 0 => Ok(*n as usize),
-            _ => Err(parse_err(source, line, &format!("matrix {key}: {name} missing or not a count"))),
+            Some(FsNode::Int(n)) if *n >= 0 => usize::try_from(*n).map_err(|_| err(format!("{name} {n} is too large"))),
+            Some(FsNode::Int(n)) => Err(err(format!("{name} must be a count (0 or more), got {n}"))),
+            Some(other) => Err(err(format!("{name} must be a whole number, got {}", other.kind()))),
+            None => Err(err(format!("{name} is missing"))),
         }
     };
     let rows = dim("rows")?;
@@ -470,34 +587,99 @@ fn map_to_matrix(key: &str, map: Vec<(String, FsNode)>, source: &str, line: usiz
     let dt = match field("dt") {
         Some(FsNode::Str(s)) => s.clone(),
         Some(FsNode::Int(i)) => i.to_string(),
-        _ => return Err(parse_err(source, line, &format!("matrix {key}: dt missing"))),
+        Some(other) => return Err(err(format!("dt must be a type code such as d, got {}", other.kind()))),
+        None => return Err(err("dt is missing".to_string())),
     };
+    // `dt` is `[channels]type`, e.g. `d` or `3f`.
+    let digits = dt.len() - dt.trim_start_matches(|c: char| c.is_ascii_digit()).len();
+    let (channels, code) = dt.split_at(digits);
+    let mut code_chars = code.chars();
+    let (Some(code), None) = (code_chars.next(), code_chars.next()) else {
+        return Err(err(format!("dt {} is not an OpenCV type (u, c, w, s, i, f, h, d)", short(&dt))));
+    };
+    let Some((type_name, range)) = dt_range(code) else {
+        return Err(err(format!("dt {} is not an OpenCV type (u, c, w, s, i, f, h, d)", short(&dt))));
+    };
+    if !(channels.is_empty() || channels == "1") {
+        return Err(err(format!("dt {} has {channels} channels; multi-channel matrices are not supported", short(&dt))));
+    }
     let data = match field("data") {
         Some(node) => node.numbers(),
-        None => None,
+        None => return Err(err("data is missing".to_string())),
     }
-    .ok_or_else(|| parse_err(source, line, &format!("matrix {key}: data missing or not numbers")))?;
-    if data.len() != rows * cols {
-        return Err(parse_err(
-            source,
-            line,
-            &format!(
-                "matrix {key}: {} data values, {rows}x{cols} needs {} (multi-channel matrices are not supported)",
-                data.len(),
-                rows * cols
-            ),
-        ));
+    .ok_or_else(|| err("data must be numbers".to_string()))?;
+    let need = rows.checked_mul(cols);
+    if need != Some(data.len()) {
+        let need = need.map_or_else(|| "more than 2^64".to_string(), |n| n.to_string());
+        return Err(err(format!("{} data values, {rows}x{cols} needs {need}", data.len())));
+    }
+    let as_u64 = |n: usize| u64::try_from(n).unwrap_or(u64::MAX);
+    limits::check_pixels(&format!("{source}:{line}: matrix {key}"), as_u64(rows), as_u64(cols))?;
+    if let Some((lo, hi)) = range {
+        if let Some((i, v)) = data.iter().enumerate().find(|(_, v)| !(v.fract() == 0.0 && (lo..=hi).contains(*v))) {
+            return Err(err(format!("data value {i} is {v}, but dt {dt} holds {type_name} integers {lo}..={hi}")));
+        }
+    } else if code != 'd' {
+        if let Some((i, v)) = data.iter().enumerate().find(|(_, v)| v.is_finite() && v.abs() > f64::from(f32::MAX)) {
+            return Err(err(format!("data value {i} is {v}, too large for dt {dt} (32-bit float)")));
+        }
     }
     Ok(FsMatrix { rows, cols, dt, data })
 }
 
 // ---------------------------------------------------------------- XML reading
 
-struct XmlElement {
+/// Line numbers of byte offsets in O(log lines), from a table of line starts.
+struct LineIndex {
+    starts: Vec<usize>,
+}
+
+impl LineIndex {
+    fn new(text: &str) -> Self {
+        let mut starts = vec![0];
+        starts.extend(text.bytes().enumerate().filter(|&(_, b)| b == b'\n').map(|(i, _)| i + 1));
+        Self { starts }
+    }
+
+    /// The 1-based line holding byte `pos`.
+    fn line(&self, pos: usize) -> usize {
+        self.starts.partition_point(|&s| s <= pos).max(1)
+    }
+}
+
+/// An element being read: its name, `type_id`, line, text and child entries.
+struct XmlFrame {
     name: String,
-    type_id: Option<String>,
-    children: Vec<XmlElement>,
+    is_matrix: bool,
+    line: usize,
     text: String,
+    children: Vec<(String, FsNode)>,
+    seen: HashSet<String>,
+}
+
+impl XmlFrame {
+    /// The value of the closed element.
+    fn finish(self, source: &str) -> Result<FsNode, RigError> {
+        if self.is_matrix {
+            return Ok(FsNode::Matrix(map_to_matrix(&self.name, self.children, source, self.line)?));
+        }
+        if !self.children.is_empty() {
+            return Ok(FsNode::Map(self.children));
+        }
+        let tokens = xml_tokens(&self.text);
+        Ok(match tokens.as_slice() {
+            [] => FsNode::Str(String::new()),
+            [one] => xml_scalar(one),
+            many => FsNode::Seq(many.iter().map(|t| xml_scalar(t)).collect()),
+        })
+    }
+}
+
+/// An opening tag: `<name attrs>` or `<name attrs/>`.
+struct Tag {
+    name: String,
+    is_matrix: bool,
+    self_closing: bool,
     line: usize,
 }
 
@@ -505,19 +687,24 @@ struct XmlParser<'a> {
     text: &'a str,
     pos: usize,
     source: &'a str,
+    lines: LineIndex,
 }
 
 impl<'a> XmlParser<'a> {
-    fn line_at(&self, pos: usize) -> usize {
-        self.text[..pos.min(self.text.len())].matches('\n').count() + 1
+    fn new(text: &'a str, source: &'a str) -> Self {
+        Self { text, pos: 0, source, lines: LineIndex::new(text) }
+    }
+
+    fn err_at(&self, pos: usize, message: &str) -> RigError {
+        parse_err(self.source, self.lines.line(pos), message)
     }
 
     fn err(&self, message: &str) -> RigError {
-        parse_err(self.source, self.line_at(self.pos), message)
+        self.err_at(self.pos, message)
     }
 
     fn rest(&self) -> &'a str {
-        &self.text[self.pos..]
+        self.text.get(self.pos..).unwrap_or("")
     }
 
     /// Skips whitespace, a BOM, `<?...?>` declarations and `<!-- -->` comments.
@@ -535,67 +722,138 @@ impl<'a> XmlParser<'a> {
             };
             match trimmed[open.len()..].find(close) {
                 Some(end) => self.pos += open.len() + end + close.len(),
-                None => return Err(self.err(&format!("unclosed {open}"))),
+                None => return Err(self.err(&format!("{open} is not closed"))),
             }
         }
     }
 
-    fn element(&mut self) -> Result<XmlElement, RigError> {
-        let line = self.line_at(self.pos);
-        if !self.rest().starts_with('<') {
-            return Err(self.err("expected '<'"));
-        }
-        let end = self.rest().find('>').ok_or_else(|| self.err("unclosed tag"))?;
-        let tag = &self.rest()[1..end];
+    /// Reads an opening tag at `pos` (which holds `<`).
+    fn open_tag(&mut self) -> Result<Tag, RigError> {
+        let start = self.pos;
+        let r = self.rest();
+        let end = r.find('>').ok_or_else(|| self.err("tag is not closed with '>'"))?;
+        let inner = &r[1..end];
         self.pos += end + 1;
-        let (tag, self_closing) = match tag.strip_suffix('/') {
+        let (inner, self_closing) = match inner.strip_suffix('/') {
             Some(t) => (t.trim(), true),
-            None => (tag.trim(), false),
+            None => (inner.trim(), false),
         };
-        let (name, attrs) = tag.split_once(char::is_whitespace).unwrap_or((tag, ""));
-        let name = name.to_string();
-        let type_id = attribute(attrs, "type_id");
-        let mut el = XmlElement { name, type_id, children: Vec::new(), text: String::new(), line };
-        if self_closing {
-            return Ok(el);
+        let (name, attrs) = inner.split_once(char::is_whitespace).unwrap_or((inner, ""));
+        if name.is_empty() || name.starts_with(['!', '/', '<']) {
+            return Err(self.err_at(start, &format!("'<{}' is not an element", short(inner))));
         }
+        let is_matrix = attribute(attrs, "type_id").as_deref() == Some("opencv-matrix");
+        Ok(Tag { name: name.to_string(), is_matrix, self_closing, line: self.lines.line(start) })
+    }
+
+    /// The entries of the whole document, read with an explicit stack of open elements.
+    fn document(&mut self) -> Result<Vec<(String, FsNode)>, RigError> {
+        self.skip_misc()?;
+        if !self.rest().starts_with('<') {
+            return Err(self.err("expected '<opencv_storage>'"));
+        }
+        let root = self.open_tag()?;
+        if root.name != "opencv_storage" {
+            return Err(parse_err(
+                self.source,
+                root.line,
+                &format!("root element is <{}>, expected <opencv_storage>", short(&root.name)),
+            ));
+        }
+        if root.self_closing {
+            return self.end_of_document(Vec::new());
+        }
+        let frame = |tag: Tag| XmlFrame {
+            name: tag.name,
+            is_matrix: tag.is_matrix,
+            line: tag.line,
+            text: String::new(),
+            children: Vec::new(),
+            seen: HashSet::new(),
+        };
+        let mut stack = vec![frame(root)];
         loop {
             let r = self.rest();
-            let lt = r.find('<').ok_or_else(|| self.err(&format!("element <{}> is not closed", el.name)))?;
-            el.text.push_str(&r[..lt]);
+            let Some(lt) = r.find('<') else {
+                let name = stack.last().map_or(String::new(), |f| short(&f.name));
+                let line = stack.last().map_or(1, |f| f.line);
+                return Err(parse_err(self.source, line, &format!("element <{name}> is not closed")));
+            };
+            if let Some(top) = stack.last_mut() {
+                top.text.push_str(&r[..lt]);
+            }
             self.pos += lt;
             let r = self.rest();
-            if r.starts_with("<!--") {
+            if r.starts_with("<!--") || r.starts_with("<?") {
                 self.skip_misc()?;
             } else if let Some(after) = r.strip_prefix("</") {
-                let close = after.find('>').ok_or_else(|| self.err("unclosed end tag"))?;
+                let close = after.find('>').ok_or_else(|| self.err("end tag is not closed with '>'"))?;
                 let closing = after[..close].trim();
-                if closing != el.name {
-                    return Err(self.err(&format!("</{closing}> closes <{}>", el.name)));
+                let Some(top) = stack.pop() else { return Err(self.err("end tag without an element")) };
+                if closing != top.name {
+                    return Err(self.err(&format!("</{}> closes <{}>", short(closing), short(&top.name))));
                 }
                 self.pos += 2 + close + 1;
-                return Ok(el);
+                let Some(parent) = stack.last_mut() else {
+                    // </opencv_storage>: the root's children are the entries.
+                    return self.end_of_document(top.children);
+                };
+                let (name, line) = (top.name.clone(), top.line);
+                let node = top.finish(self.source)?;
+                push_unique(&mut parent.children, &mut parent.seen, name, node, self.source, line)?;
             } else {
-                let child = self.element()?;
-                el.children.push(child);
+                let tag = self.open_tag()?;
+                if tag.self_closing {
+                    let Some(parent) = stack.last_mut() else { return Err(self.err("element outside the root")) };
+                    let node = if tag.is_matrix {
+                        FsNode::Matrix(map_to_matrix(&tag.name, Vec::new(), self.source, tag.line)?)
+                    } else {
+                        FsNode::Str(String::new())
+                    };
+                    push_unique(&mut parent.children, &mut parent.seen, tag.name, node, self.source, tag.line)?;
+                } else {
+                    check_depth(self.source, tag.line, &format!("element <{}>", short(&tag.name)), stack.len() + 1)?;
+                    stack.push(frame(tag));
+                }
             }
         }
+    }
+
+    /// After the root closes only comments and declarations may follow.
+    fn end_of_document(&mut self, entries: Vec<(String, FsNode)>) -> Result<Vec<(String, FsNode)>, RigError> {
+        self.skip_misc()?;
+        if !self.rest().is_empty() {
+            return Err(self.err("text after </opencv_storage>"));
+        }
+        Ok(entries)
     }
 }
 
+/// The value of attribute `name` in a tag's attribute text.
 fn attribute(attrs: &str, name: &str) -> Option<String> {
-    let idx = attrs.find(name)?;
-    let after = attrs[idx + name.len()..].trim_start().strip_prefix('=')?.trim_start();
-    let q = after.chars().next()?;
-    if q != '"' && q != '\'' {
-        return None;
+    let mut rest = attrs;
+    loop {
+        let idx = rest.find(name)?;
+        let before_ok = rest[..idx].chars().next_back().is_none_or(char::is_whitespace);
+        let after = rest[idx + name.len()..].trim_start();
+        if let (true, Some(value)) = (before_ok, after.strip_prefix('=')) {
+            let value = value.trim_start();
+            let q = value.chars().next()?;
+            if q != '"' && q != '\'' {
+                return None;
+            }
+            let inner = &value[1..];
+            let end = inner.find(q)?;
+            return Some(inner[..end].to_string());
+        }
+        rest = &rest[idx + name.len()..];
     }
-    let inner = &after[1..];
-    let end = inner.find(q)?;
-    Some(inner[..end].to_string())
 }
 
 fn xml_unescape(s: &str) -> String {
+    if !s.contains('&') {
+        return s.to_string();
+    }
     s.replace("&lt;", "<").replace("&gt;", ">").replace("&quot;", "\"").replace("&apos;", "'").replace("&amp;", "&")
 }
 
@@ -624,32 +882,10 @@ fn xml_tokens(text: &str) -> Vec<String> {
 
 /// A scalar token of XML text: a quoted string is entity-unescaped, not backslash-unescaped.
 fn xml_scalar(token: &str) -> FsNode {
-    if token.len() >= 2 && token.starts_with('"') && token.ends_with('"') {
-        return FsNode::Str(xml_unescape(&token[1..token.len() - 1]));
+    if let Some(inner) = token.strip_prefix('"').and_then(|r| r.strip_suffix('"')) {
+        return FsNode::Str(xml_unescape(inner));
     }
     parse_scalar(&xml_unescape(token))
-}
-
-fn xml_to_node(el: &XmlElement, source: &str) -> Result<FsNode, RigError> {
-    if el.children.is_empty() {
-        let tokens = xml_tokens(&el.text);
-        return Ok(match tokens.len() {
-            0 => FsNode::Str(String::new()),
-            1 => xml_scalar(&tokens[0]),
-            _ => FsNode::Seq(tokens.iter().map(|t| xml_scalar(t)).collect()),
-        });
-    }
-    let mut map = Vec::with_capacity(el.children.len());
-    for child in &el.children {
-        if map.iter().any(|(k, _): &(String, FsNode)| *k == child.name) {
-            return Err(parse_err(source, child.line, &format!("duplicate key {}", child.name)));
-        }
-        map.push((child.name.clone(), xml_to_node(child, source)?));
-    }
-    if el.type_id.as_deref() == Some("opencv-matrix") {
-        return Ok(FsNode::Matrix(map_to_matrix(&el.name, map, source, el.line)?));
-    }
-    Ok(FsNode::Map(map))
 }
 
 // ---------------------------------------------------------------- writing

@@ -45,9 +45,14 @@ use serde::{Deserialize, Serialize};
 
 use super::camera::{CameraModel, Distortion, Pose, Projection};
 use super::opencv::{FileStorage, FsMatrix, FsNode};
+use crate::limits::{self, LimitError, TextFileError};
 
 /// Tolerance on `RᵀR = I` and `det R = 1` when a rig is validated.
 pub const ROTATION_TOLERANCE: f64 = 1e-6;
+
+/// The shortest camera–projector baseline a rig of two pinhole devices may have, mm
+/// (a nanometre: anything shorter is a zero baseline that triangulates nothing).
+pub const MIN_BASELINE_MM: f64 = 1e-6;
 
 /// An error reading, writing or validating a rig.
 #[derive(Debug, thiserror::Error)]
@@ -61,15 +66,15 @@ pub enum RigError {
         source: std::io::Error,
     },
     /// The TOML is malformed, has an unknown key or a value of the wrong type.
-    #[error("{source_name}: {message}")]
+    #[error("{message}")]
     Toml {
         /// File name or `"<string>"`.
         source_name: String,
-        /// The TOML parser's message (names the key and line).
+        /// The whole one-line message, `FILE:LINE:COL: reason` (see [`crate::io::text::toml_message`]).
         message: String,
     },
     /// An OpenCV FileStorage file is malformed.
-    #[error("{source_name}, line {line}: {message}")]
+    #[error("{source_name}:{line}: {message}")]
     Parse {
         /// File name.
         source_name: String,
@@ -136,6 +141,12 @@ pub enum RigError {
         /// The keys found, comma-separated.
         found: String,
     },
+    /// A number of the file (size, nesting, matrix size) is over its limit.
+    #[error(transparent)]
+    Limit(#[from] LimitError),
+    /// The file cannot be read, is too large or is not UTF-8 text.
+    #[error(transparent)]
+    TextFile(#[from] TextFileError),
     /// The rig cannot be written in the asked format.
     #[error("{device}: {message}")]
     Unsupported {
@@ -287,23 +298,31 @@ impl Rig {
         Self::parse_toml(text, "<string>")
     }
 
-    fn parse_toml(text: &str, source: &str) -> Result<(Self, RigMetadata), RigError> {
-        let file: RigToml = toml::from_str(text).map_err(|e| RigError::Toml {
+    /// Parses lumetric's TOML rig format read from `source` (a file name, used in every
+    /// error: `FILE:LINE:COL: reason` for syntax, `FILE: field ...` for impossible values),
+    /// and validates it ([`Rig::validate`]).
+    pub fn parse_toml(text: &str, source: &str) -> Result<(Self, RigMetadata), RigError> {
+        limits::check(source, u64::try_from(text.len()).unwrap_or(u64::MAX), limits::Limit::TextBytes)?;
+        let file: RigToml = crate::io::text::parse_toml(Path::new(source), text)
+            .map_err(|message| RigError::Toml { source_name: source.to_string(), message })?;
+        let invalid = |field: &str, message: String| RigError::Invalid {
             source_name: source.to_string(),
-            message: e.to_string().trim().to_string(),
-        })?;
+            field: field.to_string(),
+            message,
+        };
         if let Some(units) = &file.units {
             if units != "mm" {
-                return Err(RigError::Invalid {
-                    source_name: source.to_string(),
-                    field: "units".into(),
-                    message: format!("is \"{units}\", expected \"mm\""),
-                });
+                return Err(invalid("units", format!("is \"{}\", expected \"mm\"", short(units))));
+            }
+        }
+        if let Some(rms) = file.rms_px {
+            if !(rms.is_finite() && rms >= 0.0) {
+                return Err(invalid("rms_px", format!("must be a number of pixels, 0 or more, got {rms}")));
             }
         }
         let pose = file.projector_from_camera.ok_or_else(|| RigError::Toml {
             source_name: source.to_string(),
-            message: "missing table [projector_from_camera]".into(),
+            message: format!("{source}: missing table [projector_from_camera]"),
         })?;
         let rotation = Matrix3::from_fn(|i, j| pose.rotation[i][j]);
         let rig = Rig {
@@ -311,7 +330,7 @@ impl Rig {
             projector: file.projector,
             projector_from_camera: Pose::new(rotation, Vector3::from(pose.translation)),
         };
-        rig.validate_as(source)?;
+        rig.validate_spelled(source, &Spelling::Toml)?;
         Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment }))
     }
 
@@ -362,11 +381,19 @@ impl Rig {
     }
 
     /// [`Rig::load`] with the projector `(width, height)` for OpenCV files that lack it.
+    ///
+    /// The file is read through [`limits::read_text`] (size-checked); errors name it as given.
     pub fn load_with(path: &Path, projector_size: Option<(u32, u32)>) -> Result<Self, RigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| RigError::Io { path: path.display().to_string(), source })?;
-        let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-        let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+        let text = limits::read_text(path)?;
+        Self::parse_text(&text, &path.display().to_string(), projector_size)
+    }
+
+    /// [`Rig::load_with`] on text already read: `source` is the file name, whose extension
+    /// (`.toml`, `.yml`, `.yaml`, `.xml`) picks the format, else the content does. The entry
+    /// point for rigs that are not in a file (and for fuzzing).
+    pub fn parse_text(text: &str, source: &str, projector_size: Option<(u32, u32)>) -> Result<Self, RigError> {
+        let name = source.to_string();
+        let ext = Path::new(source).extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
         let opencv = match ext.as_deref() {
             Some("toml") => false,
             Some("yml" | "yaml" | "xml") => true,
@@ -376,12 +403,12 @@ impl Rig {
             }
         };
         if !opencv {
-            return Ok(Self::parse_toml(&text, &name)?.0);
+            return Ok(Self::parse_toml(text, &name)?.0);
         }
-        let fs = FileStorage::parse(&text, &name)?;
+        let fs = FileStorage::parse(text, &name)?;
         let keys = OpenCvKeys::detect(&fs).ok_or_else(|| RigError::UnknownKeys {
             source_name: name.clone(),
-            found: fs.entries.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", "),
+            found: key_list(&fs),
         })?;
         Self::from_opencv(&fs, &keys, projector_size)
     }
@@ -415,17 +442,18 @@ impl Rig {
         let camera = device(fs, &keys.camera_k, &keys.camera_dist, camera_size)?;
         let projector = device(fs, &keys.projector_k, &keys.projector_dist, proj_size)?;
         let rotation = match fs.get(&keys.rotation) {
-            Some(FsNode::Matrix(m)) if m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
-                Pose::from_rotation_vector(Vector3::new(m.data[0], m.data[1], m.data[2]), Vector3::zeros()).rotation
+            Some(FsNode::Matrix(m)) if m.is_consistent() && m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
+                Pose::from_rotation_vector(vector3(fs, &keys.rotation)?, Vector3::zeros()).rotation
             }
             _ => {
                 let m = fs.matrix(&keys.rotation, 3, 3)?;
+                check_finite(src, &keys.rotation, m)?;
                 Matrix3::from_row_slice(&m.data)
             }
         };
         let translation = vector3(fs, &keys.translation)?;
         let rig = Rig { camera, projector, projector_from_camera: Pose::new(rotation, translation) };
-        rig.validate_as(src)?;
+        rig.validate_spelled(src, &Spelling::OpenCv(keys))?;
         Ok(rig)
     }
 
@@ -478,51 +506,106 @@ impl Rig {
         Ok(self.to_file_storage(&OpenCvKeys::slmaster())?.to_xml_string())
     }
 
-    /// Checks sizes, focal lengths, finiteness and that the rotation is a rotation.
+    /// Checks that the rig is possible: nonzero sizes within [`limits::Limit::FramePixels`],
+    /// positive finite focal lengths, finite principal points and distortion, a rotation
+    /// that is a rotation, a finite translation, a nonzero baseline (two pinhole devices),
+    /// and a projector that looks into the camera's field: its optical axis less than 90°
+    /// from the camera's, and a point on the camera's axis at 10 baselines in front of it.
     pub fn validate(&self) -> Result<(), RigError> {
-        self.validate_as("rig")
+        self.validate_spelled("rig", &Spelling::Toml)
     }
 
-    fn validate_as(&self, source: &str) -> Result<(), RigError> {
-        let invalid = |field: &str, message: String| RigError::Invalid {
+    fn validate_spelled(&self, source: &str, spell: &Spelling<'_>) -> Result<(), RigError> {
+        let invalid = |field: String, message: String| RigError::Invalid {
             source_name: source.to_string(),
-            field: field.to_string(),
+            field,
             message,
         };
         for (name, c) in [("camera", &self.camera), ("projector", &self.projector)] {
+            let size = spell.size(name);
             if c.width == 0 || c.height == 0 {
-                return Err(invalid(
-                    &format!("{name}.width/height"),
-                    format!("is {}x{}, expected nonzero", c.width, c.height),
-                ));
+                return Err(invalid(size, format!("is {}x{}, expected at least 1x1 pixels", c.width, c.height)));
             }
+            limits::check_pixels(&format!("{source}: {size}"), u64::from(c.width), u64::from(c.height))?;
             for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
                 if !(v.is_finite() && v > 0.0) {
-                    return Err(invalid(&format!("{name}.{field}"), format!("is {v}, expected > 0")));
+                    let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
+                    return Err(invalid(spell.device(name, field), format!("must be a positive number ({unit}), got {v}")));
                 }
             }
             for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
                 if !v.is_finite() {
-                    return Err(invalid(&format!("{name}.{field}"), format!("is {v}, expected a finite number")));
+                    return Err(invalid(spell.device(name, field), format!("must be a finite number (px), got {v}")));
                 }
             }
-            if c.distortion.to_array().iter().any(|v| !v.is_finite()) {
-                return Err(invalid(&format!("{name}.distortion"), "has a non-finite coefficient".into()));
+            let coefs = ["k1", "k2", "p1", "p2", "k3"];
+            if let Some((coef, v)) = coefs.iter().zip(c.distortion.to_array()).find(|(_, v)| !v.is_finite()) {
+                return Err(invalid(spell.distortion(name, coef), format!("must be a finite number, got {v}")));
             }
         }
         let p = &self.projector_from_camera;
+        if let Some((i, v)) = p.rotation.transpose().iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(invalid(
+                spell.rotation(),
+                format!("must hold finite numbers, got {v} in row {}, column {}", i / 3 + 1, i % 3 + 1),
+            ));
+        }
         let ortho = (p.rotation.transpose() * p.rotation - Matrix3::identity()).abs().max();
         let det = p.rotation.determinant();
-        if ortho.is_nan() || det.is_nan() || ortho > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
+        if !(ortho <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE) {
             return Err(invalid(
-                "projector_from_camera.rotation",
+                spell.rotation(),
                 format!(
                     "is not a rotation: max |RᵀR − I| = {ortho:.3e}, det = {det:.9}, expected orthonormal with det +1 within {ROTATION_TOLERANCE:e}"
                 ),
             ));
         }
-        if p.translation.iter().any(|v| !v.is_finite()) {
-            return Err(invalid("projector_from_camera.translation", "has a non-finite element".into()));
+        let t = p.translation;
+        let t_text = format!("[{}, {}, {}] mm", t.x, t.y, t.z);
+        if !t.iter().all(|v| v.is_finite()) {
+            return Err(invalid(spell.translation(), format!("must hold finite numbers, got {t_text}")));
+        }
+        let baseline = t.norm();
+        let pinholes = self.camera.projection == Projection::Pinhole && self.projector.projection == Projection::Pinhole;
+        if pinholes && baseline < MIN_BASELINE_MM {
+            return Err(invalid(
+                spell.translation(),
+                format!(
+                    "is {t_text}: the projector centre is at the camera centre (zero baseline), so no depth can be triangulated; expected the projector beside the camera"
+                ),
+            ));
+        }
+        // The projector's optical axis in the camera frame is the third row of R.
+        let axis = Vector3::new(p.rotation[(2, 0)], p.rotation[(2, 1)], p.rotation[(2, 2)]);
+        let telecentric_pair =
+            self.camera.projection == Projection::Telecentric && self.projector.projection == Projection::Telecentric;
+        if telecentric_pair && axis.cross(&Vector3::z()).norm() < ROTATION_TOLERANCE {
+            return Err(invalid(
+                spell.rotation(),
+                "makes the telecentric projector's axis parallel to the telecentric camera's: no triangulation angle; expected the devices at an angle".into(),
+            ));
+        }
+        if axis.z <= 0.0 {
+            let angle = axis.z.clamp(-1.0, 1.0).acos().to_degrees();
+            return Err(invalid(
+                spell.rotation(),
+                format!(
+                    "turns the projector's optical axis {angle:.1}° away from the camera's, so it cannot light what the camera sees; expected less than 90° (is it the inverse, camera_from_projector?)"
+                ),
+            ));
+        }
+        if baseline >= MIN_BASELINE_MM {
+            let depth = 10.0 * baseline;
+            let z_projector = axis.z * depth + t.z;
+            if z_projector <= 0.0 {
+                return Err(invalid(
+                    spell.pose(),
+                    format!(
+                        "puts the projector in front of the scene: a point on the camera's axis {depth:.1} mm away (10 baselines) is {:.1} mm behind the projector; expected the projector beside the camera, facing the same scene",
+                        -z_projector
+                    ),
+                ));
+            }
         }
         Ok(())
     }
@@ -531,6 +614,113 @@ impl Rig {
     #[must_use]
     pub fn baseline_mm(&self) -> f64 {
         self.projector_from_camera.translation.norm()
+    }
+}
+
+/// How the fields of a rig are spelled in the file it came from, for messages.
+enum Spelling<'a> {
+    /// lumetric's TOML keys (`camera.fx`, `projector_from_camera.rotation`).
+    Toml,
+    /// The keys of an OpenCV file (`M1`, `Rlp`, ...).
+    OpenCv(&'a OpenCvKeys),
+}
+
+impl Spelling<'_> {
+    fn keys_of<'k>(keys: &'k OpenCvKeys, device: &str) -> (&'k str, &'k str, &'k SizeKey) {
+        if device == "camera" {
+            (&keys.camera_k, &keys.camera_dist, &keys.camera_size)
+        } else {
+            (&keys.projector_k, &keys.projector_dist, &keys.projector_size)
+        }
+    }
+
+    /// `fx`, `fy`, `cx` or `cy` of `device`.
+    fn device(&self, device: &str, field: &str) -> String {
+        match self {
+            Spelling::Toml => format!("{device}.{field}"),
+            Spelling::OpenCv(keys) => {
+                let (k, _, _) = Self::keys_of(keys, device);
+                let at = match field {
+                    "fx" => "[0][0]",
+                    "fy" => "[1][1]",
+                    "cx" => "[0][2]",
+                    _ => "[1][2]",
+                };
+                format!("{k}{at} ({device} {field})")
+            }
+        }
+    }
+
+    fn size(&self, device: &str) -> String {
+        match self {
+            Spelling::Toml => format!("{device}.width x {device}.height"),
+            Spelling::OpenCv(keys) => format!("{} ({device} size)", size_key_name(Self::keys_of(keys, device).2)),
+        }
+    }
+
+    fn distortion(&self, device: &str, coef: &str) -> String {
+        match self {
+            Spelling::Toml => format!("{device}.distortion.{coef}"),
+            Spelling::OpenCv(keys) => format!("{} ({device} {coef})", Self::keys_of(keys, device).1),
+        }
+    }
+
+    fn rotation(&self) -> String {
+        match self {
+            Spelling::Toml => "projector_from_camera.rotation".into(),
+            Spelling::OpenCv(keys) => keys.rotation.clone(),
+        }
+    }
+
+    fn translation(&self) -> String {
+        match self {
+            Spelling::Toml => "projector_from_camera.translation".into(),
+            Spelling::OpenCv(keys) => keys.translation.clone(),
+        }
+    }
+
+    fn pose(&self) -> String {
+        match self {
+            Spelling::Toml => "[projector_from_camera]".into(),
+            Spelling::OpenCv(keys) => format!("{}/{}", keys.rotation, keys.translation),
+        }
+    }
+}
+
+/// At most 60 characters of user text, for messages.
+fn short(s: &str) -> String {
+    match s.char_indices().nth(60) {
+        None => s.to_string(),
+        Some((cut, _)) => format!("{}…", &s[..cut]),
+    }
+}
+
+/// The keys of a file for a message: at most 12, each cut short.
+fn key_list(fs: &FileStorage) -> String {
+    let n = fs.entries().len();
+    let mut list = fs.keys().take(12).map(short).collect::<Vec<_>>().join(", ");
+    if n > 12 {
+        list.push_str(&format!(" and {} more", n - 12));
+    }
+    if n == 0 {
+        list = "none".into();
+    }
+    list
+}
+
+/// Refuses a matrix under `key` holding NaN or infinity.
+fn check_finite(src: &str, key: &str, m: &FsMatrix) -> Result<(), RigError> {
+    match m.data.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        None => Ok(()),
+        Some((i, v)) => Err(RigError::Invalid {
+            source_name: src.to_string(),
+            field: key.to_string(),
+            message: format!(
+                "must hold finite numbers, got {v} at [{}][{}]",
+                i.checked_div(m.cols).unwrap_or(0),
+                i.checked_rem(m.cols).unwrap_or(i)
+            ),
+        }),
     }
 }
 
@@ -605,7 +795,8 @@ fn read_size(fs: &FileStorage, key: &SizeKey) -> Result<Option<(u32, u32)>, RigE
 fn device(fs: &FileStorage, k_key: &str, d_key: &str, (width, height): (u32, u32)) -> Result<CameraModel, RigError> {
     let src = fs.source.as_str();
     let k = fs.matrix(k_key, 3, 3)?;
-    let kk = |r: usize, c: usize| k.data[r * 3 + c];
+    check_finite(src, k_key, k)?;
+    let kk = |r: usize, c: usize| k.get(r, c).unwrap_or(f64::NAN);
     let shape_err = |what: String| RigError::KeyShape {
         source_name: src.to_string(),
         key: k_key.to_string(),
@@ -620,7 +811,10 @@ fn device(fs: &FileStorage, k_key: &str, d_key: &str, (width, height): (u32, u32
     }
     let d = match fs.get(d_key) {
         None => return Err(RigError::MissingKey { source_name: src.to_string(), key: d_key.to_string() }),
-        Some(FsNode::Matrix(m)) if m.rows == 1 || m.cols == 1 => m.data.clone(),
+        Some(FsNode::Matrix(m)) if m.is_consistent() && (m.rows == 1 || m.cols == 1) => {
+            check_finite(src, d_key, m)?;
+            m.data.clone()
+        }
         Some(other) => {
             return Err(RigError::KeyShape {
                 source_name: src.to_string(),
@@ -655,11 +849,19 @@ fn device(fs: &FileStorage, k_key: &str, d_key: &str, (width, height): (u32, u32
 }
 
 fn vector3(fs: &FileStorage, key: &str) -> Result<Vector3<f64>, RigError> {
-    match fs.get(key) {
-        Some(FsNode::Matrix(m)) if m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
-            Ok(Vector3::new(m.data[0], m.data[1], m.data[2]))
-        }
-        _ => fs.matrix(key, 3, 1).map(|m| Vector3::new(m.data[0], m.data[1], m.data[2])),
+    let m = match fs.get(key) {
+        Some(FsNode::Matrix(m)) if m.is_consistent() && m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => m,
+        _ => fs.matrix(key, 3, 1)?,
+    };
+    check_finite(&fs.source, key, m)?;
+    match m.data.as_slice() {
+        &[x, y, z] => Ok(Vector3::new(x, y, z)),
+        _ => Err(RigError::KeyShape {
+            source_name: fs.source.clone(),
+            key: key.to_string(),
+            got: format!("{} values", m.data.len()),
+            want: "3".into(),
+        }),
     }
 }
 

@@ -61,6 +61,12 @@ pub enum IoError {
     /// Frames that cannot form one capture; the message names the offending file.
     #[error("{0}")]
     Stack(#[from] crate::frames::FrameStackError),
+    /// A number of the file (a count in its header, its size) is over its limit.
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
+    /// A text file cannot be read, is too large or is not UTF-8.
+    #[error(transparent)]
+    TextFile(#[from] crate::limits::TextFileError),
     /// Data handed to a writer that does not fit the format (e.g. a buffer of the wrong length).
     #[error("{}: cannot write: {reason}", path.display())]
     BadData {
@@ -95,7 +101,7 @@ impl IoError {
             | IoError::Colour { path, .. }
             | IoError::Unsupported { path, .. }
             | IoError::BadData { path, .. } => Some(path),
-            IoError::Stack(_) => None,
+            IoError::Stack(_) | IoError::Limit(_) | IoError::TextFile(_) => None,
         }
     }
 }

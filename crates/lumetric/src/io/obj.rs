@@ -37,10 +37,28 @@ pub fn write_mesh_obj(path: &Path, mesh: &Mesh) -> Result<(), IoError> {
 
 /// Reads the vertices (`v`, with optional colour: its red becomes the intensity, else 0)
 /// and faces (`f`, polygons split into fans; `a/b/c` and negative indices accepted)
-/// of an OBJ file. Other statements are skipped.
+/// of an OBJ file. Other statements are skipped. The file is read through
+/// [`crate::limits::read_text`] (size-checked); a coordinate that is not a finite number,
+/// or an index outside the vertices read so far, is an error naming the line.
 pub fn read_obj(path: &Path) -> Result<Mesh, IoError> {
-    let text = std::fs::read_to_string(path).map_err(|e| IoError::read(path, e))?;
-    parse_obj(&text).map_err(|reason| IoError::corrupt(path, "OBJ", reason))
+    let text = crate::limits::read_text(path)?;
+    parse_obj_text(&text, path)
+}
+
+/// [`read_obj`] on text already read; `source` names it in errors. The entry point for
+/// OBJ text that is not in a file (and for fuzzing).
+pub fn parse_obj_text(text: &str, source: &Path) -> Result<Mesh, IoError> {
+    let len = u64::try_from(text.len()).unwrap_or(u64::MAX);
+    crate::limits::check(&source.display().to_string(), len, crate::limits::Limit::TextBytes)?;
+    parse_obj(text).map_err(|reason| IoError::corrupt(source, "OBJ", reason))
+}
+
+/// At most 40 characters of a word, for messages.
+fn short(w: &str) -> String {
+    match w.char_indices().nth(40) {
+        None => w.to_string(),
+        Some((cut, _)) => format!("{}…", &w[..cut]),
+    }
 }
 
 fn parse_obj(text: &str) -> Result<Mesh, String> {
@@ -51,7 +69,10 @@ fn parse_obj(text: &str) -> Result<Mesh, String> {
         match words.next() {
             Some("v") => {
                 let nums = words
-                    .map(|w| w.parse::<f32>().map_err(|_| format!("line {ln}: '{w}' is not a number")))
+                    .map(|w| match w.parse::<f32>() {
+                        Ok(v) if v.is_finite() => Ok(v),
+                        _ => Err(format!("line {ln}: '{}' is not a finite number", short(w))),
+                    })
                     .collect::<Result<Vec<_>, _>>()?;
                 if nums.len() < 3 {
                     return Err(format!("line {ln}: vertex has {} coordinates, expected 3", nums.len()));
@@ -60,16 +81,16 @@ fn parse_obj(text: &str) -> Result<Mesh, String> {
                 mesh.intensity.push(if nums.len() >= 6 { nums[3] } else { 0.0 });
             }
             Some("f") => {
-                let n = mesh.vertices.len() as i64;
+                let n = i64::try_from(mesh.vertices.len()).unwrap_or(i64::MAX);
                 let idx = words
                     .map(|w| {
                         let first = w.split('/').next().unwrap_or("");
-                        let i: i64 = first.parse().map_err(|_| format!("line {ln}: '{w}' is not a vertex index"))?;
-                        let i = if i < 0 { n + i } else { i - 1 };
-                        if (0..n).contains(&i) {
-                            Ok(i as u32)
-                        } else {
-                            Err(format!("line {ln}: index {first} outside 1..={n}"))
+                        let bad = || format!("line {ln}: '{}' is not a vertex index", short(w));
+                        let i: i64 = first.parse().map_err(|_| bad())?;
+                        let i = if i < 0 { n.checked_add(i) } else { i.checked_sub(1) };
+                        match i.filter(|i| (0..n).contains(i)).map(u32::try_from) {
+                            Some(Ok(i)) => Ok(i),
+                            _ => Err(format!("line {ln}: index {} outside 1..={n}", short(first))),
                         }
                     })
                     .collect::<Result<Vec<_>, _>>()?;
@@ -113,6 +134,37 @@ mod tests {
         assert_eq!(m.intensity, vec![0.0; 4]);
         assert!(parse_obj("v 0 0 0\nf 1 2 3\n").unwrap_err().contains("line 2: index 2 outside 1..=1"));
         assert!(parse_obj("v 0 zero 0\n").unwrap_err().contains("line 1"));
+    }
+
+    #[test]
+    fn non_finite_coordinates_and_wrapping_indices_are_refused() {
+        for bad in ["nan", "inf", "-inf", "1e39"] {
+            let e = parse_obj(&format!("v 0 0 0\nv 1 {bad} 0\n")).unwrap_err();
+            assert!(e.starts_with("line 2: '") && e.contains("not a finite number"), "{bad}: {e}");
+        }
+        // i64::MIN + n would wrap without checked arithmetic; 2^32 + 1 would wrap as u32.
+        let three = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+        for idx in ["-9223372036854775808", "4294967297", "0", "-4"] {
+            let e = parse_obj(&format!("{three}f 1 2 {idx}\n")).unwrap_err();
+            assert!(e.starts_with("line 4: index") && e.contains("outside 1..=3"), "{idx}: {e}");
+        }
+        let e = parse_obj(&format!("{three}f 1 2 99999999999999999999999\n")).unwrap_err();
+        assert!(e.contains("line 4") && e.contains("not a vertex index"), "{e}");
+        let long = "x".repeat(10_000);
+        let e = parse_obj(&format!("v 0 {long} 0\n")).unwrap_err();
+        assert!(e.len() < 100, "{e}");
+    }
+
+    #[test]
+    fn read_obj_checks_the_size_and_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.obj");
+        std::fs::write(&p, "v 0 0 0\nv nan 0 0\n").unwrap();
+        let e = read_obj(&p).unwrap_err().to_string();
+        assert!(e.contains("m.obj: corrupt or truncated OBJ file: line 2"), "{e}");
+        std::fs::write(&p, [b'v', b' ', 0xff, b'\n']).unwrap();
+        assert!(read_obj(&p).unwrap_err().to_string().contains("not UTF-8"));
+        assert_eq!(parse_obj_text("v 0 0 0\nv 1 0 0\n", &p).unwrap().vertices.len(), 2);
     }
 
     #[test]

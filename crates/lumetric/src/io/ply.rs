@@ -221,19 +221,35 @@ struct BodyReader<'a> {
     body: Body,
     bytes: &'a [u8],
     pos: usize,
+    /// The ASCII body and the number of header lines before it, for line numbers.
+    text: &'a str,
+    header_lines: usize,
     tokens: std::str::SplitAsciiWhitespace<'a>,
 }
 
 impl BodyReader<'_> {
+    /// The file line of an ASCII token (computed only for an error message).
+    fn line_of(&self, tok: &str) -> usize {
+        let offset = (tok.as_ptr() as usize).saturating_sub(self.text.as_ptr() as usize);
+        let before = self.text.get(..offset).unwrap_or("");
+        self.header_lines + before.bytes().filter(|&b| b == b'\n').count() + 1
+    }
+
     fn next(&mut self, t: Scalar) -> Result<f64, String> {
         match self.body {
             Body::Ascii => {
                 let tok = self.tokens.next().ok_or("body ends early")?;
-                tok.parse::<f64>().map_err(|_| format!("value '{tok}', expected a number"))
+                match tok.parse::<f64>() {
+                    Ok(v) => Ok(v),
+                    Err(_) => {
+                        let shown: String = tok.chars().take(40).collect();
+                        Err(format!("line {}: value '{shown}', expected a number", self.line_of(tok)))
+                    }
+                }
             }
             Body::Binary { little } => {
                 let n = t.size();
-                let b = self.bytes.get(self.pos..self.pos + n).ok_or("body ends early")?;
+                let b = self.pos.checked_add(n).and_then(|end| self.bytes.get(self.pos..end)).ok_or("body ends early")?;
                 self.pos += n;
                 let mut a = [0u8; 8];
                 a[..n].copy_from_slice(b);
@@ -241,7 +257,7 @@ impl BodyReader<'_> {
                     a[..n].reverse();
                 }
                 Ok(match t {
-                    Scalar::I8 => f64::from(a[0] as i8),
+                    Scalar::I8 => f64::from(i8::from_le_bytes([a[0]])),
                     Scalar::U8 => f64::from(a[0]),
                     Scalar::I16 => f64::from(i16::from_le_bytes([a[0], a[1]])),
                     Scalar::U16 => f64::from(u16::from_le_bytes([a[0], a[1]])),
@@ -262,35 +278,38 @@ fn parse_header(text: &str) -> Result<(Body, Vec<Element>), String> {
     }
     let mut body = None;
     let mut elements: Vec<Element> = Vec::new();
-    for line in lines {
+    for (i, line) in lines.enumerate() {
+        let ln = i + 2;
         let words: Vec<&str> = line.split_ascii_whitespace().collect();
+        let shown: String = line.chars().take(60).collect();
         match words.as_slice() {
             ["format", f, _] => {
                 body = Some(match *f {
                     "ascii" => Body::Ascii,
                     "binary_little_endian" => Body::Binary { little: true },
                     "binary_big_endian" => Body::Binary { little: false },
-                    other => return Err(format!("format '{other}', expected ascii or binary_*_endian")),
+                    _ => return Err(format!("line {ln}: '{shown}', expected format ascii or binary_*_endian")),
                 })
             }
             ["comment", ..] | ["obj_info", ..] | [] => {}
             ["element", name, count] => {
-                let count = count.parse().map_err(|_| format!("element {name} count '{count}'"))?;
+                let count =
+                    count.parse().map_err(|_| format!("line {ln}: '{shown}', expected a count of 0 or more"))?;
                 elements.push(Element { name: (*name).into(), count, props: Vec::new() });
             }
             ["property", "list", ct, it, name] => {
-                let el = elements.last_mut().ok_or("property before any element")?;
-                let ct = Scalar::parse(ct).ok_or_else(|| format!("unknown type '{ct}'"))?;
-                let it = Scalar::parse(it).ok_or_else(|| format!("unknown type '{it}'"))?;
+                let el = elements.last_mut().ok_or_else(|| format!("line {ln}: property before any element"))?;
+                let ct = Scalar::parse(ct).ok_or_else(|| format!("line {ln}: unknown type in '{shown}'"))?;
+                let it = Scalar::parse(it).ok_or_else(|| format!("line {ln}: unknown type in '{shown}'"))?;
                 el.props.push(Property::List((*name).into(), ct, it));
             }
             ["property", t, name] => {
-                let el = elements.last_mut().ok_or("property before any element")?;
-                let t = Scalar::parse(t).ok_or_else(|| format!("unknown type '{t}'"))?;
+                let el = elements.last_mut().ok_or_else(|| format!("line {ln}: property before any element"))?;
+                let t = Scalar::parse(t).ok_or_else(|| format!("line {ln}: unknown type in '{shown}'"))?;
                 el.props.push(Property::Scalar((*name).into(), t));
             }
             ["end_header"] => return Ok((body.ok_or("no 'format' line")?, elements)),
-            _ => return Err(format!("header line '{line}' is not PLY")),
+            _ => return Err(format!("line {ln}: '{shown}' is not a PLY header line")),
         }
     }
     Err("no 'end_header' line".into())
@@ -298,9 +317,45 @@ fn parse_header(text: &str) -> Result<(Body, Vec<Element>), String> {
 
 /// Reads a PLY file (ASCII or binary): vertex `x y z` (required), `red green blue` and
 /// `intensity` (optional), and `face` `vertex_indices`/`vertex_index` lists.
+///
+/// The file size is checked against [`crate::limits::Limit::CaptureBytes`] before it is
+/// read, and every element count of the header against the body's size before anything
+/// is allocated for it. A coordinate that is not a finite number, a colour outside
+/// 0..=255 and a face index that is not a vertex are errors naming the element and row
+/// (and the line, in ASCII).
 pub fn read_ply(path: &Path) -> Result<PlyData, IoError> {
+    let size = std::fs::metadata(path).map_err(|e| IoError::read(path, e))?.len();
+    crate::limits::check(&path.display().to_string(), size, crate::limits::Limit::CaptureBytes)?;
     let bytes = std::fs::read(path).map_err(|e| IoError::read(path, e))?;
-    parse_ply(&bytes).map_err(|reason| IoError::corrupt(path, "PLY", reason))
+    parse_ply_bytes(&bytes, path)
+}
+
+/// [`read_ply`] on bytes already read; `source` names them in errors. The entry point for
+/// PLY data that is not in a file (and for fuzzing).
+pub fn parse_ply_bytes(bytes: &[u8], source: &Path) -> Result<PlyData, IoError> {
+    parse_ply(bytes).map_err(|reason| IoError::corrupt(source, "PLY", reason))
+}
+
+/// The fewest bytes one row of `el` takes in the body.
+fn min_row_bytes(el: &Element, body: Body) -> usize {
+    el.props
+        .iter()
+        .map(|p| match (body, p) {
+            // A value and a separator.
+            (Body::Ascii, _) => 2,
+            (Body::Binary { .. }, Property::Scalar(_, t)) => t.size(),
+            // The count of an empty list.
+            (Body::Binary { .. }, Property::List(_, ct, _)) => ct.size(),
+        })
+        .sum()
+}
+
+/// A face index read as a number: a whole number naming one of `n` vertices.
+fn vertex_index(v: f64, n: usize) -> Option<u32> {
+    if v.fract() != 0.0 || v < 0.0 || v >= n as f64 {
+        return None;
+    }
+    u32::try_from(v as u64).ok()
 }
 
 fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
@@ -310,8 +365,26 @@ fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
     let head = std::str::from_utf8(&bytes[..nl]).map_err(|_| "header is not text")?;
     let (body, elements) = parse_header(head)?;
     let rest = &bytes[nl..];
+    // Every count must fit in the body before anything is allocated for it.
+    let mut need: usize = 0;
+    for el in &elements {
+        let rows = el.count.checked_mul(min_row_bytes(el, body));
+        match rows.and_then(|b| need.checked_add(b)) {
+            Some(n) if n <= rest.len().saturating_add(1) => need = n,
+            total => {
+                let total = total.map_or_else(|| "more than 2^64".to_string(), |n| n.to_string());
+                return Err(format!(
+                    "element {} of {} rows needs at least {total} bytes of body, the file has {}",
+                    el.name.chars().take(40).collect::<String>(),
+                    el.count,
+                    rest.len()
+                ));
+            }
+        }
+    }
     let text = if body == Body::Ascii { std::str::from_utf8(rest).map_err(|_| "ASCII body is not text")? } else { "" };
-    let mut r = BodyReader { body, bytes: rest, pos: 0, tokens: text.split_ascii_whitespace() };
+    let header_lines = head.lines().count();
+    let mut r = BodyReader { body, bytes: rest, pos: 0, text, header_lines, tokens: text.split_ascii_whitespace() };
     let mut out = PlyData::default();
     for el in &elements {
         let find = |n: &str| el.props.iter().position(|p| matches!(p, Property::Scalar(m, _) if m == n));
@@ -323,39 +396,68 @@ fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
         let rgb = [find("red"), find("green"), find("blue")];
         let has_rgb = rgb.iter().all(Option::is_some);
         let inten = find("intensity");
+        if el.props.is_empty() {
+            // Rows of no properties take no bytes: nothing to read, whatever the count.
+            continue;
+        }
         let mut vals = vec![0.0f64; el.props.len()];
+        let mut idx: Vec<f64> = Vec::new();
+        let name: String = el.name.chars().take(40).collect();
         for row in 0..el.count {
             for (k, p) in el.props.iter().enumerate() {
                 match p {
-                    Property::Scalar(_, t) => vals[k] = r.next(*t).map_err(|e| format!("{} {row}: {e}", el.name))?,
-                    Property::List(name, ct, it) => {
-                        let n = r.next(*ct)?;
-                        if !(0.0..=1e6).contains(&n) {
-                            return Err(format!("{} {row}: list length {n}", el.name));
+                    Property::Scalar(_, t) => vals[k] = r.next(*t).map_err(|e| format!("{name} {row}: {e}"))?,
+                    Property::List(list, ct, it) => {
+                        let n = r.next(*ct).map_err(|e| format!("{name} {row}: {e}"))?;
+                        if !(n.fract() == 0.0 && (0.0..=1e6).contains(&n)) {
+                            return Err(format!("{name} {row}: list length {n}, expected 0..=1000000"));
                         }
-                        let idx = (0..n as usize).map(|_| r.next(*it)).collect::<Result<Vec<f64>, _>>()?;
-                        if el.name == "face" && (name == "vertex_indices" || name == "vertex_index") {
-                            for k in 1..idx.len().saturating_sub(1) {
-                                out.faces.push([idx[0] as u32, idx[k] as u32, idx[k + 1] as u32]);
+                        idx.clear();
+                        for _ in 0..n as usize {
+                            idx.push(r.next(*it).map_err(|e| format!("{name} {row}: {e}"))?);
+                        }
+                        if el.name == "face" && (list == "vertex_indices" || list == "vertex_index") {
+                            let nv = out.points.len();
+                            let mut ids = Vec::with_capacity(idx.len());
+                            for &v in &idx {
+                                ids.push(vertex_index(v, nv).ok_or_else(|| {
+                                    format!("face {row}: index {v} is not one of the {nv} vertices")
+                                })?);
+                            }
+                            for k in 1..ids.len().saturating_sub(1) {
+                                out.faces.push([ids[0], ids[k], ids[k + 1]]);
                             }
                         }
                     }
                 }
             }
             if is_vertex {
-                let g = |i: Option<usize>| i.map_or(0.0, |i| vals[i]);
-                out.points.push([g(xyz[0]) as f32, g(xyz[1]) as f32, g(xyz[2]) as f32]);
+                let g = |i: Option<usize>| i.and_then(|i| vals.get(i).copied()).unwrap_or(0.0);
+                let mut p = [0f32; 3];
+                for (c, (axis, slot)) in ["x", "y", "z"].iter().zip(p.iter_mut()).enumerate() {
+                    let v = g(xyz[c]) as f32;
+                    if !v.is_finite() {
+                        return Err(format!("vertex {row}: {axis} is {}, expected a finite coordinate", g(xyz[c])));
+                    }
+                    *slot = v;
+                }
+                out.points.push(p);
                 if has_rgb {
-                    out.colours.push([g(rgb[0]) as u8, g(rgb[1]) as u8, g(rgb[2]) as u8]);
+                    let mut c = [0u8; 3];
+                    for (k, slot) in c.iter_mut().enumerate() {
+                        let v = g(rgb[k]);
+                        *slot = match u8::try_from(v as i64) {
+                            Ok(b) if v.fract() == 0.0 => b,
+                            _ => return Err(format!("vertex {row}: colour {v}, expected a whole number 0..=255")),
+                        };
+                    }
+                    out.colours.push(c);
                 }
                 if inten.is_some() {
                     out.intensity.push(g(inten) as f32);
                 }
             }
         }
-    }
-    if let Some(f) = out.faces.iter().find(|f| f.iter().any(|&v| v as usize >= out.points.len())) {
-        return Err(format!("face {f:?} refers past the {} vertices", out.points.len()));
     }
     Ok(out)
 }
@@ -459,7 +561,10 @@ mod tests {
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 5]).unwrap();
         let e = read_ply(&p).unwrap_err().to_string();
-        assert!(e.contains("bad.ply: corrupt or truncated PLY file: vertex 2: body ends early"), "{e}");
+        assert!(
+            e.contains("bad.ply: corrupt or truncated PLY file: element vertex of 3 rows needs at least 57 bytes of body, the file has 52"),
+            "{e}"
+        );
         std::fs::write(&p, "hello\n").unwrap();
         assert!(read_ply(&p).is_err());
     }
