@@ -299,6 +299,15 @@ fn short(s: &str) -> String {
     }
 }
 
+/// A number for a message: plain when short, in exponent form when huge or tiny.
+pub(crate) fn num(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-6..1e15).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// Refuses a mapping nested `depth` levels deep when that is over [`Limit::Nesting`].
 fn check_depth(source: &str, line: usize, what: &str, depth: usize) -> Result<(), RigError> {
     let depth = u64::try_from(depth).unwrap_or(u64::MAX);
@@ -617,11 +626,14 @@ fn map_to_matrix(key: &str, map: Vec<(String, FsNode)>, source: &str, line: usiz
     limits::check_pixels(&format!("{source}:{line}: matrix {key}"), as_u64(rows), as_u64(cols))?;
     if let Some((lo, hi)) = range {
         if let Some((i, v)) = data.iter().enumerate().find(|(_, v)| !(v.fract() == 0.0 && (lo..=hi).contains(*v))) {
-            return Err(err(format!("data value {i} is {v}, but dt {dt} holds {type_name} integers {lo}..={hi}")));
+            return Err(err(format!(
+                "data value {i} is {}, but dt {dt} holds {type_name} integers {lo}..={hi}",
+                num(*v)
+            )));
         }
     } else if code != 'd' {
         if let Some((i, v)) = data.iter().enumerate().find(|(_, v)| v.is_finite() && v.abs() > f64::from(f32::MAX)) {
-            return Err(err(format!("data value {i} is {v}, too large for dt {dt} (32-bit float)")));
+            return Err(err(format!("data value {i} is {}, too large for dt {dt} (32-bit float)", num(*v))));
         }
     }
     Ok(FsMatrix { rows, cols, dt, data })
@@ -1025,12 +1037,12 @@ mod tests {
     fn yaml_errors_carry_the_line() {
         let bad = "%YAML:1.0\n---\nM1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1., 2.\n";
         let e = FileStorage::parse_yaml(bad, "x.yml").unwrap_err().to_string();
-        assert!(e.contains("x.yml") && e.contains("line 7") && e.contains('['), "{e}");
+        assert!(e.starts_with("x.yml:7: ") && e.contains('['), "{e}");
         let bad = "%YAML:1.0\n---\nM1: !!opencv-matrix\n   rows: 2\n   cols: 2\n   dt: d\n   data: [ 1., 2. ]\n";
         let e = FileStorage::parse_yaml(bad, "x.yml").unwrap_err().to_string();
         assert!(e.contains("2x2 needs 4"), "{e}");
         let e = FileStorage::parse_yaml("a:\n  - 1\n", "x.yml").unwrap_err().to_string();
-        assert!(e.contains("line 2"), "{e}");
+        assert!(e.starts_with("x.yml:2: "), "{e}");
     }
 
     #[test]

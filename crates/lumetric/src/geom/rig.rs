@@ -44,7 +44,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::camera::{CameraModel, Distortion, Pose, Projection};
-use super::opencv::{FileStorage, FsMatrix, FsNode};
+use super::opencv::{num, FileStorage, FsMatrix, FsNode};
 use crate::limits::{self, LimitError, TextFileError};
 
 /// Tolerance on `RᵀR = I` and `det R = 1` when a rig is validated.
@@ -530,12 +530,12 @@ impl Rig {
             for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
                 if !(v.is_finite() && v > 0.0) {
                     let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
-                    return Err(invalid(spell.device(name, field), format!("must be a positive number ({unit}), got {v}")));
+                    return Err(invalid(spell.device(name, field), format!("must be a positive number ({unit}), got {}", num(v))));
                 }
             }
             for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
                 if !v.is_finite() {
-                    return Err(invalid(spell.device(name, field), format!("must be a finite number (px), got {v}")));
+                    return Err(invalid(spell.device(name, field), format!("must be a finite number (px), got {}", num(v))));
                 }
             }
             let coefs = ["k1", "k2", "p1", "p2", "k3"];
@@ -561,7 +561,7 @@ impl Rig {
             ));
         }
         let t = p.translation;
-        let t_text = format!("[{}, {}, {}] mm", t.x, t.y, t.z);
+        let t_text = format!("[{}, {}, {}] mm", num(t.x), num(t.y), num(t.z));
         if !t.iter().all(|v| v.is_finite()) {
             return Err(invalid(spell.translation(), format!("must hold finite numbers, got {t_text}")));
         }
@@ -738,7 +738,7 @@ fn pixel_count(src: &str, key: &str, v: f64) -> Result<u32, RigError> {
         Err(RigError::KeyShape {
             source_name: src.to_string(),
             key: key.to_string(),
-            got: v.to_string(),
+            got: num(v),
             want: "a positive whole number of pixels".into(),
         })
     }
@@ -946,6 +946,150 @@ mod tests {
         assert!(Rig::from_toml_str(&text).unwrap_err().to_string().contains("units"));
     }
 
+    fn rig_err(rig: &Rig) -> String {
+        let e = Rig::parse_toml(&rig.to_toml_string(), "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml: ") && !e.contains('\n'), "{e}");
+        e
+    }
+
+    #[test]
+    fn impossible_rigs_are_refused_with_the_toml_key() {
+        let mut rig = sample_rig();
+        rig.projector_from_camera.translation = Vector3::zeros();
+        let e = rig_err(&rig);
+        assert!(e.starts_with("rig.toml: projector_from_camera.translation is [0, 0, 0] mm:"), "{e}");
+        assert!(e.contains("zero baseline"), "{e}");
+        rig.projector_from_camera.translation = Vector3::new(1e-9, 0.0, 0.0);
+        assert!(rig_err(&rig).contains("zero baseline"));
+        // Turned 180° about y: the projector looks back at the camera.
+        let mut rig = sample_rig();
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI).matrix();
+        let e = rig_err(&rig);
+        assert!(e.starts_with("rig.toml: projector_from_camera.rotation turns the projector's optical axis 180.0° away"), "{e}");
+        // 95°: still facing away.
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 95f64.to_radians()).matrix();
+        assert!(rig_err(&rig).contains("95.0° away"));
+        // 85° with the projector far out in front: points on the camera axis are behind it.
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 85f64.to_radians()).matrix();
+        rig.projector_from_camera.translation = Vector3::new(0.0, 0.0, -1000.0);
+        let e = rig_err(&rig);
+        assert!(e.starts_with("rig.toml: [projector_from_camera] puts the projector in front of the scene"), "{e}");
+        assert!(e.contains("10000.0 mm away"), "{e}");
+        // 60° of vergence with the projector beside the camera is a real rig.
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 60f64.to_radians()).matrix();
+        rig.projector_from_camera.translation = Vector3::new(-300.0, 0.0, 100.0);
+        assert!(Rig::parse_toml(&rig.to_toml_string(), "rig.toml").is_ok());
+    }
+
+    #[test]
+    fn nan_and_infinity_anywhere_are_refused() {
+        let text = sample_rig().to_toml_string();
+        let cases: [(&str, &str, &str); 5] = [
+            ("fx = 1754.1123627841946", "fx = nan", "rig.toml: camera.fx must be a positive number (px), got NaN"),
+            ("cy = 547.0095947242822", "cy = inf", "rig.toml: projector.cy must be a finite number (px), got inf"),
+            ("k1 = -0.0711", "k1 = nan", "rig.toml: camera.distortion.k1 must be a finite number, got NaN"),
+            ("translation = [-108.18012009065924", "translation = [inf", "rig.toml: projector_from_camera.translation must hold finite numbers, got [inf,"),
+            ("units = \"mm\"", "units = \"mm\"\nrms_px = nan", "rig.toml: rms_px must be a number of pixels, 0 or more, got NaN"),
+        ];
+        for (from, to, want) in cases {
+            assert!(text.contains(from), "{from} not in {text}");
+            let bad = text.replacen(from, to, 1);
+            let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+            assert!(e.starts_with(want), "want {want:?}, got {e:?}");
+        }
+        // The first rotation element replaced by nan.
+        let start = text.find("rotation = [\n    [").unwrap() + "rotation = [\n    [".len();
+        let comma = start + text[start..].find(',').unwrap();
+        let bad = format!("{}nan{}", &text[..start], &text[comma..]);
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert_eq!(e, "rig.toml: projector_from_camera.rotation must hold finite numbers, got NaN in row 1, column 1");
+        let mut rig = sample_rig();
+        rig.camera.fx = -1e300;
+        assert!(rig_err(&rig).contains("camera.fx must be a positive number (px), got -1e300"));
+        rig.camera.projection = Projection::Telecentric;
+        assert!(rig_err(&rig).contains("(px/mm)"));
+    }
+
+    #[test]
+    fn toml_errors_are_file_line_col() {
+        let text = sample_rig().to_toml_string();
+        let bad = text.replacen("width = 1280", "width = -1280", 1);
+        let line = bad.lines().position(|l| l == "width = -1280").unwrap() + 1;
+        let e = Rig::parse_toml(&bad, "bench/rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with(&format!("bench/rig.toml:{line}:9: ")), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        let bad = text.replacen("fx = 1754.1123627841946", "fx = \"a\"", 1);
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml:") && e.contains("invalid type"), "{e}");
+        let e = Rig::parse_toml("[camera\n", "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml:1:"), "{e}");
+        // A pixel grid over the frame limit is refused before anything is sized by it.
+        let bad = text.replacen("width = 1280\nheight = 1024", "width = 4294967295\nheight = 4294967295", 1);
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml: camera.width x camera.height: 18446744065119617025 pixels is over the limit"), "{e}");
+        assert!(e.contains("--limit frame_pixels=N"), "{e}");
+    }
+
+    #[test]
+    fn opencv_rigs_are_checked_in_the_files_keys() {
+        let yaml = sample_rig().to_opencv_yaml().unwrap();
+        let load = |fs: &FileStorage| Rig::from_opencv(fs, &OpenCvKeys::slmaster(), None).unwrap_err().to_string();
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("Tlp", FsNode::Matrix(FsMatrix::new(3, 1, vec![0.0; 3])));
+        let e = load(&fs);
+        assert!(e.starts_with("caliInfo.yml: Tlp is [0, 0, 0] mm: the projector centre is at the camera centre"), "{e}");
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        let flip = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI);
+        fs.insert("Rlp", FsNode::Matrix(FsMatrix::new(3, 3, flip.matrix().transpose().as_slice().to_vec())));
+        assert!(load(&fs).starts_with("caliInfo.yml: Rlp turns the projector's optical axis 180.0° away"));
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("M4", FsNode::Matrix(FsMatrix::new(3, 3, vec![-5.0, 0.0, 960.0, 0.0, 5.0, 540.0, 0.0, 0.0, 1.0])));
+        assert_eq!(load(&fs), "caliInfo.yml: M4[0][0] (projector fx) must be a positive number (px), got -5");
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("M1", FsNode::Matrix(FsMatrix::new(3, 3, vec![f64::NAN, 0.0, 960.0, 0.0, 5.0, 540.0, 0.0, 0.0, 1.0])));
+        assert_eq!(load(&fs), "caliInfo.yml: M1 must hold finite numbers, got NaN at [0][0]");
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("D1", FsNode::Matrix(FsMatrix::new(1, 5, vec![0.0, f64::INFINITY, 0.0, 0.0, 0.0])));
+        assert_eq!(load(&fs), "caliInfo.yml: D1 must hold finite numbers, got inf at [0][1]");
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("Rlp", FsNode::Matrix(FsMatrix::new(3, 1, vec![f64::NAN, 0.0, 0.0])));
+        assert!(load(&fs).starts_with("caliInfo.yml: Rlp must hold finite numbers, got NaN"));
+        // Matrices a caller built with too few values are errors, not panics.
+        for key in ["M1", "D1", "Rlp", "Tlp", "S"] {
+            let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+            let (rows, cols) = match key {
+                "M1" | "Rlp" => (3, 3),
+                "D1" => (1, 5),
+                "Tlp" => (3, 1),
+                _ => (2, 1),
+            };
+            fs.insert(key, FsNode::Matrix(FsMatrix::new(rows, cols, vec![1.0])));
+            let e = load(&fs);
+            assert!(e.starts_with(&format!("caliInfo.yml: key {key} is")), "{key}: {e}");
+        }
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("S", FsNode::Matrix(FsMatrix::new(2, 1, vec![1e300, 5.0])));
+        assert!(load(&fs).contains("key S is 1e300, expected a positive whole number of pixels"));
+    }
+
+    #[test]
+    fn telecentric_rigs_need_an_angle_not_a_baseline() {
+        let mut rig = sample_rig();
+        rig.camera.projection = Projection::Telecentric;
+        rig.projector.projection = Projection::Telecentric;
+        rig.projector_from_camera.translation = Vector3::zeros();
+        assert!(rig.validate().is_ok(), "{:?}", rig.validate());
+        rig.projector_from_camera.rotation = Matrix3::identity();
+        let e = rig.validate().unwrap_err().to_string();
+        assert!(e.contains("parallel") && e.starts_with("rig: projector_from_camera.rotation"), "{e}");
+        rig.projector.projection = Projection::Pinhole;
+        assert!(rig.validate().is_ok());
+    }
+
     #[test]
     fn save_and_load_toml() {
         let dir = tempfile::tempdir().unwrap();
@@ -1013,7 +1157,7 @@ mod tests {
             return;
         }
         let e = Rig::load(path).unwrap_err().to_string();
-        assert_eq!(e, "projector size: not in caliInfo.yml, pass --projector-size WxH");
+        assert_eq!(e, format!("projector size: not in {}, pass --projector-size WxH", path.display()));
         let rig = Rig::load_with(path, Some((1920, 1080))).unwrap();
         assert!((rig.camera.fx - 1754.11).abs() < 0.01, "fx {}", rig.camera.fx);
         assert_eq!((rig.camera.width, rig.camera.height), (1280, 1024));

@@ -437,7 +437,10 @@ fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
                 for (c, (axis, slot)) in ["x", "y", "z"].iter().zip(p.iter_mut()).enumerate() {
                     let v = g(xyz[c]) as f32;
                     if !v.is_finite() {
-                        return Err(format!("vertex {row}: {axis} is {}, expected a finite coordinate", g(xyz[c])));
+                        return Err(format!(
+                            "vertex {row}: {axis} is {}, expected a finite coordinate",
+                            crate::geom::opencv::num(g(xyz[c]))
+                        ));
                     }
                     *slot = v;
                 }
@@ -567,6 +570,56 @@ mod tests {
         );
         std::fs::write(&p, "hello\n").unwrap();
         assert!(read_ply(&p).is_err());
+    }
+
+    const ASCII_HEAD: &str = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+        property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n\
+        element face 1\nproperty list uchar int vertex_indices\nend_header\n";
+
+    #[test]
+    fn header_counts_are_checked_before_allocation() {
+        let t0 = std::time::Instant::now();
+        for count in ["4611686018427387904", "18446744073709551615", "1099511627776"] {
+            let bytes = format!("ply\nformat binary_little_endian 1.0\nelement vertex {count}\nproperty float x\n\
+                property float y\nproperty float z\nend_header\n\x00\x00");
+            let e = parse_ply(bytes.as_bytes()).unwrap_err();
+            assert!(e.starts_with(&format!("element vertex of {count} rows needs at least ")), "{e}");
+            assert!(e.ends_with("bytes of body, the file has 2"), "{e}");
+        }
+        let e = parse_ply(b"ply\nformat ascii 1.0\nelement vertex 99999999999999999999999\nend_header\n").unwrap_err();
+        assert!(e.starts_with("line 3: 'element vertex 99999999999999999999999', expected a count"), "{e}");
+        // Rows of no properties take no bytes, so no count can make them a loop.
+        let bytes = "ply\nformat binary_little_endian 1.0\nelement junk 18446744073709551615\nelement vertex 0\n\
+            property float x\nproperty float y\nproperty float z\nend_header\n";
+        assert_eq!(parse_ply(bytes.as_bytes()).unwrap(), PlyData::default());
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5));
+    }
+
+    #[test]
+    fn non_finite_coordinates_bad_colours_and_indices_are_refused() {
+        let body = |v: &str, f: &str| format!("{ASCII_HEAD}0 0 0 1 2 3\n{v}\n0 1 0 1 2 3\n{f}\n");
+        let ok = parse_ply(body("1 0 0 1 2 3", "3 0 1 2").as_bytes()).unwrap();
+        assert_eq!(ok.faces, vec![[0, 1, 2]]);
+        let cases = [
+            (body("nan 0 0 1 2 3", "3 0 1 2"), "vertex 1: x is NaN, expected a finite coordinate"),
+            (body("1 1e300 0 1 2 3", "3 0 1 2"), "vertex 1: y is 1e300, expected a finite coordinate"),
+            (body("1 0 inf 1 2 3", "3 0 1 2"), "vertex 1: z is inf"),
+            (body("1 0 0 300 2 3", "3 0 1 2"), "vertex 1: colour 300, expected a whole number 0..=255"),
+            (body("1 0 0 1 -2 3", "3 0 1 2"), "vertex 1: colour -2"),
+            (body("1 0 zero 1 2 3", "3 0 1 2"), "vertex 1: line 14: value 'zero', expected a number"),
+            (body("1 0 0 1 2 3", "3 0 1 -1"), "face 0: index -1 is not one of the 3 vertices"),
+            (body("1 0 0 1 2 3", "3 0 1 3"), "face 0: index 3 is not one of the 3 vertices"),
+            (body("1 0 0 1 2 3", "3 0 1 1.5"), "face 0: index 1.5 is not one of the 3 vertices"),
+            (body("1 0 0 1 2 3", "3 0 1 4294967296"), "face 0: index 4294967296 is not one of the 3 vertices"),
+            (body("1 0 0 1 2 3", "9999999 0 1 2"), "face 0: list length 9999999, expected 0..=1000000"),
+            (body("1 0 0 1 2 3", "2.5 0 1 2"), "face 0: list length 2.5"),
+        ];
+        for (text, want) in cases {
+            let e = parse_ply(text.as_bytes()).unwrap_err();
+            assert!(e.starts_with(want), "want {want:?}, got {e:?}");
+        }
+        let e = parse_ply_bytes(body("nan 0 0 1 2 3", "3 0 1 2").as_bytes(), Path::new("c.ply")).unwrap_err();
+        assert_eq!(e.to_string(), "c.ply: corrupt or truncated PLY file: vertex 1: x is NaN, expected a finite coordinate");
     }
 
     #[test]
