@@ -62,7 +62,11 @@ fn impossible_and_malformed_rigs_are_refused_in_the_users_spelling() {
     let rig = write("zero.toml", &good.replacen(t, "translation = [0.0, 0.0, 0.0]", 1));
     refused(&dec, &rig, &["zero.toml", "projector_from_camera.translation is [0, 0, 0] mm", "zero baseline"]);
     // The projector turned to face away from the scene.
-    let flipped = good.replacen("rotation = [\n", "rotation = [\n    [-1.0, 0.0, 0.0],\n    [0.0, 1.0, 0.0],\n    [0.0, 0.0, -1.0],\n]\nold_rotation = [\n", 1);
+    let flipped = good.replacen(
+        "rotation = [\n",
+        "rotation = [\n    [-1.0, 0.0, 0.0],\n    [0.0, 1.0, 0.0],\n    [0.0, 0.0, -1.0],\n]\nold_rotation = [\n",
+        1,
+    );
     let cut = flipped.find("old_rotation").expect("old");
     let end = cut + flipped[cut..].find("\n]\n").expect("end of rotation") + 3;
     let rig = write("away.toml", &format!("{}{}", &flipped[..cut], &flipped[end..]));
@@ -74,7 +78,11 @@ fn impossible_and_malformed_rigs_are_refused_in_the_users_spelling() {
     let rig = write("neg.toml", &good.replacen("width = ", "width = -", 1));
     refused(&dec, &rig, &["neg.toml:", "invalid value"]);
     // A FileStorage file nested 20,000 levels deep: refused with its line, no abort.
-    let deep = format!("<?xml version=\"1.0\"?>\n<opencv_storage>\n{}{}</opencv_storage>\n", "<a>".repeat(20_000), "</a>".repeat(20_000));
+    let deep = format!(
+        "<?xml version=\"1.0\"?>\n<opencv_storage>\n{}{}</opencv_storage>\n",
+        "<a>".repeat(20_000),
+        "</a>".repeat(20_000)
+    );
     let rig = write("deep.xml", &deep);
     refused(&dec, &rig, &["deep.xml:3: element <a>: 65 levels is over the limit of 64 levels", "--limit nesting=N"]);
     // Raising the limit lets the reader through (to the missing keys), still without overflowing the stack.

@@ -22,6 +22,7 @@ fn bounded<T>(what: &str, f: impl FnOnce() -> T) -> T {
     let took = t0.elapsed();
     let bound = if cfg!(debug_assertions) { Duration::from_secs(30) } else { Duration::from_secs(5) };
     assert!(took < bound, "{what} took {took:?}");
+    eprintln!("{took:>12.3?}  {what}");
     out
 }
 
@@ -220,7 +221,10 @@ fn impossible_matrices_are_errors_not_panics() {
         yaml(&format!("M: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: {dt}\n   data: [ {data} ]\n"))
     };
     let cases = [
-        (m("4611686018427387904", "4", "d", "1"), "matrix M: 1 data values, 4611686018427387904x4 needs more than 2^64"),
+        (
+            m("4611686018427387904", "4", "d", "1"),
+            "matrix M: 1 data values, 4611686018427387904x4 needs more than 2^64",
+        ),
         (m("-1", "2", "d", "1, 2"), "matrix M: rows must be a count (0 or more), got -1"),
         (m("1.5", "2", "d", "1, 2"), "matrix M: rows must be a whole number"),
         (m("2", "2", "d", "1, 2, 3"), "matrix M: 3 data values, 2x2 needs 4"),
@@ -240,7 +244,9 @@ fn impossible_matrices_are_errors_not_panics() {
     // NaN and infinity are fine in a double matrix (OpenCV writes .Nan), refused in a rig.
     let fs = FileStorage::parse(&m("1", "2", "d", ".Nan, -.Inf"), "m.yml").unwrap();
     assert!(fs.matrix("M", 1, 2).unwrap().data[0].is_nan());
-    let text = xml("<M type_id=\"opencv-matrix\"><rows>8</rows><cols>4611686018427387904</cols><dt>d</dt><data>1</data></M>\n");
+    let text = xml(
+        "<M type_id=\"opencv-matrix\"><rows>8</rows><cols>4611686018427387904</cols><dt>d</dt><data>1</data></M>\n",
+    );
     let e = FileStorage::parse(&text, "m.xml").unwrap_err().to_string();
     assert!(e.contains("needs more than 2^64"), "{e}");
     let e = FileStorage::parse(&xml("<M type_id=\"opencv-matrix\"/>\n"), "m.xml").unwrap_err().to_string();
@@ -276,4 +282,42 @@ fn files_are_read_size_checked_and_named() {
     std::fs::write(&p, "%YAML:1.0\n---\nM1: [ 1\n").unwrap();
     let e = FileStorage::read(&p).unwrap_err().to_string();
     assert_eq!(e, format!("{}:3: '[' is not closed before the end of the file", p.display()));
+}
+
+#[test]
+fn lut_files_refuse_garbage_in_one_line() {
+    use lumetric::calib::Lut;
+    let p = std::path::Path::new("cal/lut.toml");
+    let table: Vec<String> = (0..256).map(|i| i.to_string()).collect();
+    let table = format!("table = [{}]\n", table.join(", "));
+    assert_eq!(Lut::from_toml(&table, p).unwrap(), Lut::identity());
+    let long = "x".repeat(MB);
+    let cases = [
+        (format!("kind = \"lumetric-lut\"\nversion = 1\ntable = [1, 2,\n"), "cal/lut.toml:3:"),
+        (format!("kind = \"{long}\"\n{table}"), "cal/lut.toml: field `kind`: \"xxx"),
+        (
+            format!("{table}perceived_range_dn = [nan, 5.0]\n"),
+            "cal/lut.toml: field `perceived_range_dn`: [nan, 5.0], expected [min, max] in DN (finite numbers)",
+        ),
+        (format!("{table}perceived_range_dn = [1.0, inf]\n"), "cal/lut.toml: field `perceived_range_dn`"),
+        (
+            format!("{table}perceivable_range = [1, 2, 3]\n"),
+            "cal/lut.toml: field `perceivable_range`: [1, 2, 3], expected [lo, hi]",
+        ),
+        (
+            format!("table = [{}]\n", vec!["1"; MB / 3].join(",")),
+            "cal/lut.toml: field `table`: 349525 entries, expected 256",
+        ),
+        (format!("table = [\"{long}\"]\n"), "cal/lut.toml: field `table`: entry 0 is \"xxx"),
+        (format!("table = [{}]\n", "[".repeat(MB)), "cal/lut.toml:1:"),
+    ];
+    for (text, want) in cases {
+        let e = bounded(want, || Lut::from_toml(&text, p)).unwrap_err().to_string();
+        assert!(e.starts_with(want), "want {want:?}, got {:?}", &e[..e.len().min(300)]);
+        assert!(!e.contains('\n') && e.len() < 300, "{} chars", e.len());
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("lut.toml");
+    std::fs::write(&f, [b't', 0xff]).unwrap();
+    assert!(Lut::load(&f).unwrap_err().to_string().contains("lut.toml: not UTF-8 text"));
 }

@@ -184,7 +184,9 @@ impl Lut {
                 .map(|(i, x)| match x.as_integer().map(u8::try_from) {
                     Some(Ok(n)) => Ok(n),
                     Some(Err(_)) => Err(err(field, format!("entry {i} is {x}, expected 0..=255"))),
-                    None => Err(err(field, format!("entry {i} is {}, expected an integer 0..=255", short(&x.to_string())))),
+                    None => {
+                        Err(err(field, format!("entry {i} is {}, expected an integer 0..=255", short(&x.to_string()))))
+                    }
                 })
                 .collect()
         };

@@ -610,7 +610,10 @@ fn map_to_matrix(key: &str, map: Vec<(String, FsNode)>, source: &str, line: usiz
         return Err(err(format!("dt {} is not an OpenCV type (u, c, w, s, i, f, h, d)", short(&dt))));
     };
     if !(channels.is_empty() || channels == "1") {
-        return Err(err(format!("dt {} has {channels} channels; multi-channel matrices are not supported", short(&dt))));
+        return Err(err(format!(
+            "dt {} has {channels} channels; multi-channel matrices are not supported",
+            short(&dt)
+        )));
     }
     let data = match field("data") {
         Some(node) => node.numbers(),

@@ -406,10 +406,8 @@ impl Rig {
             return Ok(Self::parse_toml(text, &name)?.0);
         }
         let fs = FileStorage::parse(text, &name)?;
-        let keys = OpenCvKeys::detect(&fs).ok_or_else(|| RigError::UnknownKeys {
-            source_name: name.clone(),
-            found: key_list(&fs),
-        })?;
+        let keys = OpenCvKeys::detect(&fs)
+            .ok_or_else(|| RigError::UnknownKeys { source_name: name.clone(), found: key_list(&fs) })?;
         Self::from_opencv(&fs, &keys, projector_size)
     }
 
@@ -516,11 +514,8 @@ impl Rig {
     }
 
     fn validate_spelled(&self, source: &str, spell: &Spelling<'_>) -> Result<(), RigError> {
-        let invalid = |field: String, message: String| RigError::Invalid {
-            source_name: source.to_string(),
-            field,
-            message,
-        };
+        let invalid =
+            |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
         for (name, c) in [("camera", &self.camera), ("projector", &self.projector)] {
             let size = spell.size(name);
             if c.width == 0 || c.height == 0 {
@@ -530,12 +525,18 @@ impl Rig {
             for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
                 if !(v.is_finite() && v > 0.0) {
                     let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
-                    return Err(invalid(spell.device(name, field), format!("must be a positive number ({unit}), got {}", num(v))));
+                    return Err(invalid(
+                        spell.device(name, field),
+                        format!("must be a positive number ({unit}), got {}", num(v)),
+                    ));
                 }
             }
             for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
                 if !v.is_finite() {
-                    return Err(invalid(spell.device(name, field), format!("must be a finite number (px), got {}", num(v))));
+                    return Err(invalid(
+                        spell.device(name, field),
+                        format!("must be a finite number (px), got {}", num(v)),
+                    ));
                 }
             }
             let coefs = ["k1", "k2", "p1", "p2", "k3"];
@@ -566,7 +567,8 @@ impl Rig {
             return Err(invalid(spell.translation(), format!("must hold finite numbers, got {t_text}")));
         }
         let baseline = t.norm();
-        let pinholes = self.camera.projection == Projection::Pinhole && self.projector.projection == Projection::Pinhole;
+        let pinholes =
+            self.camera.projection == Projection::Pinhole && self.projector.projection == Projection::Pinhole;
         if pinholes && baseline < MIN_BASELINE_MM {
             return Err(invalid(
                 spell.translation(),
@@ -966,7 +968,10 @@ mod tests {
         rig.projector_from_camera.rotation =
             *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI).matrix();
         let e = rig_err(&rig);
-        assert!(e.starts_with("rig.toml: projector_from_camera.rotation turns the projector's optical axis 180.0° away"), "{e}");
+        assert!(
+            e.starts_with("rig.toml: projector_from_camera.rotation turns the projector's optical axis 180.0° away"),
+            "{e}"
+        );
         // 95°: still facing away.
         rig.projector_from_camera.rotation =
             *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 95f64.to_radians()).matrix();
@@ -992,8 +997,16 @@ mod tests {
             ("fx = 1754.1123627841946", "fx = nan", "rig.toml: camera.fx must be a positive number (px), got NaN"),
             ("cy = 547.0095947242822", "cy = inf", "rig.toml: projector.cy must be a finite number (px), got inf"),
             ("k1 = -0.0711", "k1 = nan", "rig.toml: camera.distortion.k1 must be a finite number, got NaN"),
-            ("translation = [-108.18012009065924", "translation = [inf", "rig.toml: projector_from_camera.translation must hold finite numbers, got [inf,"),
-            ("units = \"mm\"", "units = \"mm\"\nrms_px = nan", "rig.toml: rms_px must be a number of pixels, 0 or more, got NaN"),
+            (
+                "translation = [-108.18012009065924",
+                "translation = [inf",
+                "rig.toml: projector_from_camera.translation must hold finite numbers, got [inf,",
+            ),
+            (
+                "units = \"mm\"",
+                "units = \"mm\"\nrms_px = nan",
+                "rig.toml: rms_px must be a number of pixels, 0 or more, got NaN",
+            ),
         ];
         for (from, to, want) in cases {
             assert!(text.contains(from), "{from} not in {text}");
@@ -1030,7 +1043,10 @@ mod tests {
         // A pixel grid over the frame limit is refused before anything is sized by it.
         let bad = text.replacen("width = 1280\nheight = 1024", "width = 4294967295\nheight = 4294967295", 1);
         let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
-        assert!(e.starts_with("rig.toml: camera.width x camera.height: 18446744065119617025 pixels is over the limit"), "{e}");
+        assert!(
+            e.starts_with("rig.toml: camera.width x camera.height: 18446744065119617025 pixels is over the limit"),
+            "{e}"
+        );
         assert!(e.contains("--limit frame_pixels=N"), "{e}");
     }
 
@@ -1041,7 +1057,10 @@ mod tests {
         let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
         fs.insert("Tlp", FsNode::Matrix(FsMatrix::new(3, 1, vec![0.0; 3])));
         let e = load(&fs);
-        assert!(e.starts_with("caliInfo.yml: Tlp is [0, 0, 0] mm: the projector centre is at the camera centre"), "{e}");
+        assert!(
+            e.starts_with("caliInfo.yml: Tlp is [0, 0, 0] mm: the projector centre is at the camera centre"),
+            "{e}"
+        );
         let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
         let flip = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI);
         fs.insert("Rlp", FsNode::Matrix(FsMatrix::new(3, 3, flip.matrix().transpose().as_slice().to_vec())));
@@ -1050,7 +1069,10 @@ mod tests {
         fs.insert("M4", FsNode::Matrix(FsMatrix::new(3, 3, vec![-5.0, 0.0, 960.0, 0.0, 5.0, 540.0, 0.0, 0.0, 1.0])));
         assert_eq!(load(&fs), "caliInfo.yml: M4[0][0] (projector fx) must be a positive number (px), got -5");
         let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
-        fs.insert("M1", FsNode::Matrix(FsMatrix::new(3, 3, vec![f64::NAN, 0.0, 960.0, 0.0, 5.0, 540.0, 0.0, 0.0, 1.0])));
+        fs.insert(
+            "M1",
+            FsNode::Matrix(FsMatrix::new(3, 3, vec![f64::NAN, 0.0, 960.0, 0.0, 5.0, 540.0, 0.0, 0.0, 1.0])),
+        );
         assert_eq!(load(&fs), "caliInfo.yml: M1 must hold finite numbers, got NaN at [0][0]");
         let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
         fs.insert("D1", FsNode::Matrix(FsMatrix::new(1, 5, vec![0.0, f64::INFINITY, 0.0, 0.0, 0.0])));

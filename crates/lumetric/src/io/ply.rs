@@ -249,7 +249,8 @@ impl BodyReader<'_> {
             }
             Body::Binary { little } => {
                 let n = t.size();
-                let b = self.pos.checked_add(n).and_then(|end| self.bytes.get(self.pos..end)).ok_or("body ends early")?;
+                let b =
+                    self.pos.checked_add(n).and_then(|end| self.bytes.get(self.pos..end)).ok_or("body ends early")?;
                 self.pos += n;
                 let mut a = [0u8; 8];
                 a[..n].copy_from_slice(b);
@@ -420,9 +421,11 @@ fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
                             let nv = out.points.len();
                             let mut ids = Vec::with_capacity(idx.len());
                             for &v in &idx {
-                                ids.push(vertex_index(v, nv).ok_or_else(|| {
-                                    format!("face {row}: index {v} is not one of the {nv} vertices")
-                                })?);
+                                ids.push(
+                                    vertex_index(v, nv).ok_or_else(|| {
+                                        format!("face {row}: index {v} is not one of the {nv} vertices")
+                                    })?,
+                                );
                             }
                             for k in 1..ids.len().saturating_sub(1) {
                                 out.faces.push([ids[0], ids[k], ids[k + 1]]);
@@ -580,8 +583,10 @@ mod tests {
     fn header_counts_are_checked_before_allocation() {
         let t0 = std::time::Instant::now();
         for count in ["4611686018427387904", "18446744073709551615", "1099511627776"] {
-            let bytes = format!("ply\nformat binary_little_endian 1.0\nelement vertex {count}\nproperty float x\n\
-                property float y\nproperty float z\nend_header\n\x00\x00");
+            let bytes = format!(
+                "ply\nformat binary_little_endian 1.0\nelement vertex {count}\nproperty float x\n\
+                property float y\nproperty float z\nend_header\n\x00\x00"
+            );
             let e = parse_ply(bytes.as_bytes()).unwrap_err();
             assert!(e.starts_with(&format!("element vertex of {count} rows needs at least ")), "{e}");
             assert!(e.ends_with("bytes of body, the file has 2"), "{e}");
@@ -619,7 +624,10 @@ mod tests {
             assert!(e.starts_with(want), "want {want:?}, got {e:?}");
         }
         let e = parse_ply_bytes(body("nan 0 0 1 2 3", "3 0 1 2").as_bytes(), Path::new("c.ply")).unwrap_err();
-        assert_eq!(e.to_string(), "c.ply: corrupt or truncated PLY file: vertex 1: x is NaN, expected a finite coordinate");
+        assert_eq!(
+            e.to_string(),
+            "c.ply: corrupt or truncated PLY file: vertex 1: x is NaN, expected a finite coordinate"
+        );
     }
 
     #[test]
