@@ -293,7 +293,7 @@ fn lut_files_refuse_garbage_in_one_line() {
     assert_eq!(Lut::from_toml(&table, p).unwrap(), Lut::identity());
     let long = "x".repeat(MB);
     let cases = [
-        (format!("kind = \"lumetric-lut\"\nversion = 1\ntable = [1, 2,\n"), "cal/lut.toml:3:"),
+        ("kind = \"lumetric-lut\"\nversion = 1\ntable = [1, 2,\n".to_string(), "cal/lut.toml:3:"),
         (format!("kind = \"{long}\"\n{table}"), "cal/lut.toml: field `kind`: \"xxx"),
         (
             format!("{table}perceived_range_dn = [nan, 5.0]\n"),
