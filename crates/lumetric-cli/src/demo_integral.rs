@@ -13,7 +13,8 @@ use lumetric_sim::rail::{
 use serde_json::json;
 
 use crate::demo::DemoArgs;
-use crate::util::{prepare_out_dir, step, write_grey_png, write_json};
+use crate::outdir::OutDir;
+use crate::util::{step, write_grey_png, write_json};
 
 /// Shrinks a rectangle by `m` pixels on every side.
 fn inset(r: Rect, m: usize) -> Rect {
@@ -23,7 +24,7 @@ fn inset(r: Rect, m: usize) -> Rect {
 /// Runs `lumetric demo --integral`.
 pub fn run(args: &DemoArgs) -> Result<()> {
     let t0 = Instant::now();
-    let out = prepare_out_dir(&args.out, &[])?;
+    let out = OutDir::new(&args.out, &[])?;
     let cam = seed_camera();
     let ropts = ReconstructOptions::default();
 
@@ -118,6 +119,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         "seconds": t0.elapsed().as_secs_f64(),
     });
     write_json(&out.join("report.json"), &report)?;
+    let out = out.commit("demo --integral")?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());

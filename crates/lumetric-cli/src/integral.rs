@@ -12,13 +12,16 @@ use lumetric::integral::homography::reconstruct_on_plane;
 use lumetric::integral::presets::{self, HciViews};
 use lumetric::integral::range::{range_search, RangeEstimate, RangeSearchOptions, Reliability};
 use lumetric::integral::rangemap::{range_map, range_map_points, RangeMapOptions};
+use lumetric::integral::watershed::kernel_taps;
 use lumetric::integral::{manifest, reconstruct, ElementalSet, ReconstructOptions, Rect, ShiftRounding};
 use lumetric::io::ply::{write_cloud_ply, PlyFormat};
 use lumetric::io::preview::{write_label_png, write_preview, PreviewOptions};
 use lumetric::io::{write_pfm, write_tiff_f32};
+use lumetric::limits::{self, Limit};
 use serde_json::json;
 
-use crate::util::{prepare_out_dir, write_grey_png, write_json};
+use crate::outdir::{check_out_file, resolve, InputGuard, OutDir};
+use crate::util::{write_grey_png, write_json};
 
 /// `lumetric integral` subcommands.
 #[derive(Debug, Subcommand)]
@@ -61,6 +64,9 @@ pub struct SetArgs {
     /// Round shifts to whole pixels (as the seed's peers do; SSE(z) then becomes a staircase).
     #[arg(long)]
     pub integer_shifts: bool,
+    /// Accept image paths in the manifest that are absolute or lead outside its folder.
+    #[arg(long)]
+    pub allow_outside_paths: bool,
 }
 
 /// Options of `lumetric integral reconstruct`.
@@ -165,18 +171,21 @@ pub fn run(cmd: &IntegralCommand) -> Result<()> {
     }
 }
 
-/// Loads a translation-only set, with the image paths the manifest names (if any).
-fn load_set(a: &SetArgs) -> Result<(ElementalSet, Option<Vec<PathBuf>>)> {
+/// Loads a translation-only set; also returns every input path (the manifest
+/// and the images it names, or the preset's folder), for the output guard.
+fn load_set(a: &SetArgs) -> Result<(ElementalSet, Vec<PathBuf>)> {
     let p = &a.set;
     Ok(match a.preset {
         PresetArg::Manifest => {
-            let (set, paths) = manifest::load_with_paths(p)?;
-            (set, Some(paths))
+            let opts = manifest::LoadOptions { allow_outside_paths: a.allow_outside_paths };
+            let (set, mut paths) = manifest::load_with(p, &opts)?;
+            paths.push(p.clone());
+            (set, paths)
         }
-        PresetArg::HciRow => (presets::hci(p, HciViews::Row)?.set, None),
-        PresetArg::HciColumn => (presets::hci(p, HciViews::Column)?.set, None),
-        PresetArg::HciCross => (presets::hci(p, HciViews::Cross)?.set, None),
-        PresetArg::Vcr => (presets::vcr(p)?, None),
+        PresetArg::HciRow => (presets::hci(p, HciViews::Row)?.set, vec![p.clone()]),
+        PresetArg::HciColumn => (presets::hci(p, HciViews::Column)?.set, vec![p.clone()]),
+        PresetArg::HciCross => (presets::hci(p, HciViews::Cross)?.set, vec![p.clone()]),
+        PresetArg::Vcr => (presets::vcr(p)?, vec![p.clone()]),
         PresetArg::Aos => bail!(
             "{}: the AOS preset has tilted, posed views; only `integral reconstruct --preset aos --plane-z Z` supports it",
             p.display()
@@ -188,11 +197,47 @@ fn recon_opts(a: &SetArgs) -> ReconstructOptions {
     ReconstructOptions { rounding: if a.integer_shifts { ShiftRounding::Integer } else { ShiftRounding::Bilinear } }
 }
 
+/// `X,Y,W,H` of `--FLAG`.
 fn rect_arg(v: &[usize], flag: &str) -> Result<Rect> {
     match v {
-        [x, y, w, h] => Ok(Rect::new(*x, *y, *w, *h)),
+        [x, y, w, h] if *w > 0 && *h > 0 => Ok(Rect::new(*x, *y, *w, *h)),
+        [_, _, w, h] => bail!("--{flag}: width and height must be at least 1 pixel, got {w}x{h}"),
         _ => bail!("--{flag}: expected X,Y,W,H in pixels"),
     }
+}
+
+/// Refuses a rectangle that does not fit the set's images (overflow-safe).
+fn rect_fits(r: Rect, flag: &str, set: &ElementalSet) -> Result<()> {
+    let (w, h) = set.size();
+    if !r.fits(w, h) {
+        bail!(
+            "--{flag} {},{},{},{}: {flag} {r} does not fit inside the {w}x{h} reference image",
+            r.x0,
+            r.y0,
+            r.width,
+            r.height
+        );
+    }
+    Ok(())
+}
+
+/// A value that must be a positive finite number.
+fn positive_arg(flag: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        bail!("{flag}: must be a positive number, got {v}")
+    }
+}
+
+/// A range in metres whose disparity on `set` is finite (a positive range so
+/// small that `f/(c·z)` overflows is refused too).
+fn range_arg(flag: &str, z: f64, set: &ElementalSet) -> Result<f64> {
+    let z = positive_arg(flag, z)?;
+    if !set.disparity_per_m(z).is_finite() {
+        bail!("{flag}: {z} m is too close: its disparity overflows");
+    }
+    Ok(z)
 }
 
 fn interval_arg(v: &[f64]) -> Result<(f64, f64)> {
@@ -203,7 +248,21 @@ fn interval_arg(v: &[f64]) -> Result<(f64, f64)> {
     }
 }
 
-fn write_recon(out: &Path, stem: &str, r: &lumetric::integral::Reconstruction) -> Result<()> {
+/// `--steps`: at least 3 and within the steps limit.
+fn steps_arg(steps: usize) -> Result<usize> {
+    if steps < 3 {
+        bail!("--steps: must be at least 3, got {steps}");
+    }
+    limits::check_count("--steps", steps, Limit::Steps)?;
+    Ok(steps)
+}
+
+/// Whether `r` covers no pixel at all (every view's samples fall outside).
+fn covers_nothing(r: &lumetric::integral::Reconstruction) -> bool {
+    r.overlap.as_slice().iter().all(|&c| c == 0)
+}
+
+fn write_recon(out: &OutDir, stem: &str, r: &lumetric::integral::Reconstruction) -> Result<()> {
     write_tiff_f32(&out.join(format!("{stem}.tiff")), &r.image)?;
     write_grey_png(&out.join(format!("{stem}.png")), &r.image)?;
     let overlap = r.overlap.map(|&c| f32::from(c));
@@ -213,38 +272,36 @@ fn write_recon(out: &Path, stem: &str, r: &lumetric::integral::Reconstruction) -
     Ok(())
 }
 
-fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
-    let out = prepare_out_dir(&a.out, &[a.set.set.as_path()])?;
-    let opts = recon_opts(&a.set);
-    if a.set.preset == PresetArg::Aos {
-        let [first, last] = a.frames[..] else { bail!("--frames: expected FIRST,LAST") };
-        if a.plane_z.is_empty() {
-            bail!("--preset aos needs --plane-z Z (metres, the world plane z = Z to focus on)");
+/// Refuses two values whose file stems coincide (the second would overwrite the first).
+fn distinct_stems(flag: &str, values: &[f64], stem: impl Fn(f64) -> String) -> Result<()> {
+    let mut seen = std::collections::HashMap::new();
+    for &v in values {
+        if let Some(prev) = seen.insert(stem(v), v) {
+            bail!(
+                "{flag}: {prev} and {v} would both be written as {}.*; give values that differ in the file name",
+                stem(v)
+            );
         }
-        let set = presets::aos(&a.set.set, first..=last, a.fov_deg)?;
-        let mut rows = Vec::new();
-        for &z in &a.plane_z {
-            let r = reconstruct_on_plane(&set, nalgebra::Vector3::new(0.0, 0.0, 1.0), z, &opts)?;
-            let stem = format!("plane_z_{z:.2}");
-            write_recon(&out, &stem, &r)?;
-            rows.push(json!({"plane_z_m": z, "png": format!("{stem}.png"), "rms_contrast": rms_contrast(&r.image)}));
-        }
-        write_grey_png(&out.join("reference.png"), &set.images[set.reference])?;
-        let report = json!({"frames": [first, last], "fov_deg": a.fov_deg, "planes": rows,
-            "reference_rms_contrast": rms_contrast(&set.images[set.reference])});
-        write_json(&out.join("reconstruct.json"), &report)?;
-        println!("{} plane reconstructions of {} views in {}", a.plane_z.len(), set.images.len(), out.display());
-        return Ok(());
     }
-    let (set, _) = load_set(&a.set)?;
-    let mut ranges = a.range_m.clone();
+    Ok(())
+}
+
+/// The ranges of `--range-m` and `--stack`, checked (before the set is read where possible).
+fn stack_ranges(a: &ReconstructArgs, set: &ElementalSet) -> Result<Vec<f64>> {
+    let mut ranges = Vec::new();
+    for &z in &a.range_m {
+        ranges.push(range_arg("--range-m", z, set)?);
+    }
     if let Some(s) = &a.stack {
         let [lo, hi, n] = s[..] else { bail!("--stack: expected MIN,MAX,COUNT (metres, metres, a whole number)") };
-        if !(lo > 0.0 && hi > lo && n >= 1.0 && n.fract() == 0.0) {
-            bail!("--stack {lo},{hi},{n}: expected 0 < MIN < MAX and a whole COUNT ≥ 1");
+        if !(lo.is_finite() && lo > 0.0 && hi.is_finite() && hi > lo && n >= 1.0 && n.fract() == 0.0) {
+            bail!("--stack {lo},{hi},{n}: expected 0 < MIN < MAX (finite metres) and a whole COUNT ≥ 1");
         }
-        let (d0, d1) = (set.disparity_per_m(hi), set.disparity_per_m(lo));
+        // The count is checked before any range is made (every plane is a set of files).
+        limits::check_span(&format!("--stack {lo},{hi},{n}: COUNT"), n, Limit::Planes)?;
+        range_arg("--stack MIN", lo, set)?;
         let n = n as usize;
+        let (d0, d1) = (set.disparity_per_m(hi), set.disparity_per_m(lo));
         ranges.extend((0..n).map(|i| {
             let t = if n == 1 { 0.5 } else { i as f64 / (n - 1) as f64 };
             set.range_from_disparity(d0 + t * (d1 - d0))
@@ -253,19 +310,109 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
     if ranges.is_empty() {
         bail!("give --range-m Z[,Z…] or --stack MIN,MAX,COUNT");
     }
-    let t = Instant::now();
-    let stack = reconstruct::focal_stack(&set, &ranges, &opts)?;
-    let secs = t.elapsed().as_secs_f64();
-    let mut rows = Vec::new();
-    for (z, r) in ranges.iter().zip(&stack) {
-        let stem = format!("recon_{z:.4}m");
-        write_recon(&out, &stem, r)?;
-        rows.push(json!({"range_m": z, "png": format!("{stem}.png"), "tiff": format!("{stem}.tiff"),
-            "max_shift_px": (0..set.len()).map(|k| set.sample_offset_px(k, *z)[0].abs().max(set.sample_offset_px(k, *z)[1].abs())).fold(0.0, f64::max)}));
+    limits::check_count("--range-m and --stack", ranges.len(), Limit::Planes)?;
+    Ok(ranges)
+}
+
+fn recon_stem(z: f64) -> String {
+    format!("recon_{z:.4}m")
+}
+
+fn plane_stem(z: f64) -> String {
+    format!("plane_z_{z:.2}")
+}
+
+fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
+    let opts = recon_opts(&a.set);
+    if a.set.preset == PresetArg::Aos {
+        return reconstruct_aos(a, &opts);
     }
+    if a.range_m.is_empty() && a.stack.is_none() {
+        bail!("give --range-m Z[,Z…] or --stack MIN,MAX,COUNT");
+    }
+    // Cheap checks of the numbers before the set is read.
+    for &z in &a.range_m {
+        positive_arg("--range-m", z)?;
+    }
+    limits::check_count("--range-m", a.range_m.len(), Limit::Planes)?;
+    let mut out = OutDir::new(&a.out, &[a.set.set.as_path()])?;
+    let (set, inputs) = load_set(&a.set)?;
+    out.add_inputs(&inputs)?;
+    let ranges = stack_ranges(a, &set)?;
+    distinct_stems("--range-m/--stack", &ranges, recon_stem)?;
+    let t = Instant::now();
+    let mut rows = Vec::new();
+    // One plane at a time: memory does not grow with the stack.
+    for &z in &ranges {
+        let r = reconstruct(&set, z, &opts)?;
+        if covers_nothing(&r) {
+            bail!("range {z} m: no view covers any pixel of the reference grid (are the views' corrections far outside the image?)");
+        }
+        let stem = recon_stem(z);
+        write_recon(&out, &stem, &r)?;
+        let max_shift = (0..set.len())
+            .map(|k| {
+                let o = set.sample_offset_px(k, z);
+                o[0].abs().max(o[1].abs())
+            })
+            .fold(0.0, f64::max);
+        rows.push(json!({"range_m": z, "png": format!("{stem}.png"), "tiff": format!("{stem}.tiff"),
+            "max_shift_px": max_shift}));
+    }
+    let secs = t.elapsed().as_secs_f64();
     write_grey_png(&out.join("reference.png"), &set.images()[set.reference()])?;
     write_json(&out.join("reconstruct.json"), &json!({"views": set.len(), "ranges": rows, "seconds": secs}))?;
-    println!("{} reconstructions of {} views in {:.3} s, written to {}", ranges.len(), set.len(), secs, out.display());
+    let target = out.commit("integral reconstruct")?;
+    println!(
+        "{} reconstructions of {} views in {:.3} s, written to {}",
+        ranges.len(),
+        set.len(),
+        secs,
+        target.display()
+    );
+    Ok(())
+}
+
+fn reconstruct_aos(a: &ReconstructArgs, opts: &ReconstructOptions) -> Result<()> {
+    let [first, last] = a.frames[..] else { bail!("--frames: expected FIRST,LAST") };
+    if first > last {
+        bail!("--frames {first},{last}: expected FIRST ≤ LAST");
+    }
+    if !(a.fov_deg.is_finite() && a.fov_deg > 0.0 && a.fov_deg < 180.0) {
+        bail!("--fov-deg: must be between 0 and 180 degrees, got {}", a.fov_deg);
+    }
+    if a.plane_z.is_empty() {
+        bail!("--preset aos needs --plane-z Z (metres, the world plane z = Z to focus on)");
+    }
+    for &z in &a.plane_z {
+        if !z.is_finite() {
+            bail!("--plane-z: must be a finite number of metres, got {z}");
+        }
+    }
+    limits::check_count("--plane-z", a.plane_z.len(), Limit::Planes)?;
+    distinct_stems("--plane-z", &a.plane_z, plane_stem)?;
+    let dir = &a.set.set;
+    let inputs = [dir.clone(), dir.join("images_ldr"), dir.join("poses")];
+    let mut guard = InputGuard::default();
+    guard.add_all(&inputs);
+    let out = OutDir::with_guard(&a.out, guard, "--out")?;
+    let set = presets::aos(dir, first..=last, a.fov_deg)?;
+    let mut rows = Vec::new();
+    for &z in &a.plane_z {
+        let r = reconstruct_on_plane(&set, nalgebra::Vector3::new(0.0, 0.0, 1.0), z, opts)?;
+        if covers_nothing(&r) {
+            bail!("--plane-z {z}: no view sees the plane z = {z} m (is it behind the cameras?)");
+        }
+        let stem = plane_stem(z);
+        write_recon(&out, &stem, &r)?;
+        rows.push(json!({"plane_z_m": z, "png": format!("{stem}.png"), "rms_contrast": rms_contrast(&r.image)}));
+    }
+    write_grey_png(&out.join("reference.png"), &set.images[set.reference])?;
+    let report = json!({"frames": [first, last], "fov_deg": a.fov_deg, "planes": rows,
+        "reference_rms_contrast": rms_contrast(&set.images[set.reference])});
+    write_json(&out.join("reconstruct.json"), &report)?;
+    let target = out.commit("integral reconstruct")?;
+    println!("{} plane reconstructions of {} views in {}", a.plane_z.len(), set.images.len(), target.display());
     Ok(())
 }
 
@@ -289,14 +436,18 @@ fn estimate_json(e: &RangeEstimate) -> serde_json::Value {
 }
 
 fn range_cmd(a: &RangeArgs) -> Result<()> {
-    let out = prepare_out_dir(&a.out, &[a.set.set.as_path()])?;
     let rect = rect_arg(&a.template, "template")?;
     let (lo, hi) = interval_arg(&a.z_range)?;
-    let (set, _) = load_set(&a.set)?;
+    let steps = steps_arg(a.steps)?;
+    let mut out = OutDir::new(&a.out, &[a.set.set.as_path()])?;
+    let (set, inputs) = load_set(&a.set)?;
+    out.add_inputs(&inputs)?;
+    rect_fits(rect, "template", &set)?;
+    range_arg("--z-range MIN", lo, &set)?;
     let opts = RangeSearchOptions {
         z_min_m: lo,
         z_max_m: hi,
-        coarse_steps: a.steps,
+        coarse_steps: steps,
         rounding: recon_opts(&a.set).rounding,
         ..RangeSearchOptions::default()
     };
@@ -312,6 +463,7 @@ fn range_cmd(a: &RangeArgs) -> Result<()> {
     j["template"] = json!([rect.x0, rect.y0, rect.width, rect.height]);
     j["seconds"] = json!(secs);
     write_json(&out.join("range.json"), &j)?;
+    let target = out.commit("integral range")?;
     match &e.reliability {
         Reliability::Reliable => println!(
             "range {:.3} m (MLR {:.3} m{}) in {:.1} ms; range.json and sse.csv in {}",
@@ -319,42 +471,81 @@ fn range_cmd(a: &RangeArgs) -> Result<()> {
             e.mlr_m,
             e.sigma_range_m.map_or(String::new(), |s| format!(", σ {s:.3} m")),
             secs * 1e3,
-            out.display()
+            target.display()
         ),
         Reliability::NoReliableRange { reason } => {
             println!(
                 "no reliable range: {reason} (best {:.3} m); range.json and sse.csv in {}",
                 e.range_m,
-                out.display()
+                target.display()
             )
         }
     }
     Ok(())
 }
 
-fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
-    let out = prepare_out_dir(&a.out, &[a.set.set.as_path()])?;
-    let (lo, hi) = interval_arg(&a.z_range)?;
-    let (set, _) = load_set(&a.set)?;
+/// The watershed and segment options of `integral rangemap`, checked with the flags' names.
+fn rangemap_opts(a: &RangeMapArgs, lo: f64, hi: f64, set: &SetArgs) -> Result<RangeMapOptions> {
     let mut opts = RangeMapOptions::default();
     opts.search.z_min_m = lo;
     opts.search.z_max_m = hi;
-    opts.search.rounding = recon_opts(&a.set).rounding;
+    opts.search.rounding = recon_opts(set).rounding;
     if let Some(v) = a.smooth_px {
+        if !(v.is_finite() && v >= 0.0) {
+            bail!("--smooth-px: must be a finite number of pixels ≥ 0, got {v}");
+        }
+        limits::check_span(
+            &format!("--smooth-px {v} (a Gaussian of 2·⌈3σ⌉ + 1 taps)"),
+            kernel_taps(v),
+            Limit::KernelTaps,
+        )?;
         opts.watershed.smooth_sigma_px = v;
     }
     if let Some(v) = a.h_fraction {
+        if !(0.0..=1.0).contains(&v) {
+            bail!("--h-fraction: must be a fraction between 0 and 1, got {v}");
+        }
         opts.watershed.h_fraction = v;
     }
     if let Some(v) = a.max_segments {
+        if v == 0 {
+            bail!("--max-segments: must be at least 1, got 0");
+        }
         opts.watershed.max_segments = v;
     }
     if let Some(m) = a.min_segment_px {
         opts.min_segment_px = m;
     }
+    Ok(opts)
+}
+
+fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
+    let (lo, hi) = interval_arg(&a.z_range)?;
+    let opts = rangemap_opts(a, lo, hi, &a.set)?;
+    let mut out = OutDir::new(&a.out, &[a.set.set.as_path()])?;
+    let (set, inputs) = load_set(&a.set)?;
+    out.add_inputs(&inputs)?;
+    range_arg("--z-range MIN", lo, &set)?;
     let t = Instant::now();
     let map = range_map(&set, &opts)?;
     let secs = t.elapsed().as_secs_f64();
+    let ranged = map.per_segment.iter().filter(|s| s.rejected.is_none()).count();
+    if ranged == 0 {
+        let reasons: Vec<String> = map
+            .per_segment
+            .iter()
+            .take(3)
+            .map(|s| format!("segment {}: {}", s.label, s.rejected.as_deref().unwrap_or("no estimate")))
+            .collect();
+        let more = map.segments.count.saturating_sub(reasons.len());
+        bail!(
+            "no segment was ranged, so the range map has no valid pixel: {} of {} segments rejected ({}{})",
+            map.segments.count,
+            map.segments.count,
+            reasons.join("; "),
+            if more > 0 { format!("; and {more} more") } else { String::new() }
+        );
+    }
     write_tiff_f32(&out.join("range_m.tiff"), &map.range_m)?;
     write_pfm(&out.join("range_m.pfm"), &map.range_m)?;
     let popts = PreviewOptions { unit: "m".into(), title: Some("range".into()), ..PreviewOptions::default() };
@@ -371,17 +562,17 @@ fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
                 "estimate": s.estimate.as_ref().map(estimate_json), "rejected": s.rejected})
         })
         .collect();
-    let ranged = map.per_segment.iter().filter(|s| s.rejected.is_none()).count();
     write_json(
         &out.join("rangemap.json"),
         &json!({"segments": map.segments.count, "ranged": ranged, "seconds": secs, "per_segment": segs}),
     )?;
+    let target = out.commit("integral rangemap")?;
     println!(
         "{} segments, {} ranged, in {:.2} s; range_map.png, range_m.tiff/.pfm, segments.png, rangemap.ply in {}",
         map.segments.count,
         ranged,
         secs,
-        out.display()
+        target.display()
     );
     Ok(())
 }
@@ -408,23 +599,57 @@ fn corrections_cmd(a: &CorrectionsArgs) -> Result<()> {
     if a.set.preset != PresetArg::Manifest {
         bail!("integral corrections writes a corrected manifest: give a manifest (--preset manifest)");
     }
-    if a.out.exists() && a.out.canonicalize().ok() == a.set.set.canonicalize().ok() {
-        bail!("{}: --out is the input manifest; write the corrected manifest to a new file", a.out.display());
+    if resolve(&a.out) == resolve(&a.set.set) {
+        bail!("--out {}: is the input manifest; write the corrected manifest to a new file", a.out.display());
     }
-    let (mut set, paths) = load_set(&a.set)?;
-    let paths = paths.context("the manifest's image paths")?;
     let rect = rect_arg(&a.target, "target")?;
+    positive_arg("--range-m", a.range_m)?;
+    if !(a.search_px.is_finite() && a.search_px >= 0.0) {
+        bail!("--search-px: must be a finite number of pixels ≥ 0, got {}", a.search_px);
+    }
+    limits::check_span("--search-px", a.search_px, Limit::SearchPx)?;
+    let (mut set, inputs) = load_set(&a.set)?;
+    // Every image of the set is an input: --out may name none of them (nor a folder).
+    let guard = InputGuard::new(&inputs.iter().map(PathBuf::as_path).collect::<Vec<_>>());
+    check_out_file(&a.out, &guard, "--out")?;
+    rect_fits(rect, "target", &set)?;
+    range_arg("--range-m", a.range_m, &set)?;
+    let (w, h) = set.size();
+    if a.search_px > w.max(h) as f64 {
+        bail!("--search-px: {} px is more than the {w}x{h} image's larger side", a.search_px);
+    }
     let opts = CorrectionOptions { search_px: a.search_px, ..CorrectionOptions::default() };
     let c = estimate_corrections(&set, rect, a.range_m, &opts)?;
     apply(&mut set, &c);
+    // Image paths relative to the new manifest's folder where they are inside it, else absolute.
     let out_dir = a.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let out_dir_r = resolve(out_dir);
+    let images = &inputs[..set.len()];
+    let mut outside = 0;
+    let names: Vec<String> = images
+        .iter()
+        .map(|p| {
+            let r = resolve(p);
+            match r.strip_prefix(&out_dir_r) {
+                Ok(rel) => rel.display().to_string(),
+                Err(_) => {
+                    outside += 1;
+                    r.display().to_string()
+                }
+            }
+        })
+        .collect();
     std::fs::create_dir_all(out_dir).with_context(|| format!("{}: cannot create", out_dir.display()))?;
-    let names: Vec<String> =
-        paths.iter().map(|p| p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string()).collect();
+    // Written through a temporary file and renamed: whole or absent.
     manifest::save(&set, &names, &a.out)?;
     for (v, r) in set.views().iter().zip(&c.residual) {
         println!("{}: Δ = ({:+.3}, {:+.3}) px, residual {:.4}", v.name, v.correction_px[0], v.correction_px[1], r);
     }
     println!("corrected manifest written to {}", a.out.display());
+    if outside > 0 {
+        println!(
+            "note: {outside} image paths in it are outside its folder (absolute); read it with --allow-outside-paths"
+        );
+    }
     Ok(())
 }

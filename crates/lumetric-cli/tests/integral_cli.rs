@@ -37,6 +37,7 @@ fn ok(out: &Output) -> String {
 /// A failed run with a one-line error on stderr that mentions every needle.
 fn assert_fails_with(out: &Output, needles: &[&str]) {
     assert!(!out.status.success(), "expected failure, got success: {}", String::from_utf8_lossy(&out.stdout));
+    assert_ne!(out.status.code(), Some(101), "a panic: {}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr);
     let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "expected one error line, got: {err}");
@@ -176,7 +177,10 @@ fn integral_commands_on_a_synthetic_plane() {
         "--out",
         s(&corrected),
     ]));
-    let set = lumetric::integral::manifest::load(&corrected).expect("the corrected manifest loads");
+    // Its images are outside its folder: it says so, and loads when that is allowed.
+    let opts = lumetric::integral::manifest::LoadOptions { allow_outside_paths: true };
+    let (set, _) = lumetric::integral::manifest::load_with(&corrected, &opts).expect("the corrected manifest loads");
+    assert!(lumetric::integral::manifest::load(&corrected).is_err(), "absolute paths need --allow-outside-paths");
     assert_eq!(set.len(), VIEWS);
     for v in set.views() {
         let c = v.correction_px;
@@ -234,4 +238,271 @@ fn integral_bad_input_is_named() {
     // Nothing was written by any failed run.
     let written: Vec<_> = std::fs::read_dir(&out).map(|d| d.filter_map(Result::ok).collect()).unwrap_or_default();
     assert!(written.is_empty(), "outputs were written: {written:?}");
+}
+
+/// The names in a folder (empty when it does not exist).
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|d| d.filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// Every file of a folder with its bytes, to show that nothing changed.
+fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    names(dir).into_iter().map(|n| (n.clone(), std::fs::read(dir.join(&n)).unwrap_or_default())).collect()
+}
+
+#[test]
+fn integral_outputs_never_overwrite_inputs() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let manifest = write_set(&tmp.path().join("set"), false, false);
+    let m = s(&manifest);
+    let set_dir = tmp.path().join("set");
+    let before = snapshot(&set_dir);
+
+    // corrections --out naming one of the set's images.
+    let img = set_dir.join("view_03.png");
+    let out = lumetric(&["integral", "corrections", m, "--target", "48,32,32,32", "--range-m", "50", "--out", s(&img)]);
+    assert_fails_with(&out, &["--out", "view_03.png", "is an input"]);
+    // ... or the images' folder.
+    let out =
+        lumetric(&["integral", "corrections", m, "--target", "48,32,32,32", "--range-m", "50", "--out", s(&set_dir)]);
+    assert_fails_with(&out, &["--out", "is an input"]);
+
+    // reconstruct --out naming the images' folder, with the manifest elsewhere.
+    let elsewhere = tmp.path().join("manifests");
+    std::fs::create_dir_all(&elsewhere).expect("mkdir");
+    let text = std::fs::read_to_string(&manifest).expect("manifest").replace("image = \"", "image = \"../set/");
+    let moved = elsewhere.join("set.toml");
+    std::fs::write(&moved, text).expect("write");
+    let out = lumetric(&[
+        "integral",
+        "reconstruct",
+        s(&moved),
+        "--allow-outside-paths",
+        "--range-m",
+        "50",
+        "--out",
+        s(&set_dir),
+    ]);
+    assert_fails_with(&out, &["--out", "folder of the input"]);
+    assert_eq!(snapshot(&set_dir), before, "an input was changed or a file added");
+    assert_eq!(names(tmp.path()).iter().filter(|n| n.starts_with('.')).count(), 0, "{:?}", names(tmp.path()));
+
+    // The same manifest into a new folder works, with a run record.
+    let rec = tmp.path().join("rec");
+    ok(&lumetric(&[
+        "integral",
+        "reconstruct",
+        s(&moved),
+        "--allow-outside-paths",
+        "--range-m",
+        "50",
+        "--out",
+        s(&rec),
+    ]));
+    assert!(names(&rec).contains(&"lumetric-files.json".to_string()), "{:?}", names(&rec));
+    assert!(rec.join("reference.png").is_file());
+}
+
+#[test]
+fn integral_manifest_paths_stay_in_their_folder() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let manifest = write_set(&tmp.path().join("set"), false, false);
+    let out = tmp.path().join("out");
+    let text = std::fs::read_to_string(&manifest).expect("manifest");
+    for bad in ["../../etc/passwd", "/etc/hostname"] {
+        std::fs::write(&manifest, text.replace("view_05.png", bad)).expect("write");
+        let r = lumetric(&["integral", "reconstruct", s(&manifest), "--range-m", "50", "--out", s(&out)]);
+        assert_fails_with(
+            &r,
+            &[&format!(
+                "manifest.toml: image \"{bad}\" leaves the manifest's folder; pass --allow-outside-paths to allow it"
+            )],
+        );
+        // Allowed, the file is opened (and is no image).
+        let r = lumetric(&[
+            "integral",
+            "reconstruct",
+            s(&manifest),
+            "--allow-outside-paths",
+            "--range-m",
+            "50",
+            "--out",
+            s(&out),
+        ]);
+        assert_fails_with(&r, &[bad]);
+    }
+    assert!(!out.exists(), "a failed run left {}", out.display());
+}
+
+#[test]
+fn integral_numbers_that_would_exhaust_memory_or_time_are_refused() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let manifest = write_set(&tmp.path().join("set"), false, false);
+    let m = s(&manifest);
+    let out = tmp.path().join("out");
+    let o = s(&out);
+    let t = std::time::Instant::now();
+    let run = |args: &[&str]| {
+        let mut v = vec!["integral"];
+        v.extend_from_slice(args);
+        v.extend_from_slice(&["--out", o]);
+        lumetric(&v)
+    };
+    assert_fails_with(&run(&["reconstruct", m, "--stack", "1,100,10000000"]), &["--stack", "COUNT", "--limit planes="]);
+    assert_fails_with(&run(&["reconstruct", m, "--stack", "1,100,9.3e18"]), &["--stack", "--limit planes="]);
+    assert_fails_with(&run(&["reconstruct", m, "--stack", "1,inf,5"]), &["--stack", "finite"]);
+    assert_fails_with(
+        &run(&["reconstruct", m, "--range-m", "nan"]),
+        &["--range-m: must be a positive number, got NaN"],
+    );
+    assert_fails_with(&run(&["reconstruct", m, "--range-m", "0"]), &["--range-m: must be a positive number, got 0"]);
+    assert_fails_with(&run(&["reconstruct", m, "--range-m", "1e-320"]), &["--range-m", "disparity overflows"]);
+    assert_fails_with(&run(&["reconstruct", m, "--range-m", "50,50.00001"]), &["--range-m", "recon_50.0000m"]);
+    let rm = |flag: &str, v: &str| run(&["rangemap", m, "--z-range", "30,100", flag, v]);
+    assert_fails_with(&rm("--smooth-px", "1e9"), &["--smooth-px", "6000000001 taps", "--limit kernel_taps="]);
+    assert_fails_with(&rm("--smooth-px", "nan"), &["--smooth-px: must be a finite number", "NaN"]);
+    assert_fails_with(&rm("--smooth-px", "-1"), &["--smooth-px", "-1"]);
+    assert_fails_with(&rm("--h-fraction", "nan"), &["--h-fraction", "NaN"]);
+    assert_fails_with(&rm("--max-segments", "0"), &["--max-segments"]);
+    let corr = |v: &str| {
+        let c = tmp.path().join("c.toml");
+        lumetric(&[
+            "integral",
+            "corrections",
+            m,
+            "--target",
+            "48,32,32,32",
+            "--range-m",
+            "50",
+            "--search-px",
+            v,
+            "--out",
+            s(&c),
+        ])
+    };
+    assert_fails_with(&corr("1e300"), &["--search-px", "--limit search_px="]);
+    assert_fails_with(&corr("nan"), &["--search-px: must be a finite number", "NaN"]);
+    assert_fails_with(&corr("5000"), &["--search-px", "128x96"]);
+    assert!(!tmp.path().join("c.toml").exists());
+    let range = |t: &str, steps: &str| run(&["range", m, "--template", t, "--z-range", "30,100", "--steps", steps]);
+    let max = usize::MAX.to_string();
+    assert_fails_with(&range("48,32,32,32", &max), &["--steps", "--limit steps="]);
+    assert_fails_with(&range("48,32,32,32", "2"), &["--steps: must be at least 3"]);
+    // A corner past usize::MAX: refused, named in the flag's own form, no panic.
+    let wrap = format!("{},32,64,64", usize::MAX - 10);
+    assert_fails_with(&range(&wrap, "64"), &["--template", "(x,y w×h) does not fit inside the 128x96"]);
+    assert_fails_with(&range("80,40,64,64", "64"), &["--template 80,40,64,64: template 80,40 64x64 (x,y w×h)"]);
+    // A grid of 10^12 views, refused before anything is made.
+    let grid = tmp.path().join("grid.toml");
+    std::fs::write(
+        &grid,
+        "focal_mm = 50\npixel_pitch_um = 5\n[grid]\npitch_m = 0.01\npattern = \"{x}_{y}.png\"\ncols = 1000000\nrows = 1000000\n",
+    )
+    .expect("write");
+    assert_fails_with(&run(&["reconstruct", s(&grid), "--range-m", "50"]), &["grid.toml [grid]", "--limit views="]);
+    assert!(t.elapsed().as_secs_f64() < 60.0, "the refusals took {:?}", t.elapsed());
+    assert!(!out.exists(), "a failed run left {}", out.display());
+}
+
+#[test]
+fn integral_messages_name_the_file_and_key_the_user_wrote() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("out");
+    let o = s(&out);
+    let manifest = write_set(&tmp.path().join("set"), false, false);
+    let text = std::fs::read_to_string(&manifest).expect("manifest");
+    let rec = |p: &Path| lumetric(&["integral", "reconstruct", s(p), "--range-m", "50", "--out", o]);
+
+    std::fs::write(&manifest, text.replace("pixel_pitch_um = 5", "pixel_pitch_um = -10")).expect("write");
+    assert_fails_with(&rec(&manifest), &["manifest.toml: pixel_pitch_um must be a positive number, got -10"]);
+    std::fs::write(&manifest, text.replace("focal_mm = 50", "focal_mm = 0")).expect("write");
+    assert_fails_with(&rec(&manifest), &["manifest.toml: focal_mm must be a positive number, got 0"]);
+    std::fs::write(&manifest, text.replace("focal_mm = 50", "focal_mm = \"fifty\"")).expect("write");
+    assert_fails_with(&rec(&manifest), &["manifest.toml:1:12: "]);
+    std::fs::write(&manifest, &text).expect("write");
+
+    // A folder without --preset.
+    let dir = tmp.path().join("set");
+    assert_fails_with(&rec(&dir), &["set is a folder: pass --preset hci-row|hci-column|hci-cross|vcr|aos"]);
+
+    // The first view is the odd one out: it is named, not the second.
+    let odd = tmp.path().join("odd");
+    let m = write_set(&odd, false, false);
+    let small = Image::from_fn(W - 8, H, |_, _| 128u8);
+    lumetric::io::image_io::write_png_u8(&odd.join("view_00.png"), &small).expect("png");
+    let r = rec(&m);
+    assert_fails_with(&r, &["view_00.png", "120x96", "the other views are 128x96"]);
+    assert!(!String::from_utf8_lossy(&r.stderr).contains("view_01"), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(!out.exists());
+}
+
+#[test]
+fn integral_results_without_a_valid_point_are_errors() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let manifest = write_set(&tmp.path().join("set"), false, false);
+    let out = tmp.path().join("map");
+    // Every segment under the minimum size: no range anywhere.
+    let r = lumetric(&[
+        "integral",
+        "rangemap",
+        s(&manifest),
+        "--z-range",
+        "30,100",
+        "--min-segment-px",
+        "1000000",
+        "--out",
+        s(&out),
+    ]);
+    assert_fails_with(&r, &["no segment was ranged", "under min_segment_px 1000000"]);
+    assert!(!out.exists(), "a failed run left {:?}", names(&out));
+}
+
+/// A tiny AOS site: `n` 16×8 frames with the given 3×4 poses.
+fn write_aos(dir: &Path, poses: &[&str]) {
+    std::fs::create_dir_all(dir.join("poses")).expect("mkdir");
+    std::fs::create_dir_all(dir.join("images_ldr")).expect("mkdir");
+    let entries: Vec<String> =
+        poses.iter().enumerate().map(|(k, m)| format!(r#"{{"imagefile": "f{k}.tiff", "M3x4": {m}}}"#)).collect();
+    std::fs::write(dir.join("poses/poses_first30.json"), format!("{{\"images\": [{}]}}", entries.join(",")))
+        .expect("write");
+    for k in 0..poses.len() {
+        let img = Image::from_fn(16, 8, |x, y| (x * 13 + y * 7) as u8);
+        lumetric::io::image_io::write_png_u8(&dir.join(format!("images_ldr/f{k}.png")), &img).expect("png");
+    }
+}
+
+#[test]
+fn integral_aos_refuses_non_rotations_and_planes_no_view_sees() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let site = tmp.path().join("site");
+    let eye = "[[1,0,0,0],[0,1,0,0],[0,0,1,0]]";
+    write_aos(&site, &[eye, "[[0,0,0,0],[0,0,0,0],[0,0,0,0]]"]);
+    let out = tmp.path().join("out");
+    let aos = |frames: &str, z: &str| {
+        lumetric(&[
+            "integral",
+            "reconstruct",
+            s(&site),
+            "--preset",
+            "aos",
+            "--frames",
+            frames,
+            "--plane-z",
+            z,
+            "--out",
+            s(&out),
+        ])
+    };
+    assert_fails_with(&aos("0,1", "10"), &["poses_first30.json: images[1].M3x4 (f1.tiff): the rotation is not"]);
+    // The world plane z = -10 is behind the camera looking along +z.
+    assert_fails_with(&aos("0,0", "-10"), &["--plane-z -10: no view sees the plane"]);
+    assert_fails_with(&aos("0,0", "nan"), &["--plane-z: must be a finite number", "NaN"]);
+    assert_fails_with(&aos("1,0", "10"), &["--frames 1,0"]);
+    assert!(!out.exists());
+    ok(&aos("0,0", "10"));
+    assert!(out.join("plane_z_10.00.png").is_file() && out.join("lumetric-files.json").is_file());
 }

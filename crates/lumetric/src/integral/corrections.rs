@@ -51,7 +51,8 @@ pub struct Corrections {
 ///
 /// # Errors
 /// A range that is not positive and finite, a search radius that is not
-/// finite and non-negative, a target that does not fit the image, or a view
+/// finite and non-negative (or larger than the image's larger side, or over
+/// [`Limit::SearchPx`](crate::limits::Limit::SearchPx)), a target that does not fit the image, or a view
 /// that sees less than half of the target at every shift.
 pub fn estimate_corrections(
     set: &ElementalSet,
@@ -73,7 +74,16 @@ pub fn estimate_corrections(
             expected: "a finite non-negative number of pixels",
         });
     }
+    crate::limits::check_span("search_px", opts.search_px, crate::limits::Limit::SearchPx)?;
     let (w, h) = set.size();
+    // A shift beyond the image puts the whole target outside the view: no use searching there.
+    if opts.search_px > w.max(h) as f64 {
+        return Err(IntegralError::Parameter {
+            field: "search_px",
+            value: format!("{} (the image is {w}x{h})", opts.search_px),
+            expected: "at most the image's larger side, in pixels",
+        });
+    }
     if !target.fits(w, h) {
         return Err(IntegralError::Outside { what: "target", rect: target, width: w, height: h });
     }
@@ -383,5 +393,17 @@ mod tests {
         // At 0.05 m the views sample 20 m·… px away: nothing of the target is seen.
         let e = estimate_corrections(&set, Rect::new(10, 10, 20, 10), 0.05, &o).unwrap_err().to_string();
         assert!(e.contains("v1"), "{e}");
+        // A search that would never end is refused at once.
+        let t = std::time::Instant::now();
+        let huge = CorrectionOptions { search_px: 1e300, ..o };
+        let e = estimate_corrections(&set, Rect::new(10, 10, 20, 10), 50.0, &huge).unwrap_err().to_string();
+        assert!(e.contains("search_px") && e.contains("search_px="), "{e}");
+        let wide = CorrectionOptions { search_px: 1000.0, ..o };
+        let e = estimate_corrections(&set, Rect::new(10, 10, 20, 10), 50.0, &wide).unwrap_err().to_string();
+        assert!(e.contains("search_px is 1000 (the image is 96x64)"), "{e}");
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+        // A target whose corner wraps around usize is outside, not a panic; named without Debug output.
+        let e = estimate_corrections(&set, Rect::new(usize::MAX - 5, 0, 10, 10), 50.0, &o).unwrap_err().to_string();
+        assert!(e.contains("does not fit") && !e.contains("Rect"), "{e}");
     }
 }

@@ -71,15 +71,21 @@ impl PosedSet {
             |v| &v.name,
             |v| {
                 let p = &v.camera_from_world;
-                if p.rotation.iter().chain(p.translation.iter()).all(|c| c.is_finite()) {
-                    Ok(())
-                } else {
-                    Err(IntegralError::Parameter {
+                if !p.rotation.iter().chain(p.translation.iter()).all(|c| c.is_finite()) {
+                    return Err(IntegralError::Parameter {
                         field: "view pose",
                         value: v.name.clone(),
                         expected: "a finite rotation and translation",
-                    })
+                    });
                 }
+                if let Some(why) = not_a_rotation(&p.rotation) {
+                    return Err(IntegralError::Parameter {
+                        field: "view pose",
+                        value: format!("{}: {why}", v.name),
+                        expected: "a rotation (orthonormal, determinant +1)",
+                    });
+                }
+                Ok(())
             },
         )?;
         if !(self.f_px.is_finite() && self.f_px > 0.0) {
@@ -113,6 +119,29 @@ impl PosedSet {
     }
 }
 
+/// Largest deviation from orthonormality (`max |RᵀR − I|`) and from a
+/// determinant of +1 accepted as a rotation: poses are stored with 6–9
+/// significant digits.
+pub const ROTATION_TOLERANCE: f64 = 1e-4;
+
+/// Why `r` is not a rotation (within [`ROTATION_TOLERANCE`]), or `None` when it is one.
+///
+/// An all-zero matrix, a scaled, sheared or mirrored one and NaN entries are not.
+#[must_use]
+pub fn not_a_rotation(r: &nalgebra::Matrix3<f64>) -> Option<String> {
+    if !r.iter().all(|c| c.is_finite()) {
+        return Some("the rotation has a non-finite entry".into());
+    }
+    let off = (r.transpose() * r - nalgebra::Matrix3::identity()).amax();
+    let det = r.determinant();
+    if off > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
+        return Some(format!(
+            "the rotation is not orthonormal with determinant +1 (max |RᵀR − I| = {off:.3e}, det {det:.6})"
+        ));
+    }
+    None
+}
+
 /// Reconstructs the reference grid on the world plane `n·X = d`
 /// (`plane_normal_world` need not be unit length; `plane_offset` is `d` for
 /// the normal as given, metres): per reference pixel, the mean over the views
@@ -122,8 +151,9 @@ impl PosedSet {
 /// nearest pixel.
 ///
 /// # Errors
-/// An invalid set ([`PosedSet::validate`]), a zero or non-finite normal or a
-/// non-finite offset.
+/// An invalid set ([`PosedSet::validate`], which refuses a pose whose
+/// rotation is not a rotation), a zero or non-finite normal or a non-finite
+/// offset.
 pub fn reconstruct_on_plane(
     set: &PosedSet,
     plane_normal_world: Vector3<f64>,
@@ -135,7 +165,7 @@ pub fn reconstruct_on_plane(
     if !(norm.is_finite() && norm > 0.0) {
         return Err(IntegralError::Parameter {
             field: "plane normal",
-            value: format!("{plane_normal_world:?}"),
+            value: format!("({}, {}, {})", plane_normal_world.x, plane_normal_world.y, plane_normal_world.z),
             expected: "a non-zero finite vector",
         });
     }
@@ -318,5 +348,16 @@ mod tests {
         let mut bad = set.clone();
         bad.reference = 5;
         assert!(reconstruct_on_plane(&bad, Vector3::z(), 1.0, &ReconstructOptions::default()).is_err());
+        // An all-zero rotation (and a NaN one) is refused, not reconstructed into nothing.
+        for r in [Matrix3::zeros(), Matrix3::from_element(f64::NAN), Matrix3::identity() * 1.5] {
+            let mut bad = set.clone();
+            bad.views[1].camera_from_world.rotation = r;
+            let e = reconstruct_on_plane(&bad, Vector3::z(), 10.0, &ReconstructOptions::default()).unwrap_err();
+            assert!(e.to_string().contains("v1"), "{e}");
+        }
+        let e = reconstruct_on_plane(&set, Vector3::new(f64::NAN, 0.0, 1.0), 1.0, &ReconstructOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("(NaN, 0, 1)") && !e.contains('['), "{e}");
     }
 }

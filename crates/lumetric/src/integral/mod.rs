@@ -63,12 +63,32 @@ impl Rect {
         Self { x0, y0, width, height }
     }
 
-    /// Whether the rectangle is non-empty and lies inside a `w`×`h` image.
+    /// Whether the rectangle is non-empty and lies inside a `w`×`h` image
+    /// (overflow-safe: a corner past `usize::MAX` does not fit).
     #[must_use]
     pub fn fits(&self, w: usize, h: usize) -> bool {
-        self.width > 0 && self.height > 0 && self.x0 + self.width <= w && self.y0 + self.height <= h
+        self.width > 0
+            && self.height > 0
+            && self.x0.checked_add(self.width).is_some_and(|x1| x1 <= w)
+            && self.y0.checked_add(self.height).is_some_and(|y1| y1 <= h)
+    }
+
+    /// Number of pixels, `None` when `width × height` overflows.
+    #[must_use]
+    pub fn area(&self) -> Option<usize> {
+        self.width.checked_mul(self.height)
     }
 }
+
+/// `X,Y WxH (x,y w×h)`: the form the CLI's `X,Y,W,H` flags take, for messages.
+impl std::fmt::Display for Rect {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{},{} {}x{} (x,y w×h)", self.x0, self.y0, self.width, self.height)
+    }
+}
+
+/// Most views of one set: the overlap count `O(x, y)` is 16-bit.
+pub const MAX_VIEWS: usize = u16::MAX as usize;
 
 /// Why an integral-imaging operation could not be done.
 #[derive(Debug, thiserror::Error)]
@@ -81,8 +101,9 @@ pub enum IntegralError {
         /// Views given.
         views: usize,
     },
-    /// An image differs in size from the first.
-    #[error("elemental image {name} is {width}x{height}, the set is {set_width}x{set_height}")]
+    /// An image differs in size from the others (the one named is the odd one:
+    /// it differs from the size most views have).
+    #[error("elemental image {name} is {width}x{height}, the other views are {set_width}x{set_height}")]
     Size {
         /// The view's name.
         name: String,
@@ -106,7 +127,7 @@ pub enum IntegralError {
         expected: &'static str,
     },
     /// A rectangle does not fit the image.
-    #[error("{what} {rect:?} does not fit inside the {width}x{height} image")]
+    #[error("{what} {rect} does not fit inside the {width}x{height} image")]
     Outside {
         /// What the rectangle is (e.g. "template").
         what: &'static str,
@@ -118,7 +139,7 @@ pub enum IntegralError {
         height: usize,
     },
     /// A view does not see enough of a target to be matched.
-    #[error("view {name} sees less than half of the {what} {rect:?} at every shift searched")]
+    #[error("view {name} sees less than half of the {what} {rect} at every shift searched")]
     Unseen {
         /// The view's name.
         name: String,
@@ -135,6 +156,12 @@ pub enum IntegralError {
         /// What is wrong, naming the field.
         why: String,
     },
+    /// A message that already names its file (a TOML error as `FILE:LINE:COL: reason`, an unreadable text file).
+    #[error("{0}")]
+    File(String),
+    /// A number over the limits policy ([`crate::limits`]).
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// Elemental images with their camera positions and optics.
@@ -160,7 +187,15 @@ pub(crate) fn check_views<V>(
     if images.is_empty() || images.len() != views.len() {
         return Err(IntegralError::Count { images: images.len(), views: views.len() });
     }
-    let (w, h) = images[0].size();
+    if views.len() > MAX_VIEWS {
+        return Err(IntegralError::Parameter {
+            field: "views",
+            value: views.len().to_string(),
+            expected: "at most 65535 views (the overlap count is 16-bit)",
+        });
+    }
+    let sizes: Vec<(usize, usize)> = images.iter().map(Image::size).collect();
+    let (w, h) = common_size(&sizes);
     if w == 0 || h == 0 {
         return Err(IntegralError::Parameter {
             field: "image size",
@@ -181,6 +216,17 @@ pub(crate) fn check_views<V>(
         each(v)?;
     }
     Ok(())
+}
+
+/// The size most of `sizes` have (the first of them on a tie), so that the
+/// odd image out is the one blamed, not the majority. `(0, 0)` for none.
+pub(crate) fn common_size(sizes: &[(usize, usize)]) -> (usize, usize) {
+    // size -> (count, first index)
+    let mut counts: std::collections::HashMap<(usize, usize), (usize, usize)> = std::collections::HashMap::new();
+    for (i, s) in sizes.iter().enumerate() {
+        counts.entry(*s).or_insert((0, i)).0 += 1;
+    }
+    counts.into_iter().max_by(|a, b| a.1 .0.cmp(&b.1 .0).then(b.1 .1.cmp(&a.1 .1))).map_or((0, 0), |(s, _)| s)
 }
 
 impl ElementalSet {
@@ -206,7 +252,10 @@ impl ElementalSet {
                 } else {
                     Err(IntegralError::Parameter {
                         field: "view position",
-                        value: format!("{} at {:?} + {:?} px", v.name, v.position_m, v.correction_px),
+                        value: format!(
+                            "{} at ({}, {}) m + ({}, {}) px",
+                            v.name, v.position_m[0], v.position_m[1], v.correction_px[0], v.correction_px[1]
+                        ),
                         expected: "finite metres and pixels",
                     })
                 }
@@ -380,5 +429,41 @@ mod tests {
         assert!(ElementalSet::new(images.clone(), views.clone(), 0.0, 1e-5, 0).is_err());
         assert!(ElementalSet::new(images.clone(), views.clone(), 0.1, 1e-5, 3).is_err());
         assert!(ElementalSet::new(images, views[..2].to_vec(), 0.1, 1e-5, 0).is_err());
+    }
+
+    #[test]
+    fn the_odd_image_is_named_not_the_majority() {
+        // The first image is the odd one: the second must not be blamed.
+        let mut images: Vec<Image<f32>> = (0..4).map(|_| Image::new(8, 6, 0.0f32)).collect();
+        images[0] = Image::new(5, 6, 0.0);
+        let views: Vec<View> = (0..4)
+            .map(|k| View { name: format!("v{k}"), position_m: [k as f64, 0.0], correction_px: [0.0; 2] })
+            .collect();
+        let e = ElementalSet::new(images, views, 0.1, 1e-5, 0).unwrap_err().to_string();
+        assert_eq!(e, "elemental image v0 is 5x6, the other views are 8x6");
+        assert_eq!(common_size(&[(1, 1), (2, 2)]), (1, 1), "a tie goes to the first");
+        assert_eq!(common_size(&[(1, 1), (2, 2), (2, 2)]), (2, 2));
+    }
+
+    #[test]
+    fn rects_never_overflow_and_print_without_debug() {
+        let r = Rect::new(usize::MAX - 2, 0, 64, 64);
+        assert!(!r.fits(128, 96), "x + width wraps");
+        assert!(!Rect::new(0, usize::MAX, 1, 2).fits(128, 96));
+        assert!(Rect::new(64, 32, 64, 64).fits(128, 96));
+        assert_eq!(Rect::new(usize::MAX, usize::MAX, usize::MAX, 2).area(), None);
+        let e = IntegralError::Outside { what: "template", rect: Rect::new(80, 40, 64, 64), width: 128, height: 96 };
+        assert_eq!(e.to_string(), "template 80,40 64x64 (x,y w×h) does not fit inside the 128x96 image");
+    }
+
+    #[test]
+    fn non_finite_positions_are_refused_without_debug_output() {
+        let images: Vec<Image<f32>> = (0..2).map(|_| Image::new(8, 6, 0.0f32)).collect();
+        let views = vec![
+            View { name: "a".into(), position_m: [0.0, 0.0], correction_px: [0.0; 2] },
+            View { name: "b".into(), position_m: [f64::NAN, 0.0], correction_px: [0.0; 2] },
+        ];
+        let e = ElementalSet::new(images, views, 0.1, 1e-5, 0).unwrap_err().to_string();
+        assert!(e.contains("b at (NaN, 0) m") && !e.contains('['), "{e}");
     }
 }

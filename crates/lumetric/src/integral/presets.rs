@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::homography::{PosedSet, PosedView};
+use super::homography::{not_a_rotation, PosedSet, PosedView};
 use super::manifest::read_all;
 use super::{ElementalSet, IntegralError, View};
 use crate::geom::camera::Pose;
@@ -99,7 +99,8 @@ impl HciParams {
         };
         let count = |key: &str| -> Result<usize, IntegralError> {
             let v = num(key)?;
-            if v >= 1.0 && v.fract() == 0.0 {
+            // Bounded so that the cast is exact; sizes are checked against the images later.
+            if (1.0..=f64::from(u32::MAX)).contains(&v) && v.fract() == 0.0 {
                 Ok(v as usize)
             } else {
                 Err(err(path, format!("{key} is {v}, expected a positive whole number")))
@@ -121,12 +122,30 @@ impl HciParams {
         let focus_distance_m = positive("extrinsics.focus_distance_m")?;
         let num_cams_x = count("extrinsics.num_cams_x")?;
         let num_cams_y = count("extrinsics.num_cams_y")?;
-        let f_px = focal_mm / (sensor_mm / width_px as f64);
-        let offset_px = baseline_mm * 1e-3 * f_px / focus_distance_m;
-        let disp_range = match (num("meta.disp_min"), num("meta.disp_max")) {
-            (Ok(a), Ok(b)) => Some([a, b]),
+        // Optional, but when given they must be numbers.
+        let optional = |key: &str| -> Result<Option<f64>, IntegralError> {
+            if !kv.contains_key(key) {
+                return Ok(None);
+            }
+            let v = num(key)?;
+            if v.is_finite() {
+                Ok(Some(v))
+            } else {
+                Err(err(path, format!("{key} is {v}, expected a finite number")))
+            }
+        };
+        let disp_range = match (optional("meta.disp_min")?, optional("meta.disp_max")?) {
+            (Some(a), Some(b)) => Some([a, b]),
             _ => None,
         };
+        let f_px = focal_mm / (sensor_mm / width_px as f64);
+        let offset_px = baseline_mm * 1e-3 * f_px / focus_distance_m;
+        if !(f_px.is_finite() && f_px > 0.0 && offset_px.is_finite()) {
+            return Err(err(
+                path,
+                format!("focal_length_mm {focal_mm}, sensor_size_mm {sensor_mm} and baseline_mm {baseline_mm} give a focal length of {f_px} px and a disparity offset of {offset_px} px, expected finite ones"),
+            ));
+        }
         Ok(Self {
             focal_mm,
             sensor_mm,
@@ -192,7 +211,7 @@ pub struct HciSet {
 /// the views'.
 pub fn hci(dir: &Path, views: HciViews) -> Result<HciSet, IntegralError> {
     let cfg = dir.join("parameters.cfg");
-    let text = std::fs::read_to_string(&cfg).map_err(|e| err(&cfg, format!("cannot read: {e}")))?;
+    let text = crate::limits::read_text(&cfg).map_err(|e| IntegralError::File(e.to_string()))?;
     let params = HciParams::parse(&cfg, &text)?;
     if params.num_cams_x != 9 || params.num_cams_y != 9 {
         return Err(err(&cfg, format!("a {}x{} camera grid, expected 9x9", params.num_cams_x, params.num_cams_y)));
@@ -207,7 +226,21 @@ pub fn hci(dir: &Path, views: HciViews) -> Result<HciSet, IntegralError> {
     let p = params.baseline_mm * 1e-3;
     let names: Vec<String> = cams.iter().map(|(r, c)| format!("input_Cam{:03}.png", 9 * r + c)).collect();
     let paths: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
-    let images = read_all(&paths)?;
+    let images = read_all(&paths, &dir.display().to_string())?;
+    if let Some(img) = images.first() {
+        if img.size() != (params.width_px, params.height_px) {
+            return Err(err(
+                &cfg,
+                format!(
+                    "image_resolution_x_px = {}, image_resolution_y_px = {}, but the views are {}x{}",
+                    params.width_px,
+                    params.height_px,
+                    img.width(),
+                    img.height()
+                ),
+            ));
+        }
+    }
     let elemental: Vec<View> = cams
         .iter()
         .zip(&names)
@@ -224,6 +257,13 @@ pub fn hci(dir: &Path, views: HciViews) -> Result<HciSet, IntegralError> {
     let set = ElementalSet::new(images, elemental, params.focal_mm * 1e-3, params.pixel_pitch_m(), reference)
         .map_err(|e| err(dir, e.to_string()))?;
     let gt_path = dir.join("gt_disp_lowres.pfm");
+    // The header's size is checked against the views' before the reader sizes a buffer from it.
+    if let Some((gw, gh)) = pfm_header_size(&gt_path) {
+        if Some((gw, gh)) != u64::try_from(set.size().0).ok().zip(u64::try_from(set.size().1).ok()) {
+            let (w, h) = set.size();
+            return Err(err(&gt_path, format!("ground truth is {gw}x{gh}, the views are {w}x{h}")));
+        }
+    }
     // read_pfm already flips the file's bottom-to-top rows.
     let gt_disparity = crate::io::read_pfm(&gt_path).map_err(|e| err(&gt_path, e.to_string()))?;
     if gt_disparity.size() != set.size() {
@@ -234,6 +274,20 @@ pub fn hci(dir: &Path, views: HciViews) -> Result<HciSet, IntegralError> {
         ));
     }
     Ok(HciSet { set, gt_disparity, params })
+}
+
+/// The width and height in a PFM file's header (its first 256 bytes), if they parse.
+fn pfm_header_size(path: &Path) -> Option<(u64, u64)> {
+    use std::io::Read;
+    let mut head = Vec::with_capacity(256);
+    std::fs::File::open(path).ok()?.take(256).read_to_end(&mut head).ok()?;
+    let text = String::from_utf8_lossy(&head);
+    let mut tokens = text.split_ascii_whitespace();
+    let magic = tokens.next()?;
+    if magic != "Pf" && magic != "PF" {
+        return None;
+    }
+    Some((tokens.next()?.parse().ok()?, tokens.next()?.parse().ok()?))
 }
 
 /// VCR camera pitch, metres.
@@ -266,7 +320,7 @@ pub fn vcr(dir: &Path) -> Result<ElementalSet, IntegralError> {
         }
     }
     let paths: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
-    let images = read_all(&paths)?;
+    let images = read_all(&paths, &dir.display().to_string())?;
     ElementalSet::new(images, views, VCR_FOCAL_M, VCR_PIXEL_PITCH_M, 12).map_err(|e| err(dir, e.to_string()))
 }
 
@@ -295,13 +349,50 @@ pub fn aos(dir: &Path, frames: RangeInclusive<usize>, fov_deg: f64) -> Result<Po
             expected: "a field of view between 0 and 180 degrees",
         });
     }
-    let text = std::fs::read_to_string(&json_path).map_err(|e| err(&json_path, format!("cannot read: {e}")))?;
-    let root: serde_json::Value = serde_json::from_str(&text).map_err(|e| err(&json_path, e.to_string()))?;
-    let entries = root.get("images").and_then(|v| v.as_array()).ok_or_else(|| err(&json_path, "no 'images' array"))?;
+    let text = crate::limits::read_text(&json_path).map_err(|e| IntegralError::File(e.to_string()))?;
+    let (names, views) = parse_aos_poses(&text, &json_path, frames.clone())?;
+    let (first, last) = (*frames.start(), *frames.end());
+    let img_dir = dir.join("images_ldr");
+    let paths: Vec<PathBuf> = names.iter().map(|n| img_dir.join(n)).collect();
+    let images = read_all(&paths, &img_dir.display().to_string())?;
+    let (w, h) = images.first().map_or((0, 0), Image::size);
+    let f_px = (w as f64 / 2.0) / (fov_deg.to_radians() / 2.0).tan();
+    let set = PosedSet {
+        images,
+        views,
+        f_px,
+        cx: (w as f64 - 1.0) / 2.0,
+        cy: (h as f64 - 1.0) / 2.0,
+        reference: (last - first) / 2,
+    };
+    set.validate().map_err(|e| match e {
+        e @ IntegralError::Size { .. } => e,
+        e => err(dir, e.to_string()),
+    })?;
+    Ok(set)
+}
+
+/// Parses the AOS poses file's `text` (`path` names it in messages): the
+/// image names (`<stem>.png`) and posed views of entries `frames`. The entry
+/// point for fuzzing the poses format.
+///
+/// # Errors
+/// Malformed JSON, a missing or non-numeric entry, a range outside the
+/// entries or over [`Limit::Views`](crate::limits::Limit::Views), or a pose
+/// whose rotation is not a rotation (an all-zero matrix, say), naming the entry.
+pub fn parse_aos_poses(
+    text: &str,
+    path: &Path,
+    frames: RangeInclusive<usize>,
+) -> Result<(Vec<String>, Vec<PosedView>), IntegralError> {
+    let json_path = path;
+    let root: serde_json::Value = serde_json::from_str(text).map_err(|e| err(json_path, e.to_string()))?;
+    let entries = root.get("images").and_then(|v| v.as_array()).ok_or_else(|| err(json_path, "no 'images' array"))?;
     let (first, last) = (*frames.start(), *frames.end());
     if first > last || last >= entries.len() {
-        return Err(err(&json_path, format!("frames {first}..={last}, the file has {} entries", entries.len())));
+        return Err(err(json_path, format!("frames {first}..={last}, the file has {} entries", entries.len())));
     }
+    crate::limits::check_count("--frames", last - first + 1, crate::limits::Limit::Views)?;
     let mut names = Vec::new();
     let mut views = Vec::new();
     for (i, e) in entries.iter().enumerate().take(last + 1).skip(first) {
@@ -335,26 +426,15 @@ pub fn aos(dir: &Path, frames: RangeInclusive<usize>, fov_deg: f64) -> Result<Po
             }
         }
         let rotation = Matrix3::new(a[0][0], a[0][1], a[0][2], a[1][0], a[1][1], a[1][2], a[2][0], a[2][1], a[2][2]);
+        if let Some(why) = not_a_rotation(&rotation) {
+            return Err(err(json_path, format!("images[{i}].M3x4 ({file}): {why}")));
+        }
         let translation = Vector3::new(a[0][3], a[1][3], a[2][3]);
         let name = format!("{stem}.png");
         views.push(PosedView { name: name.clone(), camera_from_world: Pose::new(rotation, translation) });
         names.push(name);
     }
-    let img_dir = dir.join("images_ldr");
-    let paths: Vec<PathBuf> = names.iter().map(|n| img_dir.join(n)).collect();
-    let images = read_all(&paths)?;
-    let (w, h) = images[0].size();
-    let f_px = (w as f64 / 2.0) / (fov_deg.to_radians() / 2.0).tan();
-    let set = PosedSet {
-        images,
-        views,
-        f_px,
-        cx: (w as f64 - 1.0) / 2.0,
-        cy: (h as f64 - 1.0) / 2.0,
-        reference: (last - first) / 2,
-    };
-    set.validate().map_err(|e| err(dir, e.to_string()))?;
-    Ok(set)
+    Ok((names, views))
 }
 
 #[cfg(test)]
@@ -377,6 +457,58 @@ mod tests {
         }
         let e = HciParams::parse(Path::new("parameters.cfg"), &CFG.replace("baseline_mm = 30.0", "")).unwrap_err();
         assert!(e.to_string().contains("baseline_mm"), "{e}");
+    }
+
+    #[test]
+    fn hci_garbage_numbers_are_refused() {
+        let bad = |from: &str, to: &str| {
+            assert!(CFG.contains(from), "{from}");
+            HciParams::parse(Path::new("parameters.cfg"), &CFG.replace(from, to)).unwrap_err().to_string()
+        };
+        let e = bad("baseline_mm = 30.0", "baseline_mm = nan");
+        assert!(e.contains("extrinsics.baseline_mm is NaN"), "{e}");
+        let e = bad("focal_length_mm = 100.0", "focal_length_mm = inf");
+        assert!(e.contains("focal_length_mm is inf"), "{e}");
+        let e = bad("image_resolution_x_px = 512", "image_resolution_x_px = 1e300");
+        assert!(e.contains("image_resolution_x_px") && e.contains("positive whole number"), "{e}");
+        let e = bad("num_cams_x = 9", "num_cams_x = 9.5");
+        assert!(e.contains("num_cams_x is 9.5"), "{e}");
+        let e = bad("disp_min = -1.7", "disp_min = nan");
+        assert!(e.contains("meta.disp_min is NaN"), "{e}");
+        let e = bad("disp_max = 0.7", "disp_max = lots");
+        assert!(e.contains("meta.disp_max is 'lots'"), "{e}");
+        // Each positive, but the focal length in pixels overflows.
+        let e = bad("sensor_size_mm = 35.0", "sensor_size_mm = 1e-320");
+        assert!(e.contains("expected finite ones"), "{e}");
+    }
+
+    #[test]
+    fn hci_views_must_match_the_parameters_and_the_ground_truth() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = CFG
+            .replace("image_resolution_x_px = 512", "image_resolution_x_px = 16")
+            .replace("image_resolution_y_px = 512", "image_resolution_y_px = 8");
+        std::fs::write(dir.path().join("parameters.cfg"), &cfg).unwrap();
+        for k in 36..=44 {
+            crate::io::image_io::write_png_u8(
+                &dir.path().join(format!("input_Cam{k:03}.png")),
+                &Image::new(16, 8, 9u8),
+            )
+            .unwrap();
+        }
+        // A PFM header whose size (and byte count) would wrap: refused from the header.
+        std::fs::write(dir.path().join("gt_disp_lowres.pfm"), b"Pf\n18446744073709551615 4611686018427387905\n-1\n")
+            .unwrap();
+        let e = hci(dir.path(), HciViews::Row).unwrap_err().to_string();
+        assert!(
+            e.contains(
+                "gt_disp_lowres.pfm: ground truth is 18446744073709551615x4611686018427387905, the views are 16x8"
+            ),
+            "{e}"
+        );
+        std::fs::write(dir.path().join("parameters.cfg"), cfg.replace("= 16", "= 32")).unwrap();
+        let e = hci(dir.path(), HciViews::Row).unwrap_err().to_string();
+        assert!(e.contains("image_resolution_x_px = 32") && e.contains("the views are 16x8"), "{e}");
     }
 
     #[test]
@@ -438,6 +570,21 @@ mod tests {
         assert!((s.images[0].as_slice()[0] - 128.0 / 255.0).abs() < 1e-6);
         let e = aos(dir.path(), 0..=2, 90.0).unwrap_err().to_string();
         assert!(e.contains("images[2].M3x4[2][3]"), "{e}");
+        // An all-zero rotation, a scaled one and a mirror are not rotations.
+        let p = Path::new("poses_first30.json");
+        for (m, what) in [
+            ("[[0,0,0,1],[0,0,0,2],[0,0,0,3]]", "all zero"),
+            ("[[2,0,0,1],[0,2,0,2],[0,0,2,3]]", "scaled"),
+            ("[[-1,0,0,1],[0,1,0,2],[0,0,1,3]]", "mirrored"),
+        ] {
+            let text = format!(r#"{{"images": [{{"imagefile": "a.tiff", "M3x4": {m}}}]}}"#);
+            let e = parse_aos_poses(&text, p, 0..=0).unwrap_err().to_string();
+            assert!(e.starts_with("poses_first30.json: images[0].M3x4 (a.tiff): the rotation is not"), "{what}: {e}");
+        }
+        let ok = r#"{"images": [{"imagefile": "a.tiff", "M3x4": [[1,0,0,1],[0,1,0,2],[0,0,1,3]]}]}"#;
+        assert_eq!(parse_aos_poses(ok, p, 0..=0).unwrap().0, vec!["a.png".to_string()]);
+        let e = parse_aos_poses(ok, p, 0..=usize::MAX).unwrap_err().to_string();
+        assert!(e.contains("the file has 1 entries"), "{e}");
         assert!(aos(dir.path(), 1..=5, 90.0).is_err());
         assert!(aos(dir.path(), 0..=1, 0.0).is_err());
     }

@@ -164,6 +164,11 @@ pub fn range_search(
     template: Rect,
     opts: &RangeSearchOptions,
 ) -> Result<RangeEstimate, IntegralError> {
+    // The template is checked before its mask is allocated from the caller's numbers.
+    let (w, h) = set.size();
+    if !template.fits(w, h) {
+        return Err(IntegralError::Outside { what: "template", rect: template, width: w, height: h });
+    }
     let mask = vec![true; template.width * template.height];
     range_search_masked(set, template, &mask, opts)
 }
@@ -202,6 +207,7 @@ pub(crate) fn validate_options(opts: &RangeSearchOptions) -> Result<(), Integral
     if opts.coarse_steps < 3 {
         return Err(param("coarse_steps", opts.coarse_steps, "at least 3"));
     }
+    crate::limits::check_count("coarse_steps", opts.coarse_steps, crate::limits::Limit::Steps)?;
     if !finite_pos(opts.tolerance_px) {
         return Err(param("tolerance_px", opts.tolerance_px, "a positive finite number of pixels"));
     }
@@ -217,7 +223,7 @@ fn validate(set: &ElementalSet, rect: Rect, mask: &[bool], opts: &RangeSearchOpt
     if !rect.fits(w, h) {
         return Err(IntegralError::Outside { what: "template", rect, width: w, height: h });
     }
-    if mask.len() != rect.width * rect.height {
+    if Some(mask.len()) != rect.area() {
         return Err(param("mask", format!("{} values", mask.len()), "one value per template pixel"));
     }
     if !mask.iter().any(|&m| m) {
@@ -396,6 +402,13 @@ impl<'a> Search<'a> {
         let o = self.opts;
         let d_lo = self.set.disparity_per_m(o.z_max_m);
         let d_hi = self.set.disparity_per_m(o.z_min_m);
+        if !(d_hi.is_finite() && d_lo > 0.0) {
+            return Err(param(
+                "z_min_m",
+                format!("{}..{} m", o.z_min_m, o.z_max_m),
+                "ranges whose disparity is finite and positive",
+            ));
+        }
         let n = o.coarse_steps;
         let step = (d_hi - d_lo) / (n - 1) as f64;
         let coarse: Vec<f64> = (0..n).map(|i| self.eval(d_lo + step * i as f64)).collect();
@@ -403,7 +416,7 @@ impl<'a> Search<'a> {
         if finite.is_empty() {
             return Err(param(
                 "template",
-                format!("{:?}", self.rect),
+                self.rect,
                 "a template the other views cover on at least half its pixels at some range",
             ));
         }
@@ -841,5 +854,23 @@ pub(crate) mod tests {
         let m = vec![false; 256];
         assert!(range_search_masked(&set, r, &m, &opts(10.0, 50.0)).unwrap_err().to_string().contains("mask"));
         assert!(range_search_masked(&set, r, &m[..10], &opts(10.0, 50.0)).is_err());
+    }
+
+    #[test]
+    fn overflowing_templates_and_counts_are_errors_not_panics() {
+        let set = rail_set(64, 32, 3, 0.02, 0.0, |x, y, _| tex_a(x, y));
+        let o = opts(10.0, 50.0);
+        // x + width wraps; width × height would overflow the mask's allocation.
+        for r in [Rect::new(usize::MAX - 2, 0, 16, 16), Rect::new(0, 0, usize::MAX, usize::MAX)] {
+            let e = range_search(&set, r, &o).unwrap_err().to_string();
+            assert!(e.starts_with("template ") && e.contains("(x,y w×h) does not fit") && !e.contains("Rect"), "{e}");
+        }
+        let e = range_search(&set, Rect::new(30, 4, 16, 16), &RangeSearchOptions { coarse_steps: usize::MAX, ..o })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("coarse_steps") && e.contains("--limit steps="), "{e}");
+        // A range so short that its disparity overflows.
+        let e = range_search(&set, Rect::new(30, 4, 16, 16), &opts(1e-320, 50.0)).unwrap_err().to_string();
+        assert!(e.contains("z_min_m") && e.contains("finite"), "{e}");
     }
 }

@@ -59,14 +59,20 @@ pub fn reconstruct_region(
     opts: &ReconstructOptions,
     out: &mut Image<f32>,
 ) -> Result<(), IntegralError> {
+    let (w, h) = set.size();
+    // Checked before the buffer is sized from the caller's rectangle.
+    if !rect.fits(w, h) {
+        return Err(IntegralError::Outside { what: "region", rect, width: w, height: h });
+    }
     if out.size() != (rect.width, rect.height) {
         *out = Image::new(rect.width, rect.height, 0.0);
     }
     region_into(set, z_m, rect, opts, out, None)
 }
 
-fn check_range(field: &'static str, index: Option<usize>, z_m: f64) -> Result<(), IntegralError> {
-    if z_m.is_finite() && z_m > 0.0 {
+fn check_range(set: &ElementalSet, field: &'static str, index: Option<usize>, z_m: f64) -> Result<(), IntegralError> {
+    // A range so short that the disparity overflows is as meaningless as 0.
+    if z_m.is_finite() && z_m > 0.0 && set.disparity_per_m(z_m).is_finite() {
         return Ok(());
     }
     Err(IntegralError::Parameter {
@@ -84,14 +90,17 @@ fn check_range(field: &'static str, index: Option<usize>, z_m: f64) -> Result<()
 ///
 /// # Errors
 /// Any range that is not positive and finite (every range is checked before
-/// any work; the message names the entry).
+/// any work; the message names the entry), or more ranges than
+/// [`Limit::Planes`](crate::limits::Limit::Planes) allows (every plane is held
+/// in memory; stream [`reconstruct`] calls instead for long stacks).
 pub fn focal_stack(
     set: &ElementalSet,
     ranges_m: &[f64],
     opts: &ReconstructOptions,
 ) -> Result<Vec<Reconstruction>, IntegralError> {
+    crate::limits::check_count("focal stack ranges", ranges_m.len(), crate::limits::Limit::Planes)?;
     for (i, &z) in ranges_m.iter().enumerate() {
-        check_range("ranges_m", Some(i), z)?;
+        check_range(set, "ranges_m", Some(i), z)?;
     }
     ranges_m.iter().map(|&z| reconstruct(set, z, opts)).collect()
 }
@@ -117,7 +126,7 @@ fn region_into(
     out: &mut Image<f32>,
     overlap: Option<&mut Image<u16>>,
 ) -> Result<(), IntegralError> {
-    check_range("range", None, z_m)?;
+    check_range(set, "range", None, z_m)?;
     let (w, h) = set.size();
     if !rect.fits(w, h) {
         return Err(IntegralError::Outside { what: "region", rect, width: w, height: h });
@@ -354,6 +363,9 @@ pub(crate) fn region_oracle(set: &ElementalSet, offsets: &[[f64; 2]], rect: Rect
 #[must_use]
 pub fn bilinear(img: &Image<f32>, x: f64, y: f64) -> Option<f32> {
     let (w, h) = img.size();
+    if w == 0 || h == 0 {
+        return None;
+    }
     if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {
         return None;
     }
@@ -498,6 +510,25 @@ mod tests {
         let e = focal_stack(&set, &[30.0, f64::NAN, 55.0], &opts).unwrap_err().to_string();
         assert!(e.contains("ranges_m") && e.contains("entry 1"), "{e}");
         assert!(focal_stack(&set, &[], &opts).unwrap().is_empty());
+        // More planes than the limit are refused before any is computed.
+        let many = vec![40.0; 5000];
+        let e = focal_stack(&set, &many, &opts).unwrap_err().to_string();
+        assert!(e.contains("5000 planes is over the limit") && e.contains("--limit planes="), "{e}");
+        // A positive range whose disparity overflows.
+        assert!(reconstruct(&set, 1e-320, &opts).is_err());
+    }
+
+    #[test]
+    fn a_huge_region_is_refused_before_its_buffer_is_allocated() {
+        let (set, _) = plane_rail(40.0, 4);
+        let mut out = Image::new(1, 1, 0.0);
+        let opts = ReconstructOptions::default();
+        for r in [Rect::new(0, 0, usize::MAX / 2, 4), Rect::new(usize::MAX, 0, 2, 2)] {
+            let e = reconstruct_region(&set, 37.0, r, &opts, &mut out).unwrap_err().to_string();
+            assert!(e.contains("region") && e.contains("does not fit"), "{e}");
+        }
+        assert_eq!(out.size(), (1, 1));
+        assert_eq!(bilinear(&Image::new(0, 0, 0.0), 0.0, 0.0), None);
     }
 
     #[test]

@@ -58,7 +58,9 @@ pub struct Segmentation {
 ///
 /// # Errors
 /// An empty image, a non-finite pixel, or options out of their domain
-/// (negative or non-finite sigma, `h_fraction` outside `[0, 1]`, zero `max_segments`).
+/// (negative or non-finite sigma, a kernel of more taps than
+/// [`Limit::KernelTaps`](crate::limits::Limit::KernelTaps), `h_fraction`
+/// outside `[0, 1]`, zero `max_segments`).
 pub fn segment(image: &Image<f32>, opts: &WatershedOptions) -> Result<Segmentation, IntegralError> {
     let (w, h) = image.size();
     let param = |field, value: String, expected| IntegralError::Parameter { field, value, expected };
@@ -71,6 +73,8 @@ pub fn segment(image: &Image<f32>, opts: &WatershedOptions) -> Result<Segmentati
     if !(opts.smooth_sigma_px.is_finite() && opts.smooth_sigma_px >= 0.0) {
         return Err(param("smooth_sigma_px", opts.smooth_sigma_px.to_string(), "a finite sigma ≥ 0"));
     }
+    // The Gaussian's 2·⌈3σ⌉ + 1 taps, checked before the kernel is built.
+    crate::limits::check_span("smooth_sigma_px", kernel_taps(opts.smooth_sigma_px), crate::limits::Limit::KernelTaps)?;
     if !(0.0..=1.0).contains(&opts.h_fraction) {
         return Err(param("h_fraction", opts.h_fraction.to_string(), "a fraction in [0, 1]"));
     }
@@ -138,6 +142,16 @@ pub fn segment(image: &Image<f32>, opts: &WatershedOptions) -> Result<Segmentati
     let labels =
         Image::from_vec(w, h, labels).map_err(|_| param("image", format!("{w}x{h}"), "a consistent label buffer"))?;
     Ok(Segmentation { labels, count, areas, bboxes })
+}
+
+/// Taps of the Gaussian kernel of `sigma` px: `2·⌈3σ⌉ + 1` (1 for no smoothing).
+#[must_use]
+pub fn kernel_taps(sigma: f64) -> f64 {
+    if sigma > 0.0 {
+        2.0 * (3.0 * sigma).ceil() + 1.0
+    } else {
+        1.0
+    }
 }
 
 /// Separable Gaussian blur, edges clamped; `sigma = 0` copies.
@@ -326,5 +340,20 @@ mod tests {
         assert!(segment(&img, &WatershedOptions::default()).unwrap_err().to_string().contains("(3, 3)"));
         let bad = WatershedOptions { h_fraction: 2.0, ..WatershedOptions::default() };
         assert!(segment(&three_rects(0.0), &bad).unwrap_err().to_string().contains("h_fraction"));
+    }
+
+    #[test]
+    fn a_huge_or_nan_sigma_is_refused_before_the_kernel_is_built() {
+        let t = std::time::Instant::now();
+        let huge = WatershedOptions { smooth_sigma_px: 1e9, ..WatershedOptions::default() };
+        let e = segment(&three_rects(0.0), &huge).unwrap_err().to_string();
+        assert!(e.contains("smooth_sigma_px: 6000000001 taps is over the limit") && e.contains("kernel_taps"), "{e}");
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+        for s in [f64::NAN, -1.0, f64::INFINITY] {
+            let bad = WatershedOptions { smooth_sigma_px: s, ..WatershedOptions::default() };
+            assert!(segment(&three_rects(0.0), &bad).unwrap_err().to_string().contains("smooth_sigma_px"), "{s}");
+        }
+        assert_eq!(kernel_taps(1.0), 7.0);
+        assert_eq!(kernel_taps(0.0), 1.0);
     }
 }
