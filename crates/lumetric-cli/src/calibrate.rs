@@ -1,7 +1,7 @@
 //! `lumetric calibrate`: projector response (linearisation LUT), sensitivity, rig and camera.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
@@ -11,9 +11,11 @@ use lumetric::calib::{
 };
 use lumetric::codec::Axis;
 use lumetric::hw::{ProCam, UniformLevelReplay};
+use lumetric::limits::{self, Limit};
 use serde_json::json;
 
-use crate::util::{parse_size, prepare_out_dir, write_json};
+use crate::outdir::{InputGuard, OutDir};
+use crate::util::{parse_size, write_json};
 
 /// `lumetric calibrate` subcommands.
 #[derive(Debug, Subcommand)]
@@ -55,34 +57,75 @@ pub fn run(cmd: &CalibrateCommand) -> Result<()> {
     }
 }
 
-fn replay_from_folder(dir: &std::path::Path, projector: (u32, u32)) -> Result<UniformLevelReplay> {
+/// The frames of a folder of `level_NNN` images, keyed by level, and their files.
+fn replay_from_folder(dir: &Path, projector: (u32, u32)) -> Result<(UniformLevelReplay, Vec<PathBuf>)> {
     let names = lumetric::io::capture::list_images(dir)?;
-    let mut frames = BTreeMap::new();
+    let mut files: BTreeMap<u8, PathBuf> = BTreeMap::new();
     for n in &names {
-        let stem = std::path::Path::new(n).file_stem().and_then(|s| s.to_str()).unwrap_or("");
+        let stem = Path::new(n).file_stem().and_then(|s| s.to_str()).unwrap_or("");
         let Some(level) = stem.strip_prefix("level_") else { continue };
+        let path = dir.join(n);
         let level: u8 = level
             .parse()
-            .with_context(|| format!("{}: the level in the name is not 0..=255", dir.join(n).display()))?;
-        frames.insert(level, lumetric::io::read_frame(&dir.join(n))?);
+            .with_context(|| format!("{}: the level in the name is not a whole number 0..=255", path.display()))?;
+        if let Some(other) = files.insert(level, path.clone()) {
+            bail!(
+                "{}: level {level} again (also {}), expected one frame per level",
+                path.display(),
+                other.display()
+            );
+        }
     }
-    if frames.len() < 8 {
+    if files.len() < 8 {
         bail!(
             "{}: {} level_NNN frames, expected at least 8 uniform levels from dark to white",
             dir.display(),
-            frames.len()
+            files.len()
         );
     }
-    Ok(UniformLevelReplay::new(projector, frames)?)
+    let mut frames = BTreeMap::new();
+    let mut first: Option<(&Path, (usize, usize))> = None;
+    for (&level, path) in &files {
+        let f = lumetric::io::read_frame(path)?;
+        match first {
+            None => {
+                // Every level's frame is held until the curve is measured.
+                let (w, h) = f.size();
+                let n = u64::try_from(files.len()).unwrap_or(u64::MAX);
+                let (w, h) = (u64::try_from(w).unwrap_or(u64::MAX), u64::try_from(h).unwrap_or(u64::MAX));
+                let bytes = u64::from(f.bit_depth().div_ceil(8));
+                limits::check_product(&format!("{}", dir.display()), &[n, w, h, bytes], Limit::CaptureBytes)?;
+                first = Some((path, f.size()));
+            }
+            Some((p0, size)) if f.size() != size => {
+                let (w, h) = f.size();
+                bail!(
+                    "{}: {w}x{h}, {} is {}x{}; expected every level frame from one camera",
+                    path.display(),
+                    p0.display(),
+                    size.0,
+                    size.1
+                );
+            }
+            Some(_) => {}
+        }
+        frames.insert(level, f);
+    }
+    let replay = UniformLevelReplay::new(projector, frames).with_context(|| format!("{}", dir.display()))?;
+    Ok((replay, files.into_values().collect()))
 }
 
 fn response(args: &ResponseArgs) -> Result<()> {
-    let out = prepare_out_dir(&args.out, &args.frames.iter().map(PathBuf::as_path).collect::<Vec<_>>())?;
+    let (w, h) = args.projector;
+    limits::check_pixels("--projector", u64::from(w), u64::from(h))?;
+    let mut guard = InputGuard::new(&args.frames.iter().map(PathBuf::as_path).collect::<Vec<_>>());
+    guard.check_dir(&args.out, "--out")?;
     let (mut rig, levels): (Box<dyn ProCam>, Vec<u8>) = match (&args.frames, args.simulate) {
         (Some(_), true) => bail!("pass either a frames folder or --simulate, not both"),
         (None, false) => bail!("pass a folder of level_NNN frames, or --simulate for the virtual rig"),
         (Some(dir), false) => {
-            let replay = replay_from_folder(dir, args.projector)?;
+            let (replay, files) = replay_from_folder(dir, args.projector)?;
+            guard.add_all(&files);
             let levels = replay.levels();
             (Box::new(replay), levels)
         }
@@ -92,7 +135,6 @@ fn response(args: &ResponseArgs) -> Result<()> {
     let curve = measure_response(rig.as_mut(), &levels, None, repeats)?;
     let lut = Lut::linearising(&curve)?;
     let before = residual_nonlinearity(&curve)?;
-    lut.save(&out.join("lut.toml"))?;
     let (lo, hi) = lut.perceivable_range();
     let mut report = json!({
         "levels": curve.levels,
@@ -120,7 +162,10 @@ fn response(args: &ResponseArgs) -> Result<()> {
         report["recommended_ladder_top"] = json!(top);
         summary.push_str(&format!("; recommended ladder top {top} periods"));
     }
+    let out = OutDir::with_guard(&args.out, guard, "--out")?;
+    lut.save(&out.join("lut.toml"))?;
     write_json(&out.join("response.json"), &report)?;
+    let out = out.commit("calibrate response")?;
     println!("{summary}; lut.toml and response.json in {}", out.display());
     Ok(())
 }

@@ -1,23 +1,59 @@
 //! Height measurement: `lumetric demo --phase`, `lumetric height`,
 //! `lumetric calibrate sensitivity` and `lumetric measure`.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use lumetric::codec::phase::PhaseMaps;
-use lumetric::codec::AnyCodec;
+use lumetric::codec::{AnyCodec, Axis};
 use lumetric::image::Image;
 use lumetric::io::preview::{write_preview, Colormap, PreviewOptions};
 use lumetric::io::{read_tiff_f32, write_tiff_f32};
+use lumetric::limits::{self, Limit};
 use lumetric::metrology::{
-    calibrate_sensitivity, height_from_phase, intensity_noise, series_stats, sigma_phase_map, step_height, verdict,
-    Estimator, HeightMap, Region, Sensitivity,
+    calibrate_sensitivity, check_sensitivity_map, height_from_phase, intensity_noise, sensitivity_from_json,
+    series_stats, sigma_phase_map, step_height, verdict, Estimator, HeightMap, Outcome, Region, Sensitivity,
 };
 use serde_json::json;
 
 use crate::decode::decode_folder;
-use crate::util::{prepare_out_dir, step, write_json};
+use crate::outdir::{has_output, InputGuard, OutDir};
+use crate::util::{step, write_json};
+
+/// A number for messages as people write it: `1e308` rather than 309 digits.
+pub(crate) fn num(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-4..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// A number that must be positive and finite (`FLAG: must be a positive number of UNIT, got X`).
+pub(crate) fn positive(flag: &str, v: f64, unit: &str) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        bail!("{flag}: must be a positive number of {unit}, got {}", num(v))
+    }
+}
+
+/// A number that must be finite (any sign).
+pub(crate) fn finite(flag: &str, v: f64, unit: &str) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        bail!("{flag}: must be a finite number of {unit}, got {}", num(v))
+    }
+}
+
+/// The largest camera noise σ(I) accepted, grey levels: the range of a 16-bit sensor.
+const MAX_SIGMA_I_DN: f64 = 65535.0;
+
+/// The largest |dz/dφ| `--sensitivity-um-per-rad` accepts, µm/rad (the library's bound in µm).
+const MAX_SENSITIVITY_UM_PER_RAD: f64 = lumetric::metrology::MAX_SENSITIVITY_MM_PER_RAD * 1000.0;
 
 /// Writes a height map and its σ map as float TIFF (mm) and previews (µm).
 fn write_height(out: &Path, map: &HeightMap) -> Result<()> {
@@ -42,16 +78,20 @@ fn write_height(out: &Path, map: &HeightMap) -> Result<()> {
 
 /// Runs `lumetric demo --phase`.
 pub fn phase_demo(args: &crate::demo::DemoArgs) -> Result<()> {
-    let out = prepare_out_dir(&args.out, &[])?;
+    if args.repeats < 2 {
+        bail!("--repeats {}: the inspection needs at least 2 repeated scans", args.repeats);
+    }
+    limits::check_count("--repeats", args.repeats, Limit::Views)?;
+    let out = OutDir::new(&args.out, &[])?;
     let pb = step("linearising, calibrating dz/dphi and scanning the 315 um step");
     let cfg = lumetric_sim::qc::InspectionConfig {
-        repeats: args.repeats.max(2),
+        repeats: args.repeats,
         sim: lumetric_sim::SimOptions { seed: args.seed, ..lumetric_sim::SimOptions::default() },
         ..lumetric_sim::qc::InspectionConfig::default()
     };
     let run = lumetric_sim::qc::run_step_inspection(&cfg)?;
     pb.finish_and_clear();
-    write_height(&out, &run.height)?;
+    write_height(out.path(), &run.height)?;
     run.lut.save(&out.join("lut.toml"))?;
     let r = &run.report;
     let mut report = serde_json::to_value(r)?;
@@ -59,6 +99,7 @@ pub fn phase_demo(args: &crate::demo::DemoArgs) -> Result<()> {
     report["p1"] = json!(cfg.p1);
     report["p2"] = json!(cfg.p2);
     write_json(&out.join("report.json"), &report)?;
+    let out = out.commit("demo --phase")?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
@@ -128,53 +169,173 @@ pub struct HeightArgs {
     pub out: PathBuf,
 }
 
-fn phase_of(dir: &Path) -> Result<(PhaseMaps, u32)> {
+/// A decoded phase capture: its maps, phase steps and frame files.
+struct PhaseCapture {
+    maps: PhaseMaps,
+    steps: u32,
+    /// The coded axis and the top fringe count: the scale of the unwrapped phase.
+    fringes: (Axis, u32),
+    files: Vec<PathBuf>,
+}
+
+fn phase_of(dir: &Path) -> Result<PhaseCapture> {
     let d = decode_folder(dir, None, false, (None, None, None, None))?;
     match (d.phase, d.codec) {
-        (Some(m), AnyCodec::Phase(c)) => Ok((m, c.steps())),
+        (Some(maps), AnyCodec::Phase(c)) => Ok(PhaseCapture {
+            maps,
+            steps: c.steps(),
+            fringes: (c.axis(), c.ladder().last().copied().unwrap_or(1)),
+            files: d.capture.files,
+        }),
         _ => bail!("{}: not a phase capture (capture.toml codec.name must be \"phase\")", dir.display()),
     }
 }
 
+/// The size of a capture's phase map, as `WxH`.
+fn size_text(img: &Image<f32>) -> String {
+    format!("{}x{}", img.width(), img.height())
+}
+
+/// σ(I) from a folder of repeated frames of a static scene; the frames' files for the input guard.
+fn noise_sigma(dir: &Path) -> Result<(f64, Vec<PathBuf>)> {
+    let flag = format!("--noise-frames {}", dir.display());
+    let names = lumetric::io::capture::list_images(dir).with_context(|| flag.clone())?;
+    if names.len() < 2 {
+        bail!("{flag}: {} image file(s), expected at least 2 repeated frames of a static scene", names.len());
+    }
+    let files: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
+    let mut frames: Vec<Image<f32>> = Vec::new();
+    for p in &files {
+        let f = lumetric::io::read_frame(p)?.to_f32();
+        if let Some(first) = frames.first() {
+            if f.size() != first.size() {
+                bail!(
+                    "{flag}: {} is {}, {} is {}; expected repeated frames of one camera",
+                    p.display(),
+                    size_text(&f),
+                    files[0].display(),
+                    size_text(first)
+                );
+            }
+        } else {
+            // All frames are held as f32 to pool their variance.
+            let n = u64::try_from(files.len()).unwrap_or(u64::MAX);
+            let (w, h) = (u64::try_from(f.width()).unwrap_or(u64::MAX), u64::try_from(f.height()).unwrap_or(u64::MAX));
+            limits::check_product(&flag, &[n, w, h, 4], Limit::CaptureBytes)?;
+        }
+        frames.push(f);
+    }
+    let e = intensity_noise(&frames).with_context(|| flag.clone())?;
+    if !(e.sigma_dn.is_finite() && e.sigma_dn > 0.0) {
+        bail!(
+            "{flag}: σ(I) = {} over the {} frames (identical frames?), expected repeated frames of a static scene \
+             with the camera's noise",
+            e.sigma_dn,
+            frames.len()
+        );
+    }
+    Ok((e.sigma_dn, files))
+}
+
 /// Runs `lumetric height`.
 pub fn height(args: &HeightArgs) -> Result<()> {
-    let (obj, steps) = phase_of(&args.object)?;
-    let (reference, _) = phase_of(&args.reference)?;
+    // Every number and every input path is checked before any capture is decoded.
+    if let Some(s) = args.sensitivity_um_per_rad {
+        if !(s.is_finite() && s != 0.0 && s.abs() <= MAX_SENSITIVITY_UM_PER_RAD) {
+            bail!(
+                "--sensitivity-um-per-rad: must be a non-zero finite number of at most {MAX_SENSITIVITY_UM_PER_RAD:e} \
+                 µm/rad in magnitude, got {}",
+                num(s)
+            );
+        }
+    }
+    if args.noise_frames.is_none() {
+        positive("--sigma-i", args.sigma_i, "grey levels")?;
+        if args.sigma_i > MAX_SIGMA_I_DN {
+            bail!(
+                "--sigma-i: at most {MAX_SIGMA_I_DN} grey levels (the range of a 16-bit camera), got {}",
+                num(args.sigma_i)
+            );
+        }
+    }
+    if args.sensitivity_um_per_rad.is_none() && args.sensitivity_map.is_none() && args.sensitivity_fit.is_none() {
+        bail!("pass one of --sensitivity-um-per-rad, --sensitivity-fit or --sensitivity-map (from `lumetric calibrate sensitivity`)");
+    }
+    let mut guard = InputGuard::new(&[&args.object, &args.reference]);
+    guard.add_all(args.noise_frames.iter().chain(&args.sensitivity_map).chain(&args.sensitivity_fit));
+    guard.check_dir(&args.out, "--out")?;
+
     let sensitivity = match (&args.sensitivity_um_per_rad, &args.sensitivity_map, &args.sensitivity_fit) {
-        (Some(s), None, None) => Sensitivity::Global(s / 1000.0),
-        (None, Some(p), None) => Sensitivity::PerPixel(read_tiff_f32(p)?),
+        (Some(s), _, _) => Sensitivity::Global(s / 1000.0),
+        (None, Some(p), _) => {
+            let m = read_tiff_f32(p)?;
+            check_sensitivity_map(&m).with_context(|| format!("--sensitivity-map {}", p.display()))?;
+            Sensitivity::PerPixel(m)
+        }
         (None, None, Some(p)) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-            let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
-            let slope = v["global_slope_mm_per_rad"]
-                .as_f64()
-                .with_context(|| format!("{}: no global_slope_mm_per_rad, expected the file `lumetric calibrate sensitivity` writes", p.display()))?;
-            Sensitivity::Global(slope)
+            let text = limits::read_text(p)?;
+            Sensitivity::Global(sensitivity_from_json(&text).with_context(|| format!("{}", p.display()))?)
         }
-        _ => bail!("pass one of --sensitivity-um-per-rad, --sensitivity-fit or --sensitivity-map (from `lumetric calibrate sensitivity`)"),
+        (None, None, None) => unreachable!("checked above"),
     };
-    let sigma_i = match &args.noise_frames {
-        Some(dir) => {
-            let names = lumetric::io::capture::list_images(dir)?;
-            let frames: Vec<Image<f32>> = names
-                .iter()
-                .map(|n| lumetric::io::read_frame(&dir.join(n)).map(|f| f.to_f32()))
-                .collect::<Result<_, _>>()?;
-            intensity_noise(&frames).with_context(|| format!("{}", dir.display()))?.sigma_dn
+    let (sigma_i, noise_files) = match &args.noise_frames {
+        Some(dir) => noise_sigma(dir)?,
+        None => (args.sigma_i, Vec::new()),
+    };
+
+    let obj = phase_of(&args.object)?;
+    let reference = phase_of(&args.reference)?;
+    let (o, r) = (&obj.maps.unwrapped, &reference.maps.unwrapped);
+    if o.size() != r.size() {
+        bail!(
+            "--reference {}: its frames are {}, those of the object {} are {}; both captures must come from one camera",
+            args.reference.display(),
+            size_text(r),
+            args.object.display(),
+            size_text(o)
+        );
+    }
+    if reference.fringes != obj.fringes {
+        let f = |(axis, top): (Axis, u32)| format!("{top} fringes along {}", if axis == Axis::X { "x" } else { "y" });
+        bail!(
+            "--reference {}: coded with {}, the object {} with {}; the phases differ in scale, capture both with the \
+             same patterns",
+            args.reference.display(),
+            f(reference.fringes),
+            args.object.display(),
+            f(obj.fringes)
+        );
+    }
+    if let (Sensitivity::PerPixel(m), Some(p)) = (&sensitivity, &args.sensitivity_map) {
+        if m.size() != o.size() {
+            bail!(
+                "--sensitivity-map {}: {} pixels, the object capture {} is {}",
+                p.display(),
+                size_text(m),
+                args.object.display(),
+                size_text(o)
+            );
         }
-        None => args.sigma_i,
-    };
+    }
     let estimator = if args.seed_estimator { Estimator::Seed } else { Estimator::Exact };
-    let top = obj.modulation.last().context("no modulation map")?;
-    let mut sphi = sigma_phase_map(top, steps, sigma_i, 1.0, estimator);
+    let top = obj.maps.modulation.last().with_context(|| format!("{}: no modulation map", args.object.display()))?;
+    let mut sphi = sigma_phase_map(top, obj.steps, sigma_i, 1.0, estimator);
     if !args.reference_noiseless {
-        let rtop = reference.modulation.last().context("no reference modulation map")?;
-        let rphi = sigma_phase_map(rtop, steps, sigma_i, 1.0, estimator);
+        let rtop = reference
+            .maps
+            .modulation
+            .last()
+            .with_context(|| format!("{}: no modulation map", args.reference.display()))?;
+        let rphi = sigma_phase_map(rtop, reference.steps, sigma_i, 1.0, estimator);
         sphi = lumetric::metrology::combine_sigma(&sphi, &rphi)?;
     }
-    let map = height_from_phase(&obj.unwrapped, &reference.unwrapped, &sensitivity, Some(&sphi))?;
-    let out = prepare_out_dir(&args.out, &[&args.object, &args.reference])?;
-    write_height(&out, &map)?;
+    let map = height_from_phase(o, r, &sensitivity, Some(&sphi)).with_context(|| {
+        format!("height of {} above --reference {}", args.object.display(), args.reference.display())
+    })?;
+
+    let mut out = OutDir::with_guard(&args.out, guard, "--out")?;
+    out.add_inputs(obj.files.iter().chain(&reference.files).chain(&noise_files))?;
+    write_height(out.path(), &map)?;
     let summary = json!({
         "object": args.object.display().to_string(),
         "reference": args.reference.display().to_string(),
@@ -183,6 +344,7 @@ pub fn height(args: &HeightArgs) -> Result<()> {
         "description": map.describe(),
     });
     write_json(&out.join("height.json"), &summary)?;
+    let out = out.commit("height")?;
     println!("{}; height.tiff, sigma.tiff and previews in {}", map.describe(), out.display());
     Ok(())
 }
@@ -210,11 +372,43 @@ pub fn sensitivity(args: &SensitivityArgs) -> Result<()> {
             args.heights_mm.len()
         );
     }
-    let phases: Vec<Image<f32>> =
-        args.captures.iter().map(|c| phase_of(c).map(|p| p.0.unwrapped)).collect::<Result<_>>()?;
-    let fit = calibrate_sensitivity(&phases, &args.heights_mm)?;
+    limits::check_count("calibrate sensitivity: captures", args.captures.len(), Limit::Views)?;
+    for (i, &z) in args.heights_mm.iter().enumerate() {
+        if !z.is_finite() {
+            bail!("--heights-mm: value {} is {z}, expected a finite height in mm", i + 1);
+        }
+    }
+    if args.heights_mm.iter().all(|&z| z == args.heights_mm[0]) {
+        bail!("--heights-mm: every height is {} mm, expected at least two different heights", args.heights_mm[0]);
+    }
     let inputs: Vec<&Path> = args.captures.iter().map(PathBuf::as_path).collect();
-    let out = prepare_out_dir(&args.out, &inputs)?;
+    let mut guard = InputGuard::new(&inputs);
+    guard.check_dir(&args.out, "--out")?;
+    let mut phases: Vec<Image<f32>> = Vec::with_capacity(args.captures.len());
+    for c in &args.captures {
+        let p = phase_of(c)?;
+        if let Some(first) = phases.first() {
+            if p.maps.unwrapped.size() != first.size() {
+                bail!(
+                    "{}: its frames are {}, those of {} are {}; every capture must come from one camera",
+                    c.display(),
+                    size_text(&p.maps.unwrapped),
+                    args.captures[0].display(),
+                    size_text(first)
+                );
+            }
+        } else {
+            // Every capture's phase is held (f32) for the per-pixel fit.
+            let (w, h) = p.maps.unwrapped.size();
+            let n = u64::try_from(args.captures.len()).unwrap_or(u64::MAX);
+            let (w, h) = (u64::try_from(w).unwrap_or(u64::MAX), u64::try_from(h).unwrap_or(u64::MAX));
+            limits::check_product("calibrate sensitivity: captures", &[n, w, h, 4], Limit::CaptureBytes)?;
+        }
+        guard.add_all(&p.files);
+        phases.push(p.maps.unwrapped);
+    }
+    let fit = calibrate_sensitivity(&phases, &args.heights_mm)?;
+    let out = OutDir::with_guard(&args.out, guard, "--out")?;
     write_tiff_f32(&out.join("sensitivity.tiff"), &fit.slope_mm_per_rad)?;
     write_tiff_f32(&out.join("residual.tiff"), &fit.residual_rms_mm)?;
     let opts = PreviewOptions { unit: "um/rad".into(), title: Some("dz/dphi".into()), ..PreviewOptions::default() };
@@ -222,12 +416,23 @@ pub fn sensitivity(args: &SensitivityArgs) -> Result<()> {
     let mut j = serde_json::to_value(&fit)?;
     j["description"] = json!(fit.describe());
     write_json(&out.join("sensitivity.json"), &j)?;
+    let out = out.commit("calibrate sensitivity")?;
     println!("{}; sensitivity.tiff and sensitivity.json in {}", fit.describe(), out.display());
     Ok(())
 }
 
+/// The exit status of `lumetric measure`, for scripts on a production line.
+const MEASURE_EXIT_CODES: &str = "Exit status:
+  0  PASS: every confidence interval lies within nominal ± tolerance (or no --nominal-um/--tolerance-um given)
+  1  error: bad arguments, unreadable or mismatched height maps, empty regions (nothing was judged)
+  2  FAIL: some interval lies wholly outside nominal ± tolerance
+  3  INDETERMINATE: no FAIL, but some interval straddles a tolerance limit or its uncertainty is unknown;
+     re-measure or average more
+With several height folders the worst verdict decides: FAIL before INDETERMINATE before PASS.";
+
 /// Options of `lumetric measure`.
 #[derive(Debug, Args)]
+#[command(after_help = MEASURE_EXIT_CODES)]
 pub struct MeasureArgs {
     /// Folders written by `lumetric height` (height.tiff, sigma.tiff); several make a series.
     #[arg(required = true)]
@@ -255,23 +460,67 @@ pub struct MeasureArgs {
     pub json: bool,
 }
 
+/// `1,2,3` for a region flag's values.
+fn joined(v: &[usize]) -> String {
+    v.iter().take(8).map(usize::to_string).collect::<Vec<_>>().join(",") + if v.len() > 8 { ",…" } else { "" }
+}
+
 fn region(v: &[usize], name: &str) -> Result<Region> {
     match v {
         [x, y] => Ok(Region::Pixel { x: *x, y: *y }),
-        [x, y, w, h] => Ok(Region::Rect { x: *x, y: *y, w: *w, h: *h }),
-        _ => bail!("--{name} {v:?}: expected x,y (a pixel) or x,y,w,h (a rectangle)"),
+        [x, y, w, h] => {
+            if *w == 0 || *h == 0 {
+                bail!("--{name} {}: the rectangle is empty, expected a width and height of at least 1 pixel", joined(v));
+            }
+            Ok(Region::Rect { x: *x, y: *y, w: *w, h: *h })
+        }
+        [] => bail!("--{name}: missing, expected x,y (a pixel) or x,y,w,h (a rectangle)"),
+        _ => bail!("--{name} {}: {} values, expected x,y (a pixel) or x,y,w,h (a rectangle)", joined(v), v.len()),
     }
 }
 
-/// Runs `lumetric measure`.
+/// Reads one `lumetric height` output folder: the maps it recorded, of one size.
+fn read_height_dir(dir: &Path) -> Result<HeightMap> {
+    for f in ["height.tiff", "sigma.tiff"] {
+        if !has_output(dir, f) {
+            bail!("{}: no {f} written by `lumetric height`, expected a folder that command wrote", dir.display());
+        }
+    }
+    let (hp, sp) = (dir.join("height.tiff"), dir.join("sigma.tiff"));
+    let map = HeightMap { height_mm: read_tiff_f32(&hp)?, sigma_mm: read_tiff_f32(&sp)? };
+    if map.height_mm.size() != map.sigma_mm.size() {
+        bail!(
+            "{}: {}, {} is {}; expected the σ map of that height map",
+            sp.display(),
+            size_text(&map.sigma_mm),
+            hp.display(),
+            size_text(&map.height_mm)
+        );
+    }
+    Ok(map)
+}
+
+/// Runs `lumetric measure`; exits with 2 on FAIL and 3 on INDETERMINATE (see [`MEASURE_EXIT_CODES`]).
 pub fn measure(args: &MeasureArgs) -> Result<()> {
+    positive("--k", args.k, "standard deviations")?;
+    if let Some(n) = args.nominal_um {
+        finite("--nominal-um", n, "µm")?;
+    }
+    if let Some(t) = args.tolerance_um {
+        positive("--tolerance-um", t, "µm")?;
+    }
+    if let Some(r) = args.reference_um {
+        finite("--reference-um", r, "µm")?;
+    }
     let (a, b) = (region(&args.a, "a")?, region(&args.b, "b")?);
     let mut results = Vec::new();
     for dir in &args.heights {
-        let map = HeightMap {
-            height_mm: read_tiff_f32(&dir.join("height.tiff"))?,
-            sigma_mm: read_tiff_f32(&dir.join("sigma.tiff"))?,
-        };
+        let map = read_height_dir(dir)?;
+        let (w, h) = map.height_mm.size();
+        let where_ = || format!("{} ({w}x{h})", dir.join("height.tiff").display());
+        for (reg, name, v) in [(&a, "a", &args.a), (&b, "b", &args.b)] {
+            reg.pixels(w, h).map_err(|e| anyhow!("--{name} {} on {}: {e}", joined(v), where_()))?;
+        }
         let m = step_height(&map, &a, &b, args.k).with_context(|| format!("{}", dir.display()))?;
         results.push(m);
     }
@@ -280,22 +529,48 @@ pub fn measure(args: &MeasureArgs) -> Result<()> {
     if let [m] = results.as_slice() {
         text.push(m.describe());
     }
+    let mut code = 0;
     if let (Some(n), Some(t)) = (args.nominal_um, args.tolerance_um) {
         let v: Vec<_> = results.iter().map(|m| verdict(m, n / 1000.0, t / 1000.0)).collect::<Result<_, _>>()?;
         text.extend(v.iter().map(|x| x.describe()));
+        let worst = if v.iter().any(|x| x.outcome == Outcome::Fail) {
+            Outcome::Fail
+        } else if v.iter().any(|x| x.outcome == Outcome::Indeterminate) {
+            Outcome::Indeterminate
+        } else {
+            Outcome::Pass
+        };
+        code = match worst {
+            Outcome::Pass => 0,
+            Outcome::Fail => 2,
+            Outcome::Indeterminate => 3,
+        };
         out["verdicts"] = json!(v);
+        out["outcome"] = json!(worst);
+        out["exit_code"] = json!(code);
     }
     if results.len() >= 2 {
         let values: Vec<f64> = results.iter().map(|m| m.delta_mm).collect();
         let predicted = results.iter().map(|m| m.sigma_mm).sum::<f64>() / results.len() as f64;
-        let s = series_stats(&values, predicted, args.reference_um.map(|r| r / 1000.0))?;
-        text.push(s.describe());
-        out["series"] = json!(s);
+        if predicted.is_finite() {
+            let s = series_stats(&values, predicted, args.reference_um.map(|r| r / 1000.0))?;
+            text.push(s.describe());
+            out["series"] = json!(s);
+        } else {
+            text.push(format!(
+                "No series statistics: some of the {} height maps have no σ where the regions lie.",
+                results.len()
+            ));
+        }
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!("{}", text.join("\n"));
+    }
+    if code != 0 {
+        std::io::stdout().flush()?;
+        std::process::exit(code);
     }
     Ok(())
 }

@@ -1,15 +1,18 @@
 //! `lumetric patterns`: projector patterns plus their capture.toml.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 use clap::Args;
 use lumetric::codec::gray::GrayCode;
 use lumetric::codec::phase::{exponential_ladder, PhaseCode};
 use lumetric::codec::{Axis, Codec, FrameKind};
+use lumetric::calib::Lut;
 use lumetric::io::manifest::Manifest;
+use lumetric::limits::{self, Limit};
 
-use crate::util::{parse_size, prepare_out_dir};
+use crate::outdir::{InputGuard, OutDir};
+use crate::util::parse_size;
 
 /// Which projector axes to code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -58,19 +61,80 @@ pub struct PatternsArgs {
     pub lut: Option<PathBuf>,
 }
 
+/// Checks the projector size and the patterns' total size, loads the LUT and
+/// checks `--out` against it: everything before the output folder is made.
+fn prepare(args: &PatternsArgs, patterns: usize) -> Result<(Option<Lut>, InputGuard)> {
+    let guard = InputGuard::new(&args.lut.iter().map(PathBuf::as_path).collect::<Vec<_>>());
+    guard.check_dir(&args.out, "--out")?;
+    let (w, h) = args.projector;
+    let n = u64::try_from(patterns).unwrap_or(u64::MAX);
+    // One 8-bit image per pattern: the set written is patterns × pixels bytes.
+    limits::check_product(
+        &format!("{patterns} patterns of --projector {w}x{h}"),
+        &[n, u64::from(w), u64::from(h)],
+        Limit::CaptureBytes,
+    )?;
+    let lut = args.lut.as_deref().map(Lut::load).transpose()?;
+    Ok((lut, guard))
+}
+
 /// Runs `lumetric patterns`.
 pub fn run(args: &PatternsArgs) -> Result<()> {
+    let (w, h) = args.projector;
+    limits::check_pixels("--projector", u64::from(w), u64::from(h))?;
     if args.codec == CodecArg::Phase {
         return run_phase(args);
     }
-    let (w, h) = args.projector;
     let codec = GrayCode::with_axes(w, h, args.axes != AxesArg::Y, args.axes != AxesArg::X)?;
-    let out = prepare_out_dir(&args.out, &[])?;
     let kinds = codec.frames();
+    let (lut, guard) = prepare(args, kinds.len())?;
+    let out = OutDir::with_guard(&args.out, guard, "--out")?;
     let manifest = Manifest::for_gray(&codec, &kinds, true);
-    write_patterns(&out, &manifest, &kinds, &codec, args.lut.as_deref())?;
+    write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref())?;
+    let out = out.commit("patterns")?;
     println!("wrote {} Gray-code patterns for a {w}x{h} projector and capture.toml to {}", kinds.len(), out.display());
     Ok(())
+}
+
+/// Checks `--steps` and `--ladder` in the user's terms before the codec sees them.
+fn check_phase_args(args: &PatternsArgs, axis: Axis) -> Result<Vec<u32>> {
+    if args.steps < 3 {
+        bail!("--steps {}: phase shifting needs at least 3 steps", args.steps);
+    }
+    limits::check("--steps", u64::from(args.steps), Limit::Steps)?;
+    let (w, h) = args.projector;
+    let size = if axis == Axis::X { w } else { h };
+    let ladder = match &args.ladder {
+        Some(l) => l.clone(),
+        None => exponential_ladder(64)?,
+    };
+    limits::check_count("--ladder", ladder.len(), Limit::Steps)?;
+    let text = || {
+        let mut t: Vec<String> = ladder.iter().take(12).map(u32::to_string).collect();
+        if ladder.len() > 12 {
+            t.push(format!("… ({} counts)", ladder.len()));
+        }
+        t.join(",")
+    };
+    if ladder.first() != Some(&1) {
+        bail!("--ladder {}: must start at 1 period (the phase that needs no unwrapping)", text());
+    }
+    if let Some(p) = ladder.windows(2).find(|p| p[1] <= p[0]) {
+        bail!("--ladder {}: must increase ({} then {})", text(), p[0], p[1]);
+    }
+    if let Some(&top) = ladder.last() {
+        if 2 * u64::from(top) > u64::from(size) {
+            let axis_name = if axis == Axis::X { "width" } else { "height" };
+            let given = if args.ladder.is_some() { "" } else { " (the default)" };
+            bail!(
+                "--ladder {}{given}: {top} periods over the projector {axis_name} of {size} px is under 2 px per \
+                 period; use at most {} periods",
+                text(),
+                size / 2
+            );
+        }
+    }
+    Ok(ladder)
 }
 
 fn run_phase(args: &PatternsArgs) -> Result<()> {
@@ -78,22 +142,22 @@ fn run_phase(args: &PatternsArgs) -> Result<()> {
     let axis = match args.axes {
         AxesArg::X => Axis::X,
         AxesArg::Y => Axis::Y,
-        AxesArg::Xy => anyhow::bail!("--codec phase codes one axis: pass --axes x or --axes y"),
+        AxesArg::Xy => bail!("--codec phase codes one axis: pass --axes x or --axes y"),
     };
-    let ladder = match &args.ladder {
-        Some(l) => l.clone(),
-        None => exponential_ladder(64)?,
-    };
+    let ladder = check_phase_args(args, axis)?;
+    let frames = ladder.len().saturating_mul(usize::try_from(args.steps).unwrap_or(usize::MAX));
+    let (lut, guard) = prepare(args, frames)?;
     let codec = PhaseCode::new(w, h, axis, args.steps, ladder)?;
-    let out = prepare_out_dir(&args.out, &[])?;
+    let out = OutDir::with_guard(&args.out, guard, "--out")?;
     let manifest = Manifest::for_phase(&codec, true);
     let kinds = codec.frames();
-    write_patterns(&out, &manifest, &kinds, &codec, args.lut.as_deref())?;
+    write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref())?;
+    let out = out.commit("patterns")?;
     println!(
-        "wrote {} phase patterns ({} steps × fringe counts {:?}) for a {w}x{h} projector and capture.toml to {}",
+        "wrote {} phase patterns ({} steps × fringe counts {}) for a {w}x{h} projector and capture.toml to {}",
         kinds.len(),
         codec.steps(),
-        codec.ladder(),
+        codec.ladder().iter().map(u32::to_string).collect::<Vec<_>>().join(", "),
         out.display()
     );
     Ok(())
@@ -101,17 +165,16 @@ fn run_phase(args: &PatternsArgs) -> Result<()> {
 
 /// Writes each listed pattern and the manifest.
 fn write_patterns(
-    out: &std::path::Path,
+    out: &Path,
     manifest: &Manifest,
     kinds: &[FrameKind],
     codec: &dyn Codec,
-    lut: Option<&std::path::Path>,
+    lut: Option<&Lut>,
 ) -> Result<()> {
-    let lut = lut.map(lumetric::calib::Lut::load).transpose()?;
     for (entry, kind) in manifest.frames.iter().zip(kinds) {
         if let Some(p) = &entry.pattern {
             let pattern = codec.pattern(kind);
-            let pattern = match &lut {
+            let pattern = match lut {
                 Some(l) => l.apply(&pattern),
                 None => pattern,
             };

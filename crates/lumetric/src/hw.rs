@@ -27,6 +27,32 @@ pub enum HwError {
     /// The frames do not form one capture.
     #[error(transparent)]
     Frames(#[from] FrameStackError),
+    /// A replayed frame differs in size from the others.
+    #[error("the frame of level {level} is {got_w}x{got_h}, the frame of level {first_level} is {want_w}x{want_h}")]
+    LevelFrameSize {
+        /// The level of the frame that differs.
+        level: u8,
+        /// Its width.
+        got_w: usize,
+        /// Its height.
+        got_h: usize,
+        /// The lowest level, whose frame sets the size.
+        first_level: u8,
+        /// Width expected.
+        want_w: usize,
+        /// Height expected.
+        want_h: usize,
+    },
+    /// A size over the limits policy (e.g. a projector of more pixels than any frame may hold).
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
+}
+
+/// Checks a projector size against the pixel limit before a pattern of that size is made.
+pub fn check_projector(size: (u32, u32)) -> Result<(), HwError> {
+    let (w, h) = size;
+    crate::limits::check_pixels(&format!("projector {w}x{h}"), u64::from(w), u64::from(h))?;
+    Ok(())
 }
 
 /// A projector and a camera triggered together: show a pattern, take a frame.
@@ -42,6 +68,12 @@ pub trait ProCam {
 /// Captures one frame per pattern, in order.
 pub fn scan(rig: &mut dyn ProCam, patterns: &[Image<u8>]) -> Result<FrameStack, HwError> {
     let (pw, ph) = rig.projector_size();
+    let (cw, ch) = rig.camera_size();
+    crate::limits::check_product(
+        &format!("a scan of {} frames of {cw}x{ch}", patterns.len()),
+        &[u64::try_from(patterns.len()).unwrap_or(u64::MAX), u64::from(cw), u64::from(ch), 2],
+        crate::limits::Limit::CaptureBytes,
+    )?;
     let mut frames = Vec::with_capacity(patterns.len());
     for p in patterns {
         if p.size() != (pw as usize, ph as usize) {
@@ -64,17 +96,15 @@ pub struct UniformLevelReplay {
 impl UniformLevelReplay {
     /// Frames keyed by the uniform level shown when each was taken.
     pub fn new(projector: (u32, u32), frames: std::collections::BTreeMap<u8, Frame>) -> Result<Self, HwError> {
-        let Some(first) = frames.values().next() else {
+        let Some((&first_level, first)) = frames.iter().next() else {
             return Err(HwError::Device("no frame to replay".into()));
         };
         let size = first.size();
-        if let Some((level, f)) = frames.iter().find(|(_, f)| f.size() != size) {
-            let (w, h) = f.size();
-            return Err(HwError::Device(format!(
-                "the frame of level {level} is {w}x{h}, the others are {}x{}",
-                size.0, size.1
-            )));
+        if let Some((&level, f)) = frames.iter().find(|(_, f)| f.size() != size) {
+            let (got_w, got_h) = f.size();
+            return Err(HwError::LevelFrameSize { level, got_w, got_h, first_level, want_w: size.0, want_h: size.1 });
         }
+        check_projector(projector)?;
         Ok(Self { projector, frames })
     }
 
@@ -92,7 +122,7 @@ impl ProCam for UniformLevelReplay {
 
     fn camera_size(&self) -> (u32, u32) {
         let (w, h) = self.frames.values().next().map_or((0, 0), Frame::size);
-        (w as u32, h as u32)
+        (u32::try_from(w).unwrap_or(u32::MAX), u32::try_from(h).unwrap_or(u32::MAX))
     }
 
     fn capture(&mut self, pattern: &Image<u8>) -> Result<Frame, HwError> {
@@ -103,5 +133,30 @@ impl ProCam for UniformLevelReplay {
             ));
         }
         self.frames.get(&level).cloned().ok_or_else(|| HwError::Device(format!("no recorded frame for level {level}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    #[test]
+    fn replay_names_the_odd_level_and_refuses_huge_projectors() {
+        let mut frames = BTreeMap::new();
+        frames.insert(0u8, Frame::U8(Image::new(64, 48, 10)));
+        frames.insert(45u8, Frame::U8(Image::new(5, 5, 20)));
+        frames.insert(255u8, Frame::U8(Image::new(64, 48, 200)));
+        let e = UniformLevelReplay::new((1024, 768), frames.clone()).unwrap_err().to_string();
+        assert_eq!(e, "the frame of level 45 is 5x5, the frame of level 0 is 64x48");
+        frames.remove(&45);
+        // 4294967295 × 48 pixels: refused before any projector-sized pattern exists.
+        let e = UniformLevelReplay::new((u32::MAX, 48), frames.clone()).unwrap_err().to_string();
+        assert!(e.contains("projector 4294967295x48") && e.contains("--limit frame_pixels="), "{e}");
+        let e = check_projector((65536, 65536)).unwrap_err().to_string();
+        assert!(e.contains("frame_pixels"), "{e}");
+        let r = UniformLevelReplay::new((16, 8), frames).unwrap();
+        assert_eq!(r.camera_size(), (64, 48));
+        assert_eq!(r.levels(), vec![0, 255]);
     }
 }

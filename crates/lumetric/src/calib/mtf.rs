@@ -11,7 +11,7 @@ use super::response::{resolve_roi, roi_samples, Roi};
 use super::CalibError;
 use crate::codec::phase::PhaseStepper;
 use crate::codec::{render_pattern, Axis, FrameKind};
-use crate::hw::ProCam;
+use crate::hw::{HwError, ProCam};
 
 /// Projects `steps`-step phase patterns of every fringe count in `periods_list`
 /// along `axis` (through `lut` when given) and returns `(periods, mean I_pp)`:
@@ -32,12 +32,21 @@ pub fn perceived_modulation_vs_frequency(
     if periods_list.is_empty() || periods_list.contains(&0) {
         return Err(CalibError::Parameter {
             name: "periods_list",
-            why: format!("{periods_list:?}, expected one or more fringe counts ≥ 1"),
+            why: format!("{}, expected one or more fringe counts ≥ 1", crate::codec::phase::list(periods_list)),
         });
     }
+    crate::limits::check("phase steps", u64::from(steps), crate::limits::Limit::Steps).map_err(HwError::from)?;
+    crate::hw::check_projector(rig.projector_size())?;
     let cam = rig.camera_size();
     let roi = resolve_roi(roi, cam)?;
     let (pw, ph) = rig.projector_size();
+    // Every step's ROI samples are held at once (f32 each).
+    crate::limits::check_product(
+        "the modulation sweep's samples",
+        &[u64::from(steps), u64::from(roi.2), u64::from(roi.3), 4],
+        crate::limits::Limit::CaptureBytes,
+    )
+    .map_err(HwError::from)?;
     let n = roi.2 as usize * roi.3 as usize;
     let stepper = PhaseStepper::new(steps);
     let mut out = Vec::with_capacity(periods_list.len());

@@ -184,6 +184,10 @@ pub fn measure_response_through(
     if repeats == 0 {
         return Err(CalibError::Parameter { name: "repeats", why: "0, expected at least 1".into() });
     }
+    crate::limits::check("response repeats", u64::from(repeats), crate::limits::Limit::Steps)
+        .map_err(crate::hw::HwError::from)?;
+    // The uniform pattern is projector-sized: refuse a projector no frame may hold before making it.
+    crate::hw::check_projector(rig.projector_size())?;
     let cam = rig.camera_size();
     let roi = resolve_roi(roi, cam)?;
     let project = |v: u8| lut.map_or(v, |l| l.table()[usize::from(v)]);
@@ -436,6 +440,37 @@ mod tests {
         assert_eq!(e, "roi 30,0 20x5 does not fit the 40x20 camera image, expected a non-empty region inside it");
         let e = measure_response(&mut rig, &[0, 255], Some((0, 0, 10, 20)), 1).unwrap_err().to_string();
         assert!(e.contains("no usable pixel"), "{e}");
+    }
+
+    /// A rig whose projector is 4294967295 × 48 pixels: a uniform pattern of it would be 206 GB.
+    struct HugeProjector;
+
+    impl ProCam for HugeProjector {
+        fn projector_size(&self) -> (u32, u32) {
+            (u32::MAX, 48)
+        }
+        fn camera_size(&self) -> (u32, u32) {
+            (8, 8)
+        }
+        fn capture(&mut self, _: &Image<u8>) -> Result<Frame, HwError> {
+            Ok(Frame::U8(Image::new(8, 8, 0)))
+        }
+    }
+
+    #[test]
+    fn huge_projectors_and_repeat_counts_are_refused_before_allocating() {
+        let e = measure_response(&mut HugeProjector, &[0, 255], None, 1).unwrap_err().to_string();
+        assert!(e.contains("4294967295x48") && e.contains("--limit frame_pixels="), "{e}");
+        let e = measure_response(&mut toy(), &[0, 255], None, u32::MAX).unwrap_err().to_string();
+        assert!(e.contains("response repeats") && e.contains("--limit steps="), "{e}");
+        let e = crate::calib::perceived_modulation_vs_frequency(&mut HugeProjector, crate::codec::Axis::X, &[1], 3, None, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("frame_pixels"), "{e}");
+        let e = crate::calib::perceived_modulation_vs_frequency(&mut toy(), crate::codec::Axis::X, &[1], u32::MAX, None, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--limit steps="), "{e}");
     }
 
     #[test]

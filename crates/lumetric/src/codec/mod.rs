@@ -180,6 +180,9 @@ pub enum DecodeError {
         /// What is wrong and what was expected.
         why: String,
     },
+    /// A count over the limits policy (e.g. phase steps).
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// Renders the 8-bit projector image of any frame kind for a `width` × `height`

@@ -116,6 +116,18 @@ pub fn exponential_ladder(top: u32) -> Result<Vec<u32>, DecodeError> {
     Ok((0..=top.trailing_zeros()).map(|k| 1 << k).collect())
 }
 
+/// A list of numbers for messages: `1, 2, 4`, cut after 12 entries.
+pub(crate) fn list<T: std::fmt::Display>(v: &[T]) -> String {
+    let mut s: Vec<String> = v.iter().take(12).map(ToString::to_string).collect();
+    if v.len() > 12 {
+        s.push(format!("… ({} in all)", v.len()));
+    }
+    if v.is_empty() {
+        return "(empty)".into();
+    }
+    s.join(", ")
+}
+
 /// Decoding thresholds of the phase codec.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhaseThresholds {
@@ -177,23 +189,31 @@ impl PhaseCode {
             });
         }
         if steps < 3 {
-            return Err(DecodeError::Parameter { name: "steps", why: format!("{steps}, expected at least 3") });
+            return Err(DecodeError::Parameter {
+                name: "steps",
+                why: format!("{steps}: phase shifting needs at least 3 steps"),
+            });
         }
+        crate::limits::check("phase steps", u64::from(steps), crate::limits::Limit::Steps)?;
+        crate::limits::check_count("phase ladder fringe counts", ladder.len(), crate::limits::Limit::Steps)?;
         if ladder.first() != Some(&1) {
             return Err(DecodeError::Parameter {
                 name: "ladder",
-                why: format!("{ladder:?}, expected it to start at 1 period (the phase that needs no unwrapping)"),
+                why: format!(
+                    "{}: expected it to start at 1 period (the phase that needs no unwrapping)",
+                    list(&ladder)
+                ),
             });
         }
         if ladder.windows(2).any(|w| w[1] <= w[0]) {
             return Err(DecodeError::Parameter {
                 name: "ladder",
-                why: format!("{ladder:?}, expected increasing fringe counts"),
+                why: format!("{}: expected increasing fringe counts", list(&ladder)),
             });
         }
         let size = if axis == Axis::X { width } else { height };
         if let Some(&top) = ladder.last() {
-            if 2 * top > size {
+            if 2 * u64::from(top) > u64::from(size) {
                 return Err(DecodeError::Parameter {
                     name: "ladder",
                     why: format!("{top} periods over {size} px is under 2 px per period, expected at least 2"),
@@ -284,8 +304,14 @@ impl PhaseCode {
     ) -> Result<(), DecodeError> {
         let plan = self.plan(kinds, frames.len())?;
         match frames {
-            FrameStack::U8(f) => self.decode_stack(&plan, f, u8::MAX, out),
-            FrameStack::U16(f) => self.decode_stack(&plan, f, u16::MAX, out),
+            FrameStack::U8(f) => {
+                one_size(f)?;
+                self.decode_stack(&plan, f, u8::MAX, out);
+            }
+            FrameStack::U16(f) => {
+                one_size(f)?;
+                self.decode_stack(&plan, f, u16::MAX, out);
+            }
         }
         Ok(())
     }
@@ -382,6 +408,21 @@ impl PhaseCode {
             projector_size: (self.width, self.height),
         }
     }
+}
+
+/// Checks that a stack built by hand (not by [`FrameStack::from_frames`]) has one frame size.
+pub(crate) fn one_size<T>(frames: &[Image<T>]) -> Result<(), DecodeError> {
+    let Some(first) = frames.first() else {
+        return Err(DecodeError::FrameCount { got: 0, want: 1 });
+    };
+    if let Some((i, f)) = frames.iter().enumerate().find(|(_, f)| f.size() != first.size()) {
+        let ((w, h), (w0, h0)) = (f.size(), first.size());
+        return Err(DecodeError::Parameter {
+            name: "frames",
+            why: format!("frame {i} is {w}x{h}, frame 0 is {w0}x{h0}, expected one size"),
+        });
+    }
+    Ok(())
 }
 
 /// A sample type the phase decoder reads: `u8` or `u16`.
@@ -866,6 +907,36 @@ mod tests {
         bad[4] = FrameKind::White;
         let e = codec.decode(&FrameStack::U8(pats.clone()), &bad).unwrap_err();
         assert_eq!(e.to_string(), "the capture has no phase x 2 periods step 1 of 3 frame");
+    }
+
+    #[test]
+    fn counts_over_the_limits_and_wrapping_ladders_are_errors_not_panics() {
+        // Steps near 2^32 and 1e9 would size a plan of billions of frames.
+        for steps in [u32::MAX, 1_000_000_000] {
+            let e = PhaseCode::new(1024, 768, Axis::X, steps, vec![1, 2]).unwrap_err().to_string();
+            assert!(e.contains("phase steps") && e.contains("--limit steps="), "{e}");
+        }
+        // 2 × 3e9 wraps a u32: the check must still see the ladder's top as too fine.
+        let e = PhaseCode::new(1024, 768, Axis::X, 3, vec![1, 3_000_000_000]).unwrap_err().to_string();
+        assert!(e.contains("3000000000 periods over 1024 px"), "{e}");
+        let e = PhaseCode::new(1024, 768, Axis::X, 2, vec![1, 2]).unwrap_err().to_string();
+        assert!(e.contains("2: phase shifting needs at least 3 steps"), "{e}");
+        // Long ladders are cut in messages, never printed whole.
+        let long: Vec<u32> = (2..5000).collect();
+        let e = PhaseCode::new(1 << 16, 8, Axis::X, 3, long).unwrap_err().to_string();
+        assert!(e.len() < 200 && e.contains("in all"), "{e}");
+    }
+
+    #[test]
+    fn a_hand_built_stack_of_mixed_sizes_is_an_error() {
+        let codec = PhaseCode::new(64, 8, Axis::X, 3, vec![1, 2, 4]).unwrap();
+        let kinds = codec.frames();
+        let mut pats = codec.patterns();
+        pats[5] = Image::new(10, 3, 0);
+        let e = codec.decode(&FrameStack::U8(pats), &kinds).unwrap_err().to_string();
+        assert!(e.contains("frame 5 is 10x3, frame 0 is 64x8"), "{e}");
+        let u16s = FrameStack::U16(vec![Image::new(4, 4, 0u16); 8].into_iter().chain([Image::new(2, 2, 0)]).collect());
+        assert!(codec.decode(&u16s, &kinds).is_err());
     }
 
     #[test]

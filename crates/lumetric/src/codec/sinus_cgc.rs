@@ -168,8 +168,12 @@ impl SinusCgc {
             });
         }
         if steps < 3 {
-            return Err(DecodeError::Parameter { name: "steps", why: format!("{steps}, expected at least 3") });
+            return Err(DecodeError::Parameter {
+                name: "steps",
+                why: format!("{steps}: phase shifting needs at least 3 steps"),
+            });
         }
+        crate::limits::check("phase steps", u64::from(steps), crate::limits::Limit::Steps)?;
         let periods = width / period_px;
         if gray_bits == 0 || gray_bits > 30 || (1u64 << gray_bits) < u64::from(periods) {
             return Err(DecodeError::Parameter {
@@ -210,16 +214,16 @@ impl SinusCgc {
         let mut s = subset.to_vec();
         s.sort_unstable();
         s.dedup();
-        let n = s.len() as u32;
+        let n = u32::try_from(s.len()).unwrap_or(u32::MAX);
         let bad = |why: String| Err(DecodeError::Parameter { name: "phase subset", why });
         if n < 3 || s.len() != subset.len() {
-            return bad(format!("{subset:?}, expected at least 3 distinct steps"));
+            return bad(format!("{}, expected at least 3 distinct steps", super::phase::list(subset)));
         }
         if s.iter().any(|&k| k >= self.steps) {
-            return bad(format!("{subset:?}, expected steps below {}", self.steps));
+            return bad(format!("{}, expected steps below {}", super::phase::list(subset), self.steps));
         }
         if self.steps % n != 0 || s.windows(2).any(|w| w[1] - w[0] != self.steps / n) {
-            return bad(format!("{subset:?}, expected {n} steps equally spaced among {}", self.steps));
+            return bad(format!("{}, expected {n} steps equally spaced among {}", super::phase::list(subset), self.steps));
         }
         self.subset = s;
         Ok(self)
@@ -295,8 +299,14 @@ impl SinusCgc {
     pub fn decode_maps(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<SinusCgcMaps, DecodeError> {
         let plan = self.plan(kinds, frames.len())?;
         Ok(match frames {
-            FrameStack::U8(f) => self.decode_stack(&plan, f, 255.0),
-            FrameStack::U16(f) => self.decode_stack(&plan, f, 65535.0),
+            FrameStack::U8(f) => {
+                super::phase::one_size(f)?;
+                self.decode_stack(&plan, f, 255.0)
+            }
+            FrameStack::U16(f) => {
+                super::phase::one_size(f)?;
+                self.decode_stack(&plan, f, 65535.0)
+            }
         })
     }
 
@@ -603,6 +613,21 @@ mod tests {
         bad[5] = FrameKind::Phase { axis: Axis::X, periods: 16, step: 5, steps: 12 };
         let e = codec.decode(&FrameStack::U8(f), &bad).unwrap_err();
         assert_eq!(e.to_string(), "the capture has no phase x 32 periods step 5 of 12 frame");
+    }
+
+    #[test]
+    fn step_counts_over_the_limit_and_mixed_stacks_are_errors() {
+        let e = SinusCgc::new(1920, 1080, 60, u32::MAX, 5).unwrap_err().to_string();
+        assert!(e.contains("--limit steps="), "{e}");
+        let codec = SinusCgc::new(240, 4, 12, 4, 5).unwrap();
+        let kinds = codec.frames();
+        let FrameStack::U8(mut f) = seen(&codec) else { unreachable!() };
+        f[6] = Image::new(240, 2, 0);
+        let e = codec.decode_maps(&FrameStack::U8(f), &kinds).unwrap_err().to_string();
+        assert!(e.contains("frame 6 is 240x2, frame 0 is 240x4"), "{e}");
+        let long: Vec<u32> = (0..10_000).collect();
+        let e = SinusCgc::slmaster().with_phase_subset(&long).unwrap_err().to_string();
+        assert!(e.len() < 200, "{e}");
     }
 
     #[test]

@@ -57,6 +57,23 @@ pub enum MetrologyError {
         /// Pixels the region covers.
         pixels: usize,
     },
+    /// A result with no valid pixel, and why (e.g. "the object phase is valid at none of 307200 pixels").
+    #[error("no pixel has a valid {what}: {why}")]
+    NoValidPixel {
+        /// What was computed, e.g. "height".
+        what: String,
+        /// Why every pixel is invalid.
+        why: String,
+    },
+    /// A sensitivity file that is not what `lumetric calibrate sensitivity` writes.
+    #[error("not a sensitivity file of `lumetric calibrate sensitivity`: {why}")]
+    NotSensitivity {
+        /// What is wrong.
+        why: String,
+    },
+    /// A number over the limits policy.
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 impl MetrologyError {

@@ -8,7 +8,7 @@
 
 use serde::Serialize;
 
-use super::{fmt_length, MetrologyError};
+use super::{fmt_length, fmt_num, MetrologyError};
 use crate::image::Image;
 
 /// The sensitivity dz/dφ, mm/rad.
@@ -55,12 +55,81 @@ impl HeightMap {
     }
 }
 
+/// The largest |dz/dφ| accepted, mm/rad (1 km per radian): beyond any optical
+/// rig, and small enough that no height of a finite phase overflows.
+pub const MAX_SENSITIVITY_MM_PER_RAD: f64 = 1e6;
+
+/// What [`Sensitivity`] values are accepted, for messages.
+const SENSITIVITY_EXPECTED: &str = "a non-zero finite dz/dφ of at most 1e6 mm/rad in magnitude";
+
+/// Checks one global dz/dφ (mm/rad): finite, non-zero, at most
+/// [`MAX_SENSITIVITY_MM_PER_RAD`] in magnitude.
+pub fn check_global_sensitivity(mm_per_rad: f64) -> Result<f64, MetrologyError> {
+    if mm_per_rad.is_finite() && mm_per_rad != 0.0 && mm_per_rad.abs() <= MAX_SENSITIVITY_MM_PER_RAD {
+        Ok(mm_per_rad)
+    } else {
+        Err(MetrologyError::param("sensitivity dz/dφ", format!("{} mm/rad", fmt_num(mm_per_rad)), SENSITIVITY_EXPECTED))
+    }
+}
+
+/// Checks a per-pixel dz/dφ map (mm/rad) as read from a file, e.g. the
+/// `sensitivity.tiff` of `lumetric calibrate sensitivity`: NaN, infinite or 0
+/// where unknown, else at most [`MAX_SENSITIVITY_MM_PER_RAD`] in magnitude.
+/// Returns the number of pixels with a known dz/dφ (an error when there is none).
+pub fn check_sensitivity_map(map: &Image<f32>) -> Result<usize, MetrologyError> {
+    let w = map.width().max(1);
+    let mut known = 0usize;
+    for (i, &v) in map.as_slice().iter().enumerate() {
+        if !v.is_finite() || v == 0.0 {
+            continue;
+        }
+        if f64::from(v).abs() > MAX_SENSITIVITY_MM_PER_RAD {
+            return Err(MetrologyError::param(
+                &format!("dz/dφ at pixel ({}, {})", i % w, i / w),
+                format!("{} mm/rad", fmt_num(f64::from(v))),
+                SENSITIVITY_EXPECTED,
+            ));
+        }
+        known += 1;
+    }
+    if known == 0 {
+        let (mw, mh) = map.size();
+        return Err(MetrologyError::NoValidPixel {
+            what: "dz/dφ".into(),
+            why: format!("all {} pixels of the {mw}x{mh} sensitivity map are NaN, infinite or 0", mw * mh),
+        });
+    }
+    Ok(known)
+}
+
+/// The global dz/dφ (mm/rad) of the text of a `sensitivity.json` written by
+/// `lumetric calibrate sensitivity` (its `global_slope_mm_per_rad`), checked as
+/// [`check_global_sensitivity`] does.
+pub fn sensitivity_from_json(text: &str) -> Result<f64, MetrologyError> {
+    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| MetrologyError::NotSensitivity {
+        why: format!("not JSON ({e})"),
+    })?;
+    let slope = v.get("global_slope_mm_per_rad").ok_or_else(|| MetrologyError::NotSensitivity {
+        why: "no global_slope_mm_per_rad field".into(),
+    })?;
+    let Some(g) = slope.as_f64() else {
+        return Err(MetrologyError::param("global_slope_mm_per_rad", slope, SENSITIVITY_EXPECTED));
+    };
+    if !(g.is_finite() && g != 0.0 && g.abs() <= MAX_SENSITIVITY_MM_PER_RAD) {
+        return Err(MetrologyError::param("global_slope_mm_per_rad", fmt_num(g), SENSITIVITY_EXPECTED));
+    }
+    Ok(g)
+}
+
 /// Heights from the unwrapped object and reference phases (rad).
 ///
 /// `sigma_phase` is σ_φ per pixel (rad), e.g. from
 /// [`super::uncertainty::sigma_phase_map`]; without it `sigma_mm` is all NaN.
 /// The reference is taken as noiseless (see the module notes). All images must
-/// have the object phase's size; NaN in any input gives NaN at that pixel.
+/// have the object phase's size; NaN in any input gives NaN at that pixel, as
+/// does a per-pixel dz/dφ of 0 or ±∞ (unknown). A global dz/dφ must pass
+/// [`check_global_sensitivity`], a map [`check_sensitivity_map`]. A result with
+/// no valid height is [`MetrologyError::NoValidPixel`], saying why.
 pub fn height_from_phase(
     object: &Image<f32>,
     reference: &Image<f32>,
@@ -77,26 +146,51 @@ pub fn height_from_phase(
         }
     }
     let global = match sensitivity {
-        Sensitivity::Global(g) => {
-            if !(g.is_finite() && *g != 0.0) {
-                return Err(MetrologyError::param("sensitivity dz/dφ", format!("{g} mm/rad"), "finite and non-zero"));
-            }
-            Some(*g)
-        }
+        Sensitivity::Global(g) => Some(check_global_sensitivity(*g)?),
         Sensitivity::PerPixel(m) => {
             if m.size() != size {
                 return Err(MetrologyError::size("the sensitivity map", m.size(), "the object phase", size));
             }
+            check_sensitivity_map(m)?;
             None
         }
     };
     let dz = |p: usize| match (global, sensitivity) {
         (Some(g), _) => g,
-        (None, Sensitivity::PerPixel(m)) => f64::from(m.as_slice()[p]),
+        (None, Sensitivity::PerPixel(m)) => {
+            let v = f64::from(m.as_slice()[p]);
+            if v.is_finite() && v != 0.0 {
+                v
+            } else {
+                f64::NAN
+            }
+        }
         (None, Sensitivity::Global(g)) => *g,
     };
     let (o, r) = (object.as_slice(), reference.as_slice());
-    let height: Vec<f32> = (0..o.len()).map(|p| ((f64::from(o[p]) - f64::from(r[p])) * dz(p)) as f32).collect();
+    let mut height = Vec::with_capacity(o.len());
+    let mut valid = 0usize;
+    for p in 0..o.len() {
+        let z = (f64::from(o[p]) - f64::from(r[p])) * dz(p);
+        let mut z32 = z as f32;
+        if z32.is_finite() {
+            valid += 1;
+        } else if z.is_finite() || (o[p].is_finite() && r[p].is_finite() && dz(p).is_finite()) {
+            let w = size.0.max(1);
+            return Err(MetrologyError::param(
+                &format!("height at pixel ({}, {})", p % w, p / w),
+                format!("{} mm", fmt_num(z)),
+                "a height that fits a 32-bit float (the phases or dz/dφ are out of range)",
+            ));
+        } else {
+            // An infinite phase is no more a height than a NaN one.
+            z32 = f32::NAN;
+        }
+        height.push(z32);
+    }
+    if valid == 0 {
+        return Err(no_valid_height(o, r, &dz));
+    }
     let sigma: Vec<f32> = match sigma_phase {
         Some(s) => s.as_slice().iter().enumerate().map(|(p, &sp)| (f64::from(sp) * dz(p).abs()) as f32).collect(),
         None => vec![f32::NAN; o.len()],
@@ -105,6 +199,33 @@ pub fn height_from_phase(
         Image::from_vec(size.0, size.1, v).map_err(|e| MetrologyError::param("height buffer", e, "width·height"))
     };
     Ok(HeightMap { height_mm: wrap(height)?, sigma_mm: wrap(sigma)? })
+}
+
+/// Why no pixel got a height: which input is invalid everywhere.
+fn no_valid_height(o: &[f32], r: &[f32], dz: &dyn Fn(usize) -> f64) -> MetrologyError {
+    let n = o.len();
+    let obj = o.iter().filter(|v| v.is_finite()).count();
+    let refc = r.iter().filter(|v| v.is_finite()).count();
+    let both = o.iter().zip(r).filter(|(a, b)| a.is_finite() && b.is_finite()).count();
+    let why = if n == 0 {
+        "the phase maps are empty (0 pixels)".to_string()
+    } else if obj == 0 {
+        format!("the object phase is valid at none of the {n} pixels (every pixel dark, saturated or unwrapped wrongly)")
+    } else if refc == 0 {
+        format!(
+            "the reference phase is valid at none of the {n} pixels (every pixel dark, saturated or unwrapped wrongly)"
+        )
+    } else if both == 0 {
+        format!("the object phase (valid at {obj} pixels) and the reference phase (valid at {refc}) are valid together at none")
+    } else {
+        let known = (0..n).filter(|&p| o[p].is_finite() && r[p].is_finite() && dz(p).is_finite()).count();
+        if known == 0 {
+            format!("dz/dφ is unknown (NaN, infinite or 0) at every one of the {both} pixels where both phases are valid")
+        } else {
+            format!("{known} pixels have valid phases and dz/dφ, yet no finite height")
+        }
+    };
+    MetrologyError::NoValidPixel { what: "height".into(), why }
 }
 
 /// The per-pixel root-sum-square √(a² + b²) of two σ maps of the same size,
@@ -207,7 +328,7 @@ pub fn calibrate_sensitivity(phases: &[Image<f32>], heights_mm: &[f64]) -> Resul
         return Err(MetrologyError::param(&format!("heights_mm[{i}]"), z, "a finite height in mm"));
     }
     if heights_mm.iter().all(|&z| z == heights_mm[0]) {
-        return Err(MetrologyError::param("heights_mm", format!("{heights_mm:?}"), "at least two different heights"));
+        return Err(MetrologyError::param("heights_mm", crate::codec::phase::list(heights_mm), "at least two different heights"));
     }
     let size = phases[0].size();
     for (i, p) in phases.iter().enumerate().skip(1) {
@@ -236,7 +357,7 @@ pub fn calibrate_sensitivity(phases: &[Image<f32>], heights_mm: &[f64]) -> Resul
                 ps.push(v);
             }
         }
-        points[p] = zs.len() as u32;
+        points[p] = u32::try_from(zs.len()).unwrap_or(u32::MAX);
         if zs.len() < 2 {
             continue;
         }
@@ -250,6 +371,10 @@ pub fn calibrate_sensitivity(phases: &[Image<f32>], heights_mm: &[f64]) -> Resul
         }
         let k = spz / szz; // rad/mm
         let s = 1.0 / k;
+        // A phase that hardly changes with height has no usable slope (and would overflow the maps).
+        if !(s.is_finite() && s.abs() <= MAX_SENSITIVITY_MM_PER_RAD) {
+            continue;
+        }
         // Height residual of a point: the phase residual converted by dz/dφ.
         let r2: f64 = zs.iter().zip(&ps).map(|(z, f)| ((f - pm - k * (z - zm)) * s).powi(2)).sum();
         slope[p] = s as f32;
@@ -262,14 +387,27 @@ pub fn calibrate_sensitivity(phases: &[Image<f32>], heights_mm: &[f64]) -> Resul
         valid.push(p);
     }
     if valid.is_empty() {
-        return Err(MetrologyError::Count {
-            what: "pixels with a finite phase at two distinct heights that changes with height".into(),
-            got: 0,
-            want: "at least 1".into(),
+        return Err(MetrologyError::NoValidPixel {
+            what: "dz/dφ".into(),
+            why: format!(
+                "none of the {n_px} pixels has a finite phase at two distinct heights that changes with height \
+                 (by more than 1 rad per {MAX_SENSITIVITY_MM_PER_RAD:e} mm)"
+            ),
         });
     }
     let k_global = pool_pz / pool_zz;
     let s_global = 1.0 / k_global;
+    if !(s_global.is_finite() && s_global.abs() <= MAX_SENSITIVITY_MM_PER_RAD) {
+        return Err(MetrologyError::NoValidPixel {
+            what: "pooled dz/dφ".into(),
+            why: format!(
+                "the pooled slope is {} mm/rad over {} pixels, expected {SENSITIVITY_EXPECTED}: the phases \
+                 change too little with height",
+                fmt_num(s_global),
+                valid.len()
+            ),
+        });
+    }
     // Global residuals: each pixel keeps its own intercept, the slope is shared.
     let mut res2_global = 0f64;
     for &p in &valid {
@@ -367,6 +505,78 @@ mod tests {
     }
 
     #[test]
+    fn absurd_sensitivities_are_refused_in_the_files_unit() {
+        let a = Image::new(4, 3, 1.0f32);
+        let z = Image::new(4, 3, 0.0f32);
+        // A slope of 1e308 µm/rad (1e305 mm/rad) would give infinite heights, exit 0.
+        for g in [1e305, -1e305, f64::INFINITY, 0.0, f64::NAN] {
+            let e = height_from_phase(&a, &z, &Sensitivity::Global(g), None).unwrap_err().to_string();
+            assert!(e.contains("sensitivity dz/dφ") && e.contains("mm/rad"), "{e}");
+        }
+        assert!(height_from_phase(&a, &z, &Sensitivity::Global(-DZ), None).is_ok());
+        // A per-pixel map: one absurd pixel is named; NaN, ±∞ and 0 are unknown pixels.
+        let mut m = Image::new(4, 3, DZ as f32);
+        m[(2, 1)] = 1e30;
+        let e = height_from_phase(&a, &z, &Sensitivity::PerPixel(m.clone()), None).unwrap_err().to_string();
+        assert!(e.contains("pixel (2, 1)") && e.contains("e30 mm/rad"), "{e}");
+        m[(2, 1)] = f32::INFINITY;
+        m[(0, 0)] = 0.0;
+        let h = height_from_phase(&a, &z, &Sensitivity::PerPixel(m), None).unwrap();
+        assert!(h.height_mm[(2, 1)].is_nan() && h.height_mm[(0, 0)].is_nan());
+        assert!((f64::from(h.height_mm[(1, 1)]) - DZ).abs() < 1e-6);
+        // An all-NaN map has no known pixel: an error, not an empty map.
+        let e = check_sensitivity_map(&Image::new(7, 5, f32::NAN)).unwrap_err().to_string();
+        assert_eq!(e, "no pixel has a valid dz/dφ: all 35 pixels of the 7x5 sensitivity map are NaN, infinite or 0");
+        assert_eq!(check_sensitivity_map(&Image::new(2, 2, 0.1)).unwrap(), 4);
+    }
+
+    #[test]
+    fn a_height_map_with_no_valid_pixel_is_an_error_saying_why() {
+        let nan = Image::new(4, 3, f32::NAN);
+        let one = Image::new(4, 3, 1.0f32);
+        let g = Sensitivity::Global(DZ);
+        let e = height_from_phase(&nan, &one, &g, None).unwrap_err().to_string();
+        assert!(e.starts_with("no pixel has a valid height: the object phase is valid at none of the 12"), "{e}");
+        let e = height_from_phase(&one, &nan, &g, None).unwrap_err().to_string();
+        assert!(e.contains("the reference phase is valid at none"), "{e}");
+        let mut left = Image::new(4, 3, f32::NAN);
+        let mut right = Image::new(4, 3, f32::NAN);
+        left[(0, 0)] = 1.0;
+        right[(3, 2)] = 1.0;
+        let e = height_from_phase(&left, &right, &g, None).unwrap_err().to_string();
+        assert!(e.contains("valid together at none"), "{e}");
+        let mut s = Image::new(4, 3, f32::NAN);
+        s[(0, 0)] = 0.3;
+        let e = height_from_phase(&one, &one.map(|v| v * 0.5), &Sensitivity::PerPixel(s), None);
+        assert!(e.is_ok(), "one known pixel is a result");
+        // An infinite phase is no height.
+        let mut inf = Image::new(4, 3, 1.0f32);
+        inf[(1, 1)] = f32::INFINITY;
+        let h = height_from_phase(&inf, &one, &g, None).unwrap();
+        assert!(h.height_mm[(1, 1)].is_nan());
+        // Phases so large the height overflows f32 are named, not written as inf.
+        let huge = Image::new(4, 3, 3e38f32);
+        let e = height_from_phase(&huge, &huge.map(|v| -v), &Sensitivity::Global(1000.0), None).unwrap_err();
+        assert!(e.to_string().contains("height at pixel (0, 0)"), "{e}");
+    }
+
+    #[test]
+    fn sensitivity_json_is_parsed_and_checked() {
+        assert_eq!(sensitivity_from_json(r#"{"global_slope_mm_per_rad": 0.3855}"#).unwrap(), 0.3855);
+        for (text, needle) in [
+            (r#"{"global_slope_mm_per_rad": 1e308}"#, "global_slope_mm_per_rad is 1e308"),
+            (r#"{"global_slope_mm_per_rad": 0}"#, "global_slope_mm_per_rad is 0"),
+            (r#"{"global_slope_mm_per_rad": "x"}"#, "global_slope_mm_per_rad is \"x\""),
+            (r#"{"slope": 1}"#, "no global_slope_mm_per_rad"),
+            ("not json", "not JSON"),
+            ("", "not JSON"),
+        ] {
+            let e = sensitivity_from_json(text).unwrap_err().to_string();
+            assert!(e.contains(needle), "{text}: {e}");
+        }
+    }
+
+    #[test]
     fn combine_sigma_is_root_sum_square() {
         let a = Image::new(2, 2, 3.0f32);
         let b = Image::new(2, 2, 4.0f32);
@@ -443,6 +653,10 @@ mod tests {
         let e = calibrate_sensitivity(&mixed, &[0.0, 0.1]).unwrap_err();
         assert_eq!(e.to_string(), "phase image 1 is 3x3, phase image 0 is 16x8");
         let flat = vec![Image::new(2, 2, 1.0f32); 2];
-        assert!(calibrate_sensitivity(&flat, &[0.0, 0.1]).is_err(), "phase that does not change");
+        let e = calibrate_sensitivity(&flat, &[0.0, 0.1]).unwrap_err().to_string();
+        assert!(e.starts_with("no pixel has a valid dz/dφ: none of the 4 pixels"), "{e}");
+        // A phase that changes by 1e-9 rad per mm would be a slope of 1e9 mm/rad: no slope.
+        let creep = vec![Image::new(2, 2, 1.0f32), Image::new(2, 2, 1.0f32 + 1e-7)];
+        assert!(calibrate_sensitivity(&creep, &[0.0, 1000.0]).is_err());
     }
 }

@@ -200,8 +200,13 @@ pub fn region_stats_with(
     for &(x, y) in &pixels {
         let z = f64::from(map.height_mm[(x, y)]);
         if z.is_finite() {
+            let s = f64::from(map.sigma_mm[(x, y)]);
+            // NaN is an unknown σ (the interval becomes unknown); a negative one is a broken map.
+            if s < 0.0 {
+                return Err(MetrologyError::param(&format!("σ at pixel ({x}, {y})"), format!("{s} mm"), "≥ 0 mm"));
+            }
             sum += z;
-            var_sum += f64::from(map.sigma_mm[(x, y)]).powi(2);
+            var_sum += s * s;
             n += 1;
         }
     }
@@ -523,6 +528,9 @@ mod tests {
         let c = region_stats_with(&map, &Region::Rect { x: 0, y: 0, w: 3, h: 1 }, 10.0).unwrap();
         assert!((c.sigma_mean_mm - 0.02).abs() < 1e-8, "capped at fully correlated");
         assert!(s.describe().contains("µm"), "{}", s.describe());
+        map.sigma_mm = Image::new(3, 1, -0.01);
+        let e = region_stats(&map, &Region::Pixel { x: 1, y: 0 }).unwrap_err().to_string();
+        assert!(e.contains("σ at pixel (1, 0)"), "a negative σ is a broken map: {e}");
         map.sigma_mm = Image::new(2, 1, 0.0);
         assert!(region_stats(&map, &Region::Pixel { x: 0, y: 0 }).is_err(), "σ map of another size");
     }

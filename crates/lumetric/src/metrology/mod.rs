@@ -25,7 +25,10 @@ mod rng;
 pub mod uncertainty;
 
 pub use error::MetrologyError;
-pub use height::{calibrate_sensitivity, combine_sigma, height_from_phase, HeightMap, Sensitivity, SensitivityFit};
+pub use height::{
+    calibrate_sensitivity, check_global_sensitivity, check_sensitivity_map, combine_sigma, height_from_phase,
+    sensitivity_from_json, HeightMap, Sensitivity, SensitivityFit, MAX_SENSITIVITY_MM_PER_RAD,
+};
 pub use measure::{
     region_stats, region_stats_with, series_stats, step_height, step_height_with, verdict, Outcome, Region,
     RegionStats, SeriesStats, StepMeasurement, Verdict,
@@ -45,5 +48,14 @@ pub(crate) fn fmt_length(mm: f64) -> String {
         format!("{:.1} µm", mm * 1000.0)
     } else {
         format!("{mm:.4} mm")
+    }
+}
+
+/// A number for messages as people write it: `1e308` rather than 309 digits, `0.3855` as is.
+pub(crate) fn fmt_num(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-4..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }

@@ -232,6 +232,7 @@ pub fn validate_estimator(
     if steps < 3 {
         return Err(MetrologyError::param("steps", steps, "at least 3"));
     }
+    crate::limits::check("validation steps", u64::from(steps), crate::limits::Limit::Steps)?;
     if trials < 2 {
         return Err(MetrologyError::param("trials", trials, "at least 2"));
     }
@@ -372,6 +373,12 @@ pub fn linspace(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn validation_steps_over_the_limit_are_refused() {
+        let e = validate_estimator(&[1.0], &[90.0], u32::MAX, 10, 1).unwrap_err().to_string();
+        assert!(e.contains("--limit steps="), "{e}");
+    }
 
     #[test]
     fn estimators_match_their_formulas_and_reject_bad_input() {
