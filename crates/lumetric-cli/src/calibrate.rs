@@ -69,11 +69,7 @@ fn replay_from_folder(dir: &Path, projector: (u32, u32)) -> Result<(UniformLevel
             .parse()
             .with_context(|| format!("{}: the level in the name is not a whole number 0..=255", path.display()))?;
         if let Some(other) = files.insert(level, path.clone()) {
-            bail!(
-                "{}: level {level} again (also {}), expected one frame per level",
-                path.display(),
-                other.display()
-            );
+            bail!("{}: level {level} again (also {}), expected one frame per level", path.display(), other.display());
         }
     }
     if files.len() < 8 {

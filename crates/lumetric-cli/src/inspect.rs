@@ -470,7 +470,10 @@ fn region(v: &[usize], name: &str) -> Result<Region> {
         [x, y] => Ok(Region::Pixel { x: *x, y: *y }),
         [x, y, w, h] => {
             if *w == 0 || *h == 0 {
-                bail!("--{name} {}: the rectangle is empty, expected a width and height of at least 1 pixel", joined(v));
+                bail!(
+                    "--{name} {}: the rectangle is empty, expected a width and height of at least 1 pixel",
+                    joined(v)
+                );
             }
             Ok(Region::Rect { x: *x, y: *y, w: *w, h: *h })
         }

@@ -4,10 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use clap::Args;
+use lumetric::calib::Lut;
 use lumetric::codec::gray::GrayCode;
 use lumetric::codec::phase::{exponential_ladder, PhaseCode};
 use lumetric::codec::{Axis, Codec, FrameKind};
-use lumetric::calib::Lut;
 use lumetric::io::manifest::Manifest;
 use lumetric::limits::{self, Limit};
 

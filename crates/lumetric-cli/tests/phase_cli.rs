@@ -324,11 +324,7 @@ fn measure_refuses_bad_numbers_regions_and_unrecorded_maps() {
     assert_refused(&run("1,2,3", "1,2"), &["--a 1,2,3", "3 values"], none);
     assert_refused(&run("1,2", "0,0,0,4"), &["--b 0,0,0,4", "empty"], none);
     assert_refused(&run("1,2", "310,250,20,20"), &["--b 310,250,20,20", "height.tiff", "320x256", "outside"], none);
-    assert_refused(
-        &run("1,2", "18446744073709551615,0,2,2"),
-        &["--b 18446744073709551615,0,2,2", "outside"],
-        none,
-    );
+    assert_refused(&run("1,2", "18446744073709551615,0,2,2"), &["--b 18446744073709551615,0,2,2", "outside"], none);
     // A folder whose record does not list height.tiff is not trusted.
     let stale = tmp.path().join("stale");
     std::fs::create_dir(&stale).expect("mkdir");
@@ -461,16 +457,8 @@ fn calibrate_sensitivity_refuses_bad_heights_before_decoding() {
     let gray = tmp.path().join("gray");
     let r = lumetric(&["simulate", "--scene", "small", "--out", s(&gray)]);
     assert!(r.status.success());
-    let res = lumetric(&[
-        "calibrate",
-        "sensitivity",
-        s(&f.reference),
-        s(&gray),
-        "--heights-mm",
-        "0,1",
-        "--out",
-        s(&out),
-    ]);
+    let res =
+        lumetric(&["calibrate", "sensitivity", s(&f.reference), s(&gray), "--heights-mm", "0,1", "--out", s(&out)]);
     assert_refused(&res, &["gray", "not a phase capture"], &out);
 }
 

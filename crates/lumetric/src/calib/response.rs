@@ -463,13 +463,27 @@ mod tests {
         assert!(e.contains("4294967295x48") && e.contains("--limit frame_pixels="), "{e}");
         let e = measure_response(&mut toy(), &[0, 255], None, u32::MAX).unwrap_err().to_string();
         assert!(e.contains("response repeats") && e.contains("--limit steps="), "{e}");
-        let e = crate::calib::perceived_modulation_vs_frequency(&mut HugeProjector, crate::codec::Axis::X, &[1], 3, None, None)
-            .unwrap_err()
-            .to_string();
+        let e = crate::calib::perceived_modulation_vs_frequency(
+            &mut HugeProjector,
+            crate::codec::Axis::X,
+            &[1],
+            3,
+            None,
+            None,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("frame_pixels"), "{e}");
-        let e = crate::calib::perceived_modulation_vs_frequency(&mut toy(), crate::codec::Axis::X, &[1], u32::MAX, None, None)
-            .unwrap_err()
-            .to_string();
+        let e = crate::calib::perceived_modulation_vs_frequency(
+            &mut toy(),
+            crate::codec::Axis::X,
+            &[1],
+            u32::MAX,
+            None,
+            None,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("--limit steps="), "{e}");
     }
 

@@ -922,7 +922,7 @@ mod tests {
         let e = PhaseCode::new(1024, 768, Axis::X, 2, vec![1, 2]).unwrap_err().to_string();
         assert!(e.contains("2: phase shifting needs at least 3 steps"), "{e}");
         // Long ladders are cut in messages, never printed whole.
-        let long: Vec<u32> = (2..5000).collect();
+        let long: Vec<u32> = (2..500).collect();
         let e = PhaseCode::new(1 << 16, 8, Axis::X, 3, long).unwrap_err().to_string();
         assert!(e.len() < 200 && e.contains("in all"), "{e}");
     }

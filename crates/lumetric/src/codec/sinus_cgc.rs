@@ -223,7 +223,11 @@ impl SinusCgc {
             return bad(format!("{}, expected steps below {}", super::phase::list(subset), self.steps));
         }
         if self.steps % n != 0 || s.windows(2).any(|w| w[1] - w[0] != self.steps / n) {
-            return bad(format!("{}, expected {n} steps equally spaced among {}", super::phase::list(subset), self.steps));
+            return bad(format!(
+                "{}, expected {n} steps equally spaced among {}",
+                super::phase::list(subset),
+                self.steps
+            ));
         }
         self.subset = s;
         Ok(self)

@@ -106,12 +106,11 @@ pub fn check_sensitivity_map(map: &Image<f32>) -> Result<usize, MetrologyError> 
 /// `lumetric calibrate sensitivity` (its `global_slope_mm_per_rad`), checked as
 /// [`check_global_sensitivity`] does.
 pub fn sensitivity_from_json(text: &str) -> Result<f64, MetrologyError> {
-    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| MetrologyError::NotSensitivity {
-        why: format!("not JSON ({e})"),
-    })?;
-    let slope = v.get("global_slope_mm_per_rad").ok_or_else(|| MetrologyError::NotSensitivity {
-        why: "no global_slope_mm_per_rad field".into(),
-    })?;
+    let v: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| MetrologyError::NotSensitivity { why: format!("not JSON ({e})") })?;
+    let slope = v
+        .get("global_slope_mm_per_rad")
+        .ok_or_else(|| MetrologyError::NotSensitivity { why: "no global_slope_mm_per_rad field".into() })?;
     let Some(g) = slope.as_f64() else {
         return Err(MetrologyError::param("global_slope_mm_per_rad", slope, SENSITIVITY_EXPECTED));
     };
@@ -210,7 +209,9 @@ fn no_valid_height(o: &[f32], r: &[f32], dz: &dyn Fn(usize) -> f64) -> Metrology
     let why = if n == 0 {
         "the phase maps are empty (0 pixels)".to_string()
     } else if obj == 0 {
-        format!("the object phase is valid at none of the {n} pixels (every pixel dark, saturated or unwrapped wrongly)")
+        format!(
+            "the object phase is valid at none of the {n} pixels (every pixel dark, saturated or unwrapped wrongly)"
+        )
     } else if refc == 0 {
         format!(
             "the reference phase is valid at none of the {n} pixels (every pixel dark, saturated or unwrapped wrongly)"
@@ -220,7 +221,9 @@ fn no_valid_height(o: &[f32], r: &[f32], dz: &dyn Fn(usize) -> f64) -> Metrology
     } else {
         let known = (0..n).filter(|&p| o[p].is_finite() && r[p].is_finite() && dz(p).is_finite()).count();
         if known == 0 {
-            format!("dz/dφ is unknown (NaN, infinite or 0) at every one of the {both} pixels where both phases are valid")
+            format!(
+                "dz/dφ is unknown (NaN, infinite or 0) at every one of the {both} pixels where both phases are valid"
+            )
         } else {
             format!("{known} pixels have valid phases and dz/dφ, yet no finite height")
         }
@@ -328,7 +331,11 @@ pub fn calibrate_sensitivity(phases: &[Image<f32>], heights_mm: &[f64]) -> Resul
         return Err(MetrologyError::param(&format!("heights_mm[{i}]"), z, "a finite height in mm"));
     }
     if heights_mm.iter().all(|&z| z == heights_mm[0]) {
-        return Err(MetrologyError::param("heights_mm", crate::codec::phase::list(heights_mm), "at least two different heights"));
+        return Err(MetrologyError::param(
+            "heights_mm",
+            crate::codec::phase::list(heights_mm),
+            "at least two different heights",
+        ));
     }
     let size = phases[0].size();
     for (i, p) in phases.iter().enumerate().skip(1) {
