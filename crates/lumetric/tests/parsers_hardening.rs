@@ -321,33 +321,3 @@ fn lut_files_refuse_garbage_in_one_line() {
     std::fs::write(&f, [b't', 0xff]).unwrap();
     assert!(Lut::load(&f).unwrap_err().to_string().contains("lut.toml: not UTF-8 text"));
 }
-
-/// Not a test of speed: prints the parse time of the adversarial shapes at 1, 2 and 4 MB,
-/// to see that it grows linearly (`cargo test --release --test parsers_hardening -- --ignored --nocapture`).
-#[test]
-#[ignore]
-fn scaling_report() {
-    for mb in [1, 2, 4] {
-        let size = mb * MB;
-        let mut body = String::new();
-        let mut n = 0;
-        while body.len() < size {
-            body.push_str(&format!("k{n}: {}\n", n % 10));
-            n += 1;
-        }
-        let text = yaml(&body);
-        let t0 = Instant::now();
-        FileStorage::parse(&text, "s.yml").unwrap();
-        eprintln!("{mb} MB: yaml {n} keys {:?}", t0.elapsed());
-        let mut body = String::new();
-        let mut n = 0;
-        while body.len() < size {
-            body.push_str(&format!("<k{n}>1</k{n}>\n"));
-            n += 1;
-        }
-        let text = xml(&body);
-        let t0 = Instant::now();
-        FileStorage::parse(&text, "s.xml").unwrap();
-        eprintln!("{mb} MB: xml {n} siblings {:?}", t0.elapsed());
-    }
-}
