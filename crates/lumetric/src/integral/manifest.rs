@@ -609,9 +609,8 @@ dy_px = -0.5
         let e = parse_err(&format!("focal_mm = 1e300\npixel_pitch_um = 1e-300\n{v}"));
         assert!(e.contains("focal length of inf px"), "{e}");
         // No internal names or units.
-        for e in [parse_err(&format!("focal_mm = 50\npixel_pitch_um = -10\n{v}"))] {
-            assert!(!e.contains("pixel_pitch_m ") && !e.contains("0.00000"), "{e}");
-        }
+        let e = parse_err(&format!("focal_mm = 50\npixel_pitch_um = -10\n{v}"));
+        assert!(!e.contains("pixel_pitch_m ") && !e.contains("0.00000"), "{e}");
     }
 
     #[test]

@@ -399,21 +399,21 @@ pub fn parse_aos_poses(
         let file = e
             .get("imagefile")
             .and_then(|v| v.as_str())
-            .ok_or_else(|| err(&json_path, format!("images[{i}] has no imagefile")))?;
+            .ok_or_else(|| err(json_path, format!("images[{i}] has no imagefile")))?;
         let stem = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let m = e
             .get("M3x4")
             .and_then(|v| v.as_array())
-            .ok_or_else(|| err(&json_path, format!("images[{i}] has no M3x4")))?;
+            .ok_or_else(|| err(json_path, format!("images[{i}] has no M3x4")))?;
         let mut a = [[0.0f64; 4]; 3];
         if m.len() != 3 {
-            return Err(err(&json_path, format!("images[{i}].M3x4 has {} rows, expected 3", m.len())));
+            return Err(err(json_path, format!("images[{i}].M3x4 has {} rows, expected 3", m.len())));
         }
         for (r, row) in m.iter().enumerate() {
             let row = row
                 .as_array()
                 .filter(|r| r.len() == 4)
-                .ok_or_else(|| err(&json_path, format!("images[{i}].M3x4 row {r} is not 4 numbers")))?;
+                .ok_or_else(|| err(json_path, format!("images[{i}].M3x4 row {r} is not 4 numbers")))?;
             for (c, v) in row.iter().enumerate() {
                 let x = match v {
                     serde_json::Value::Number(n) => n.as_f64(),
@@ -422,7 +422,7 @@ pub fn parse_aos_poses(
                 };
                 a[r][c] = x
                     .filter(|x| x.is_finite())
-                    .ok_or_else(|| err(&json_path, format!("images[{i}].M3x4[{r}][{c}] is {v}, expected a number")))?;
+                    .ok_or_else(|| err(json_path, format!("images[{i}].M3x4[{r}][{c}] is {v}, expected a number")))?;
             }
         }
         let rotation = Matrix3::new(a[0][0], a[0][1], a[0][2], a[1][0], a[1][1], a[1][2], a[2][0], a[2][1], a[2][2]);
