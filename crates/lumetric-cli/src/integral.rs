@@ -314,12 +314,21 @@ fn stack_ranges(a: &ReconstructArgs, set: &ElementalSet) -> Result<Vec<f64>> {
     Ok(ranges)
 }
 
+/// `z` with `decimals` decimals, or in exponent form when that would make a long file name.
+fn stem_number(z: f64, decimals: usize) -> String {
+    if z.abs() < 1e9 {
+        format!("{z:.decimals$}")
+    } else {
+        format!("{z:e}")
+    }
+}
+
 fn recon_stem(z: f64) -> String {
-    format!("recon_{z:.4}m")
+    format!("recon_{}m", stem_number(z, 4))
 }
 
 fn plane_stem(z: f64) -> String {
-    format!("plane_z_{z:.2}")
+    format!("plane_z_{}", stem_number(z, 2))
 }
 
 fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {

@@ -505,4 +505,8 @@ fn integral_aos_refuses_non_rotations_and_planes_no_view_sees() {
     assert!(!out.exists());
     ok(&aos("0,0", "10"));
     assert!(out.join("plane_z_10.00.png").is_file() && out.join("lumetric-files.json").is_file());
+    // A far plane gets a short file name, not 300 digits.
+    ok(&aos("0,0", "1e300"));
+    assert!(out.join("plane_z_1e300.png").is_file(), "{:?}", names(&out));
+    assert!(!out.join("plane_z_10.00.png").exists(), "the previous run's files stay: {:?}", names(&out));
 }
