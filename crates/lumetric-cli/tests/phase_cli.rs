@@ -6,7 +6,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::OnceLock;
 
 fn lumetric(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
@@ -58,7 +57,7 @@ fn assert_refused(res: &Output, needles: &[&str], out: &Path) {
 }
 
 /// Two small simulated phase captures (320×256 camera) of one scene, object and reference,
-/// and a height folder measured from them; made once for the whole file.
+/// and a height folder measured from them, in a temp folder removed with it.
 struct Fixture {
     _tmp: tempfile::TempDir,
     object: PathBuf,
@@ -66,30 +65,27 @@ struct Fixture {
     height: PathBuf,
 }
 
-fn fixture() -> &'static Fixture {
-    static F: OnceLock<Fixture> = OnceLock::new();
-    F.get_or_init(|| {
-        let tmp = tempfile::tempdir().expect("temp");
-        let object = tmp.path().join("obj");
-        let reference = tmp.path().join("ref");
-        for (dir, seed) in [(&object, "5"), (&reference, "6")] {
-            let r = lumetric(&["simulate", "--scene", "small", "--codec", "phase", "--seed", seed, "--out", s(dir)]);
-            assert!(r.status.success(), "simulate: {}", String::from_utf8_lossy(&r.stderr));
-        }
-        let height = tmp.path().join("h");
-        let r = lumetric(&[
-            "height",
-            s(&object),
-            "--reference",
-            s(&reference),
-            "--sensitivity-um-per-rad",
-            "385.5",
-            "--out",
-            s(&height),
-        ]);
-        assert!(r.status.success(), "height: {}", String::from_utf8_lossy(&r.stderr));
-        Fixture { _tmp: tmp, object, reference, height }
-    })
+fn fixture() -> Fixture {
+    let tmp = tempfile::tempdir().expect("temp");
+    let object = tmp.path().join("obj");
+    let reference = tmp.path().join("ref");
+    for (dir, seed) in [(&object, "5"), (&reference, "6")] {
+        let r = lumetric(&["simulate", "--scene", "small", "--codec", "phase", "--seed", seed, "--out", s(dir)]);
+        assert!(r.status.success(), "simulate: {}", String::from_utf8_lossy(&r.stderr));
+    }
+    let height = tmp.path().join("h");
+    let r = lumetric(&[
+        "height",
+        s(&object),
+        "--reference",
+        s(&reference),
+        "--sensitivity-um-per-rad",
+        "385.5",
+        "--out",
+        s(&height),
+    ]);
+    assert!(r.status.success(), "height: {}", String::from_utf8_lossy(&r.stderr));
+    Fixture { _tmp: tmp, object, reference, height }
 }
 
 #[test]
@@ -231,8 +227,7 @@ fn height_never_writes_into_an_input() {
 }
 
 /// Runs `measure` on the fixture's height folder.
-fn measure(extra: &[&str]) -> Output {
-    let f = fixture();
+fn measure(f: &Fixture, extra: &[&str]) -> Output {
     let mut a = vec!["measure", s(&f.height), "--a", "120,100,30,30", "--b", "170,100,30,30", "--json"];
     a.extend_from_slice(extra);
     lumetric(&a)
@@ -240,7 +235,8 @@ fn measure(extra: &[&str]) -> Output {
 
 #[test]
 fn measure_exit_codes_are_pass_fail_and_indeterminate() {
-    let plain = measure(&[]);
+    let f = fixture();
+    let plain = measure(&f, &[]);
     assert_eq!(plain.status.code(), Some(0), "{}", String::from_utf8_lossy(&plain.stderr));
     let j: serde_json::Value = serde_json::from_slice(&plain.stdout).expect("json");
     let m = &j["measurements"][0];
@@ -257,7 +253,7 @@ fn measure_exit_codes_are_pass_fail_and_indeterminate() {
         (nominal, format!("{}", sigma_um), 3, "Indeterminate"),
     ];
     for (nominal, tol, code, outcome) in cases {
-        let res = measure(&["--nominal-um", &nominal, "--tolerance-um", &tol]);
+        let res = measure(&f, &["--nominal-um", &nominal, "--tolerance-um", &tol]);
         assert_eq!(res.status.code(), Some(code), "{outcome}: {}", String::from_utf8_lossy(&res.stderr));
         let j: serde_json::Value = serde_json::from_slice(&res.stdout).expect("json output kept");
         assert_eq!(j["verdicts"][0]["outcome"], outcome);
@@ -265,7 +261,6 @@ fn measure_exit_codes_are_pass_fail_and_indeterminate() {
         assert_eq!(j["exit_code"], code);
     }
     // The text form prints the verdict and exits the same way.
-    let f = fixture();
     let res = lumetric(&[
         "measure",
         s(&f.height),
@@ -317,7 +312,7 @@ fn measure_refuses_bad_numbers_regions_and_unrecorded_maps() {
         (&["--reference-um", "nan"], &["--reference-um"]),
     ];
     for (extra, needles) in cases {
-        let res = measure(extra);
+        let res = measure(&f, extra);
         assert_refused(&res, needles, none);
     }
     let run = |a: &str, b: &str| lumetric(&["measure", s(&f.height), "--a", a, "--b", b]);
