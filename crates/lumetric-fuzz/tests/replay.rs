@@ -191,7 +191,6 @@ fn a_1mb_yaml_map_is_parsed_in_bounded_time() {
 }
 
 #[test]
-#[ignore = "pending: deep YAML nesting (the YAML reader recursion of issue 9): run with --ignored"]
 fn deep_yaml_does_not_overflow_the_stack() {
     let (ok, out) = generated("fs_yaml", "deep.yml", &deep_yaml());
     assert!(ok, "{out}");
