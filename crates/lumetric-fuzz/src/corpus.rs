@@ -63,7 +63,9 @@ pub fn make(root: &Path) -> std::io::Result<()> {
     let luma = image::GrayImage::from_fn(4, 3, |x, y| image::Luma([(x * 60 + y * 20) as u8]));
     luma.save_with_format(img.join("grey8.bmp"), image::ImageFormat::Bmp).map_err(io)?;
     luma.save_with_format(img.join("grey8.tiff"), image::ImageFormat::Tiff).map_err(io)?;
-    let luma16 = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(3, 3, |x, y| image::Luma([(x * 9000 + y * 100) as u16]));
+    let luma16 = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(3, 3, |x, y| {
+        image::Luma([(x * 9000 + y * 100) as u16])
+    });
     luma16.save_with_format(img.join("grey16.tiff"), image::ImageFormat::Tiff).map_err(io)?;
     let la = image::GrayAlphaImage::from_fn(2, 2, |x, _| image::LumaA([x as u8 * 200, 128]));
     la.save_with_format(img.join("grey_alpha.png"), image::ImageFormat::Png).map_err(io)?;

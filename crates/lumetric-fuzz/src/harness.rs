@@ -198,7 +198,9 @@ fn install_panic_hook() {
         } else {
             "a panic without a message".to_string()
         };
-        let at = info.location().map_or_else(|| "unknown".to_string(), |l| format!("{}:{}:{}", l.file(), l.line(), l.column()));
+        let at = info
+            .location()
+            .map_or_else(|| "unknown".to_string(), |l| format!("{}:{}:{}", l.file(), l.line(), l.column()));
         if let Ok(mut g) = LAST_PANIC.lock() {
             *g = Some((at, msg));
         }
@@ -217,11 +219,7 @@ fn run_one(target: &Target, dir: &Path, file: &Path, bytes: &[u8]) -> (Option<(S
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| (target.run)(dir, file, bytes)));
     let ms = u64::try_from(t0.elapsed().as_millis()).unwrap_or(u64::MAX);
     let panic = r.err().map(|_| {
-        LAST_PANIC
-            .lock()
-            .ok()
-            .and_then(|mut g| g.take())
-            .unwrap_or_else(|| ("unknown".into(), "a panic".into()))
+        LAST_PANIC.lock().ok().and_then(|mut g| g.take()).unwrap_or_else(|| ("unknown".into(), "a panic".into()))
     });
     (panic, ms)
 }
@@ -324,9 +322,7 @@ fn spawn(cfg: &Config, args: &[String]) -> std::io::Result<Running> {
     let exe = std::env::current_exe()?;
     let mut cmd = if cfg.mem_mb > 0 && Path::new("/bin/sh").exists() {
         let mut c = Command::new("/bin/sh");
-        c.arg("-c")
-            .arg(format!("ulimit -v {} && exec \"$0\" \"$@\"", cfg.mem_mb.saturating_mul(1024)))
-            .arg(&exe);
+        c.arg("-c").arg(format!("ulimit -v {} && exec \"$0\" \"$@\"", cfg.mem_mb.saturating_mul(1024))).arg(&exe);
         c
     } else {
         Command::new(&exe)
@@ -391,7 +387,16 @@ struct Tally {
 }
 
 impl Tally {
-    fn add(&mut self, class: Class, signature: String, message: String, input: PathBuf, ms: u64, verbose: bool, target: &str) {
+    fn add(
+        &mut self,
+        class: Class,
+        signature: String,
+        message: String,
+        input: PathBuf,
+        ms: u64,
+        verbose: bool,
+        target: &str,
+    ) {
         let e = self.by_key.entry((class, signature.clone())).or_insert_with(|| {
             if verbose {
                 eprintln!("  {target}: {} at {signature}: {message} [{}]", class.name(), input.display());
@@ -440,7 +445,15 @@ fn parse_event(line: &str, tally: &mut Tally, cfg: &Config, target: &Target, end
             let mut parts = rest.splitn(2, '\t');
             let ms: u64 = parts.next().and_then(|s| s.parse().ok()).unwrap_or(0);
             let file = PathBuf::from(parts.next().unwrap_or(""));
-            tally.add(Class::Slow, format!(">= {} ms", cfg.slow_ms), format!("{ms} ms"), file, ms, cfg.verbose, target.name);
+            tally.add(
+                Class::Slow,
+                format!(">= {} ms", cfg.slow_ms),
+                format!("{ms} ms"),
+                file,
+                ms,
+                cfg.verbose,
+                target.name,
+            );
         }
         _ => {}
     }
@@ -545,10 +558,8 @@ pub fn replay(target: &Target, cfg: &Config, files: &[PathBuf]) -> std::io::Resu
     let root = scratch_root();
     std::fs::create_dir_all(&root)?;
     let list = root.join(format!("{}.list", target.name));
-    let abs: Vec<String> = files
-        .iter()
-        .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display().to_string())
-        .collect();
+    let abs: Vec<String> =
+        files.iter().map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display().to_string()).collect();
     std::fs::write(&list, abs.join("\n"))?;
     let mut tally = Tally::default();
     let mut report = Report { target: target.name.into(), ..Report::default() };

@@ -63,12 +63,17 @@ fn parse(argv: &[String]) -> Result<Args, String> {
     let mut in_replay = false;
     while let Some(arg) = it.next() {
         let mut value = |name: &str| it.next().cloned().ok_or_else(|| format!("{name} needs a value"));
-        let num = |name: &str, v: String| v.parse::<u64>().map_err(|_| format!("{name}: expected a whole number, got {v}"));
+        let num =
+            |name: &str, v: String| v.parse::<u64>().map_err(|_| format!("{name}: expected a whole number, got {v}"));
         match arg.as_str() {
             "--target" => a.target = value("--target")?,
             "--seconds" => {
                 let v = value("--seconds")?;
-                a.seconds = v.parse().ok().filter(|s: &f64| s.is_finite() && *s >= 0.0).ok_or(format!("--seconds: expected a number of seconds, got {v}"))?;
+                a.seconds = v
+                    .parse()
+                    .ok()
+                    .filter(|s: &f64| s.is_finite() && *s >= 0.0)
+                    .ok_or(format!("--seconds: expected a number of seconds, got {v}"))?;
             }
             "--corpus" => a.cfg.corpus = value("--corpus")?.into(),
             "--regressions" => a.cfg.regressions = value("--regressions")?.into(),
@@ -112,10 +117,7 @@ fn selected(name: &str) -> Result<Vec<&'static Target>, String> {
 
 fn print_report(r: &Report) {
     let status = if r.findings.is_empty() { "clean".to_string() } else { format!("{} finding(s)", r.findings.len()) };
-    println!(
-        "{:<14} {:>8} inputs {:>6.1} s {:>3} child(ren)  {status}",
-        r.target, r.execs, r.seconds, r.children
-    );
+    println!("{:<14} {:>8} inputs {:>6.1} s {:>3} child(ren)  {status}", r.target, r.execs, r.seconds, r.children);
     for f in &r.findings {
         println!(
             "    {} x{} at {}: {} ({} ms) input {}",

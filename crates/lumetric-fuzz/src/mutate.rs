@@ -88,7 +88,9 @@ impl Mutator {
                 }
             }
         }
-        for extra in ["\n", "\"", "'", "=", ":", "[", "]", "{", "}", "<", ">", "/>", "</", "#", ",", "\\", "\0", "..", "/"] {
+        for extra in
+            ["\n", "\"", "'", "=", ":", "[", "]", "{", "}", "<", ">", "/>", "</", "#", ",", "\\", "\0", "..", "/"]
+        {
             dictionary.push(extra.as_bytes().to_vec());
         }
         Mutator { rng: Rng::new(seed), text, max_len: max_len.max(16), dictionary }
@@ -295,8 +297,9 @@ impl Mutator {
 
     /// Repeats one line many times (thousands of sibling keys or elements).
     fn repeat_line(&mut self, data: &mut Vec<u8>) {
-        let starts: Vec<usize> =
-            std::iter::once(0).chain(data.iter().enumerate().filter(|(_, &b)| b == b'\n').map(|(i, _)| i + 1)).collect();
+        let starts: Vec<usize> = std::iter::once(0)
+            .chain(data.iter().enumerate().filter(|(_, &b)| b == b'\n').map(|(i, _)| i + 1))
+            .collect();
         let a = *self.rng.pick(&starts);
         let b = data[a..].iter().position(|&c| c == b'\n').map_or(data.len(), |p| a + p + 1);
         if a >= b {

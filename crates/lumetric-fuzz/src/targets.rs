@@ -37,7 +37,8 @@ pub struct Target {
 pub const TARGETS: &[Target] = &[
     Target {
         name: "capture_toml",
-        about: "capture.toml (io::capture::load_capture + io::manifest::Manifest::parse) and a decode of its 8x6 frames",
+        about:
+            "capture.toml (io::capture::load_capture + io::manifest::Manifest::parse) and a decode of its 8x6 frames",
         file: "capture.toml",
         text: true,
         setup: setup_frames,
@@ -271,7 +272,11 @@ fn run_fs_yaml(_dir: &Path, _file: &Path, bytes: &[u8]) {
         Ok(fs) => {
             opencv_rig(&fs);
             let again = FileStorage::parse_yaml(&fs.to_yaml_string(), "again.yml");
-            assert!(again.is_ok(), "FileStorage YAML cannot be read back: {}", again.err().map(|e| e.to_string()).unwrap_or_default());
+            assert!(
+                again.is_ok(),
+                "FileStorage YAML cannot be read back: {}",
+                again.err().map(|e| e.to_string()).unwrap_or_default()
+            );
         }
         Err(e) => show(&Err::<(), _>(e)),
     }
@@ -283,7 +288,11 @@ fn run_fs_xml(_dir: &Path, _file: &Path, bytes: &[u8]) {
         Ok(fs) => {
             opencv_rig(&fs);
             let again = FileStorage::parse_xml(&fs.to_xml_string(), "again.xml");
-            assert!(again.is_ok(), "FileStorage XML cannot be read back: {}", again.err().map(|e| e.to_string()).unwrap_or_default());
+            assert!(
+                again.is_ok(),
+                "FileStorage XML cannot be read back: {}",
+                again.err().map(|e| e.to_string()).unwrap_or_default()
+            );
         }
         Err(e) => show(&Err::<(), _>(e)),
     }
@@ -326,7 +335,11 @@ fn run_lut(_dir: &Path, file: &Path, _bytes: &[u8]) {
             let _ = lut.perceived_range_dn();
             let _ = lut.apply(&tiny_frame(1));
             let again = Lut::from_toml(&lut.to_toml(), Path::new("again.toml"));
-            assert!(again.is_ok(), "a LUT that was read cannot be read back: {}", again.err().map(|e| e.to_string()).unwrap_or_default());
+            assert!(
+                again.is_ok(),
+                "a LUT that was read cannot be read back: {}",
+                again.err().map(|e| e.to_string()).unwrap_or_default()
+            );
         }
         Err(e) => show(&Err::<(), _>(e)),
     }
