@@ -456,7 +456,7 @@ def limit_memory(mem_mb: int):
 
 def classify(rc: int | None, stderr: str, stdout: str, timed_out: bool, command: str) -> str:
     if timed_out:
-        return "timeout"
+        return "panic" if "panicked" in stderr else "timeout"
     if "memory allocation of" in stderr or "MemoryError" in stderr or "out of memory" in stderr.lower():
         return "memory"
     if rc == 101 or "panicked" in stderr:
@@ -507,7 +507,7 @@ def run_case(case: dict, cfg) -> dict:
     timed_out = False
     try:
         p = subprocess.Popen([cfg.bin, *argv], cwd=cdir, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             stdin=subprocess.DEVNULL, preexec_fn=limit_memory(cfg.mem_mb))
+                             stdin=subprocess.DEVNULL, preexec_fn=limit_memory(cfg.mem_mb), env=cfg.env)
         try:
             so, se = p.communicate(timeout=cfg.timeout)
         except subprocess.TimeoutExpired:
@@ -694,6 +694,8 @@ def main() -> int:
     import threading
 
     cfg.lock, cfg.saved = threading.Lock(), {}
+    # As a user runs it: no backtraces (slow to print, and not what a user sees), no limit overrides.
+    cfg.env = {k: v for k, v in os.environ.items() if k != "RUST_BACKTRACE" and not k.startswith("LUMETRIC_LIMIT_")}
     cfg.extra = {"fs_yaml": repo / "fuzz/corpus/fs_yaml/rig.yml", "fs_xml": repo / "fuzz/corpus/fs_xml/rig.xml"}
     for s in scenarios():
         SCEN[s.name] = s

@@ -111,8 +111,9 @@ def one_run(cfg, name: str, sig: int, delay: float, prefill: bool, idx: int) -> 
         shutil.copytree(cfg.base / prev, out)
     before_in = {d: hashes(cdir / d) for d in inputs}
     before_out = hashes(out) if prefill else None
+    env = {k: v for k, v in os.environ.items() if k != "RUST_BACKTRACE" and not k.startswith("LUMETRIC_LIMIT_")}
     p = subprocess.Popen([cfg.bin, *argv], cwd=cdir, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE)
+                         stderr=subprocess.PIPE, env=env)
     t0 = time.monotonic()
     interrupted = False
     try:

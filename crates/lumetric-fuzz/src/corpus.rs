@@ -35,6 +35,33 @@ fn grey(w: usize, h: usize) -> Image<u8> {
     img
 }
 
+/// A valid grey PNG of an odd size (1 to 4096 pixels a side, thin strips included) and
+/// random content: byte mutation of a seed's header cannot make these, since the
+/// compressed pixels would no longer fit the new size.
+pub fn random_png(rng: &mut crate::rng::Rng) -> Vec<u8> {
+    const SIDES: [u32; 14] = [1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 31, 64, 1000, 4096];
+    let w = SIDES[rng.below(SIDES.len())];
+    let h = SIDES[rng.below(SIDES.len())].min(if w > 64 { 64 } else { 4096 });
+    let level = u8::try_from(rng.below(256)).unwrap_or(0);
+    let stripes = rng.one_in(2);
+    let img = image::GrayImage::from_fn(w, h, |x, y| {
+        image::Luma([if stripes {
+            if (x / 4 + y / 4) % 2 == 0 {
+                230
+            } else {
+                20
+            }
+        } else {
+            level
+        }])
+    });
+    let mut out = std::io::Cursor::new(Vec::new());
+    if img.write_to(&mut out, image::ImageFormat::Png).is_err() {
+        return Vec::new();
+    }
+    out.into_inner()
+}
+
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()> {
     std::fs::write(dir.join(name), bytes)
 }

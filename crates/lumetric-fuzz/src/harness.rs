@@ -248,8 +248,10 @@ pub fn child_fuzz(target: &Target, cfg: &Config, scratch: &Path, seconds: f64) -
     let mut execs = 0u64;
     let mut saved: HashMap<String, usize> = HashMap::new();
     while Instant::now() < deadline {
-        let mut input = m.mutant(&seeds);
-        if target.name == "image" && !m.rng().one_in(4) {
+        let picture = matches!(target.name, "image" | "chessboard");
+        let mut input =
+            if picture && m.rng().one_in(16) { crate::corpus::random_png(m.rng()) } else { m.mutant(&seeds) };
+        if matches!(target.name, "image" | "chessboard") && !m.rng().one_in(4) {
             fix_png_crcs(&mut input);
         }
         std::fs::write(&file, &input)?;

@@ -93,6 +93,14 @@ pub const TARGETS: &[Target] = &[
         run: run_image,
     },
     Target {
+        name: "chessboard",
+        about: "board views: an image through calib::chessboard::detect_chessboard (7x5) and detect_chessboard_partial",
+        file: "board.png",
+        text: false,
+        setup: no_setup,
+        run: run_chessboard,
+    },
+    Target {
         name: "tiff_f32",
         about: "float TIFF maps (io::float_map::read_tiff_f32)",
         file: "map.tiff",
@@ -306,6 +314,17 @@ fn run_pfm(_dir: &Path, file: &Path, _bytes: &[u8]) {
 fn run_image(_dir: &Path, file: &Path, _bytes: &[u8]) {
     show(&lumetric::io::image_io::read_frame_with(file, ColorPolicy::ToGrey));
     show(&lumetric::io::image_io::read_frame(file));
+}
+
+fn run_chessboard(_dir: &Path, file: &Path, _bytes: &[u8]) {
+    if let Ok(frame) = lumetric::io::image_io::read_frame_with(file, ColorPolicy::ToGrey) {
+        // The detector's cost grows with the pixels: keep it to views of a usual size.
+        let (w, h) = frame.size();
+        if w.saturating_mul(h) <= 1 << 21 {
+            show(&lumetric::calib::chessboard::detect_chessboard(&frame, (7, 5)));
+            show(&lumetric::calib::chessboard::detect_chessboard_partial(&frame, (7, 5), 12));
+        }
+    }
 }
 
 fn run_tiff_f32(_dir: &Path, file: &Path, _bytes: &[u8]) {
