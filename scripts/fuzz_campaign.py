@@ -572,6 +572,7 @@ def run_case(case: dict, cfg) -> dict:
     if any(c not in PASSING for c in classes):
         save_failure(case, rec, cdir, cfg)
     shutil.rmtree(cdir, ignore_errors=True)
+    case.pop("files", None)  # up to 1 MB a case: not kept once run
     return rec
 
 

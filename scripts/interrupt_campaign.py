@@ -189,9 +189,8 @@ def main() -> int:
     # How long each command takes uninterrupted: the kills land across that span.
     span = {}
     for name in COMMANDS:
-        t0 = time.monotonic()
         r = one_run(cfg, name, signal.SIGINT, 120.0, False, -1)
-        span[name] = max(0.05, time.monotonic() - t0)
+        span[name] = max(0.05, r["seconds"])  # the process alone, not the copying around it
         if r["problems"]:
             print(f"  uninterrupted {name}: {r['problems']}")
     print("uninterrupted durations: " + ", ".join(f"{k} {v:.2f} s" for k, v in span.items()), flush=True)
