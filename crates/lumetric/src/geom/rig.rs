@@ -44,10 +44,15 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::camera::{CameraModel, Distortion, Pose, Projection};
-use super::opencv::{FileStorage, FsMatrix, FsNode};
+use super::opencv::{num, FileStorage, FsMatrix, FsNode};
+use crate::limits::{self, LimitError, TextFileError};
 
 /// Tolerance on `RᵀR = I` and `det R = 1` when a rig is validated.
 pub const ROTATION_TOLERANCE: f64 = 1e-6;
+
+/// The shortest camera–projector baseline a rig of two pinhole devices may have, mm
+/// (a nanometre: anything shorter is a zero baseline that triangulates nothing).
+pub const MIN_BASELINE_MM: f64 = 1e-6;
 
 /// An error reading, writing or validating a rig.
 #[derive(Debug, thiserror::Error)]
@@ -61,15 +66,15 @@ pub enum RigError {
         source: std::io::Error,
     },
     /// The TOML is malformed, has an unknown key or a value of the wrong type.
-    #[error("{source_name}: {message}")]
+    #[error("{message}")]
     Toml {
         /// File name or `"<string>"`.
         source_name: String,
-        /// The TOML parser's message (names the key and line).
+        /// The whole one-line message, `FILE:LINE:COL: reason` (see [`crate::io::text::toml_message`]).
         message: String,
     },
     /// An OpenCV FileStorage file is malformed.
-    #[error("{source_name}, line {line}: {message}")]
+    #[error("{source_name}:{line}: {message}")]
     Parse {
         /// File name.
         source_name: String,
@@ -136,6 +141,12 @@ pub enum RigError {
         /// The keys found, comma-separated.
         found: String,
     },
+    /// A number of the file (size, nesting, matrix size) is over its limit.
+    #[error(transparent)]
+    Limit(#[from] LimitError),
+    /// The file cannot be read, is too large or is not UTF-8 text.
+    #[error(transparent)]
+    TextFile(#[from] TextFileError),
     /// The rig cannot be written in the asked format.
     #[error("{device}: {message}")]
     Unsupported {
@@ -287,23 +298,31 @@ impl Rig {
         Self::parse_toml(text, "<string>")
     }
 
-    fn parse_toml(text: &str, source: &str) -> Result<(Self, RigMetadata), RigError> {
-        let file: RigToml = toml::from_str(text).map_err(|e| RigError::Toml {
+    /// Parses lumetric's TOML rig format read from `source` (a file name, used in every
+    /// error: `FILE:LINE:COL: reason` for syntax, `FILE: field ...` for impossible values),
+    /// and validates it ([`Rig::validate`]).
+    pub fn parse_toml(text: &str, source: &str) -> Result<(Self, RigMetadata), RigError> {
+        limits::check(source, u64::try_from(text.len()).unwrap_or(u64::MAX), limits::Limit::TextBytes)?;
+        let file: RigToml = crate::io::text::parse_toml(Path::new(source), text)
+            .map_err(|message| RigError::Toml { source_name: source.to_string(), message })?;
+        let invalid = |field: &str, message: String| RigError::Invalid {
             source_name: source.to_string(),
-            message: e.to_string().trim().to_string(),
-        })?;
+            field: field.to_string(),
+            message,
+        };
         if let Some(units) = &file.units {
             if units != "mm" {
-                return Err(RigError::Invalid {
-                    source_name: source.to_string(),
-                    field: "units".into(),
-                    message: format!("is \"{units}\", expected \"mm\""),
-                });
+                return Err(invalid("units", format!("is \"{}\", expected \"mm\"", short(units))));
+            }
+        }
+        if let Some(rms) = file.rms_px {
+            if !(rms.is_finite() && rms >= 0.0) {
+                return Err(invalid("rms_px", format!("must be a number of pixels, 0 or more, got {rms}")));
             }
         }
         let pose = file.projector_from_camera.ok_or_else(|| RigError::Toml {
             source_name: source.to_string(),
-            message: "missing table [projector_from_camera]".into(),
+            message: format!("{source}: missing table [projector_from_camera]"),
         })?;
         let rotation = Matrix3::from_fn(|i, j| pose.rotation[i][j]);
         let rig = Rig {
@@ -311,7 +330,7 @@ impl Rig {
             projector: file.projector,
             projector_from_camera: Pose::new(rotation, Vector3::from(pose.translation)),
         };
-        rig.validate_as(source)?;
+        rig.validate_spelled(source, &Spelling::Toml)?;
         Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment }))
     }
 
@@ -362,11 +381,19 @@ impl Rig {
     }
 
     /// [`Rig::load`] with the projector `(width, height)` for OpenCV files that lack it.
+    ///
+    /// The file is read through [`limits::read_text`] (size-checked); errors name it as given.
     pub fn load_with(path: &Path, projector_size: Option<(u32, u32)>) -> Result<Self, RigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| RigError::Io { path: path.display().to_string(), source })?;
-        let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-        let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+        let text = limits::read_text(path)?;
+        Self::parse_text(&text, &path.display().to_string(), projector_size)
+    }
+
+    /// [`Rig::load_with`] on text already read: `source` is the file name, whose extension
+    /// (`.toml`, `.yml`, `.yaml`, `.xml`) picks the format, else the content does. The entry
+    /// point for rigs that are not in a file (and for fuzzing).
+    pub fn parse_text(text: &str, source: &str, projector_size: Option<(u32, u32)>) -> Result<Self, RigError> {
+        let name = source.to_string();
+        let ext = Path::new(source).extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
         let opencv = match ext.as_deref() {
             Some("toml") => false,
             Some("yml" | "yaml" | "xml") => true,
@@ -376,13 +403,11 @@ impl Rig {
             }
         };
         if !opencv {
-            return Ok(Self::parse_toml(&text, &name)?.0);
+            return Ok(Self::parse_toml(text, &name)?.0);
         }
-        let fs = FileStorage::parse(&text, &name)?;
-        let keys = OpenCvKeys::detect(&fs).ok_or_else(|| RigError::UnknownKeys {
-            source_name: name.clone(),
-            found: fs.entries.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", "),
-        })?;
+        let fs = FileStorage::parse(text, &name)?;
+        let keys = OpenCvKeys::detect(&fs)
+            .ok_or_else(|| RigError::UnknownKeys { source_name: name.clone(), found: key_list(&fs) })?;
         Self::from_opencv(&fs, &keys, projector_size)
     }
 
@@ -415,17 +440,18 @@ impl Rig {
         let camera = device(fs, &keys.camera_k, &keys.camera_dist, camera_size)?;
         let projector = device(fs, &keys.projector_k, &keys.projector_dist, proj_size)?;
         let rotation = match fs.get(&keys.rotation) {
-            Some(FsNode::Matrix(m)) if m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
-                Pose::from_rotation_vector(Vector3::new(m.data[0], m.data[1], m.data[2]), Vector3::zeros()).rotation
+            Some(FsNode::Matrix(m)) if m.is_consistent() && m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
+                Pose::from_rotation_vector(vector3(fs, &keys.rotation)?, Vector3::zeros()).rotation
             }
             _ => {
                 let m = fs.matrix(&keys.rotation, 3, 3)?;
+                check_finite(src, &keys.rotation, m)?;
                 Matrix3::from_row_slice(&m.data)
             }
         };
         let translation = vector3(fs, &keys.translation)?;
         let rig = Rig { camera, projector, projector_from_camera: Pose::new(rotation, translation) };
-        rig.validate_as(src)?;
+        rig.validate_spelled(src, &Spelling::OpenCv(keys))?;
         Ok(rig)
     }
 
@@ -478,51 +504,110 @@ impl Rig {
         Ok(self.to_file_storage(&OpenCvKeys::slmaster())?.to_xml_string())
     }
 
-    /// Checks sizes, focal lengths, finiteness and that the rotation is a rotation.
+    /// Checks that the rig is possible: nonzero sizes within [`limits::Limit::FramePixels`],
+    /// positive finite focal lengths, finite principal points and distortion, a rotation
+    /// that is a rotation, a finite translation, a nonzero baseline (two pinhole devices),
+    /// and a projector that looks into the camera's field: its optical axis less than 90°
+    /// from the camera's, and a point on the camera's axis at 10 baselines in front of it.
     pub fn validate(&self) -> Result<(), RigError> {
-        self.validate_as("rig")
+        self.validate_spelled("rig", &Spelling::Toml)
     }
 
-    fn validate_as(&self, source: &str) -> Result<(), RigError> {
-        let invalid = |field: &str, message: String| RigError::Invalid {
-            source_name: source.to_string(),
-            field: field.to_string(),
-            message,
-        };
+    fn validate_spelled(&self, source: &str, spell: &Spelling<'_>) -> Result<(), RigError> {
+        let invalid =
+            |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
         for (name, c) in [("camera", &self.camera), ("projector", &self.projector)] {
+            let size = spell.size(name);
             if c.width == 0 || c.height == 0 {
-                return Err(invalid(
-                    &format!("{name}.width/height"),
-                    format!("is {}x{}, expected nonzero", c.width, c.height),
-                ));
+                return Err(invalid(size, format!("is {}x{}, expected at least 1x1 pixels", c.width, c.height)));
             }
+            limits::check_pixels(&format!("{source}: {size}"), u64::from(c.width), u64::from(c.height))?;
             for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
                 if !(v.is_finite() && v > 0.0) {
-                    return Err(invalid(&format!("{name}.{field}"), format!("is {v}, expected > 0")));
+                    let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
+                    return Err(invalid(
+                        spell.device(name, field),
+                        format!("must be a positive number ({unit}), got {}", num(v)),
+                    ));
                 }
             }
             for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
                 if !v.is_finite() {
-                    return Err(invalid(&format!("{name}.{field}"), format!("is {v}, expected a finite number")));
+                    return Err(invalid(
+                        spell.device(name, field),
+                        format!("must be a finite number (px), got {}", num(v)),
+                    ));
                 }
             }
-            if c.distortion.to_array().iter().any(|v| !v.is_finite()) {
-                return Err(invalid(&format!("{name}.distortion"), "has a non-finite coefficient".into()));
+            let coefs = ["k1", "k2", "p1", "p2", "k3"];
+            if let Some((coef, v)) = coefs.iter().zip(c.distortion.to_array()).find(|(_, v)| !v.is_finite()) {
+                return Err(invalid(spell.distortion(name, coef), format!("must be a finite number, got {v}")));
             }
         }
         let p = &self.projector_from_camera;
+        if let Some((i, v)) = p.rotation.transpose().iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(invalid(
+                spell.rotation(),
+                format!("must hold finite numbers, got {v} in row {}, column {}", i / 3 + 1, i % 3 + 1),
+            ));
+        }
         let ortho = (p.rotation.transpose() * p.rotation - Matrix3::identity()).abs().max();
         let det = p.rotation.determinant();
-        if ortho.is_nan() || det.is_nan() || ortho > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
+        if !(ortho <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE) {
             return Err(invalid(
-                "projector_from_camera.rotation",
+                spell.rotation(),
                 format!(
                     "is not a rotation: max |RᵀR − I| = {ortho:.3e}, det = {det:.9}, expected orthonormal with det +1 within {ROTATION_TOLERANCE:e}"
                 ),
             ));
         }
-        if p.translation.iter().any(|v| !v.is_finite()) {
-            return Err(invalid("projector_from_camera.translation", "has a non-finite element".into()));
+        let t = p.translation;
+        let t_text = format!("[{}, {}, {}] mm", num(t.x), num(t.y), num(t.z));
+        if !t.iter().all(|v| v.is_finite()) {
+            return Err(invalid(spell.translation(), format!("must hold finite numbers, got {t_text}")));
+        }
+        let baseline = t.norm();
+        let pinholes =
+            self.camera.projection == Projection::Pinhole && self.projector.projection == Projection::Pinhole;
+        if pinholes && baseline < MIN_BASELINE_MM {
+            return Err(invalid(
+                spell.translation(),
+                format!(
+                    "is {t_text}: the projector centre is at the camera centre (zero baseline), so no depth can be triangulated; expected the projector beside the camera"
+                ),
+            ));
+        }
+        // The projector's optical axis in the camera frame is the third row of R.
+        let axis = Vector3::new(p.rotation[(2, 0)], p.rotation[(2, 1)], p.rotation[(2, 2)]);
+        let telecentric_pair =
+            self.camera.projection == Projection::Telecentric && self.projector.projection == Projection::Telecentric;
+        if telecentric_pair && axis.cross(&Vector3::z()).norm() < ROTATION_TOLERANCE {
+            return Err(invalid(
+                spell.rotation(),
+                "makes the telecentric projector's axis parallel to the telecentric camera's: no triangulation angle; expected the devices at an angle".into(),
+            ));
+        }
+        if axis.z <= 0.0 {
+            let angle = axis.z.clamp(-1.0, 1.0).acos().to_degrees();
+            return Err(invalid(
+                spell.rotation(),
+                format!(
+                    "turns the projector's optical axis {angle:.1}° away from the camera's, so it cannot light what the camera sees; expected less than 90° (is it the inverse, camera_from_projector?)"
+                ),
+            ));
+        }
+        if baseline >= MIN_BASELINE_MM {
+            let depth = 10.0 * baseline;
+            let z_projector = axis.z * depth + t.z;
+            if z_projector <= 0.0 {
+                return Err(invalid(
+                    spell.pose(),
+                    format!(
+                        "puts the projector in front of the scene: a point on the camera's axis {depth:.1} mm away (10 baselines) is {:.1} mm behind the projector; expected the projector beside the camera, facing the same scene",
+                        -z_projector
+                    ),
+                ));
+            }
         }
         Ok(())
     }
@@ -531,6 +616,113 @@ impl Rig {
     #[must_use]
     pub fn baseline_mm(&self) -> f64 {
         self.projector_from_camera.translation.norm()
+    }
+}
+
+/// How the fields of a rig are spelled in the file it came from, for messages.
+enum Spelling<'a> {
+    /// lumetric's TOML keys (`camera.fx`, `projector_from_camera.rotation`).
+    Toml,
+    /// The keys of an OpenCV file (`M1`, `Rlp`, ...).
+    OpenCv(&'a OpenCvKeys),
+}
+
+impl Spelling<'_> {
+    fn keys_of<'k>(keys: &'k OpenCvKeys, device: &str) -> (&'k str, &'k str, &'k SizeKey) {
+        if device == "camera" {
+            (&keys.camera_k, &keys.camera_dist, &keys.camera_size)
+        } else {
+            (&keys.projector_k, &keys.projector_dist, &keys.projector_size)
+        }
+    }
+
+    /// `fx`, `fy`, `cx` or `cy` of `device`.
+    fn device(&self, device: &str, field: &str) -> String {
+        match self {
+            Spelling::Toml => format!("{device}.{field}"),
+            Spelling::OpenCv(keys) => {
+                let (k, _, _) = Self::keys_of(keys, device);
+                let at = match field {
+                    "fx" => "[0][0]",
+                    "fy" => "[1][1]",
+                    "cx" => "[0][2]",
+                    _ => "[1][2]",
+                };
+                format!("{k}{at} ({device} {field})")
+            }
+        }
+    }
+
+    fn size(&self, device: &str) -> String {
+        match self {
+            Spelling::Toml => format!("{device}.width x {device}.height"),
+            Spelling::OpenCv(keys) => format!("{} ({device} size)", size_key_name(Self::keys_of(keys, device).2)),
+        }
+    }
+
+    fn distortion(&self, device: &str, coef: &str) -> String {
+        match self {
+            Spelling::Toml => format!("{device}.distortion.{coef}"),
+            Spelling::OpenCv(keys) => format!("{} ({device} {coef})", Self::keys_of(keys, device).1),
+        }
+    }
+
+    fn rotation(&self) -> String {
+        match self {
+            Spelling::Toml => "projector_from_camera.rotation".into(),
+            Spelling::OpenCv(keys) => keys.rotation.clone(),
+        }
+    }
+
+    fn translation(&self) -> String {
+        match self {
+            Spelling::Toml => "projector_from_camera.translation".into(),
+            Spelling::OpenCv(keys) => keys.translation.clone(),
+        }
+    }
+
+    fn pose(&self) -> String {
+        match self {
+            Spelling::Toml => "[projector_from_camera]".into(),
+            Spelling::OpenCv(keys) => format!("{}/{}", keys.rotation, keys.translation),
+        }
+    }
+}
+
+/// At most 60 characters of user text, for messages.
+fn short(s: &str) -> String {
+    match s.char_indices().nth(60) {
+        None => s.to_string(),
+        Some((cut, _)) => format!("{}…", &s[..cut]),
+    }
+}
+
+/// The keys of a file for a message: at most 12, each cut short.
+fn key_list(fs: &FileStorage) -> String {
+    let n = fs.entries().len();
+    let mut list = fs.keys().take(12).map(short).collect::<Vec<_>>().join(", ");
+    if n > 12 {
+        list.push_str(&format!(" and {} more", n - 12));
+    }
+    if n == 0 {
+        list = "none".into();
+    }
+    list
+}
+
+/// Refuses a matrix under `key` holding NaN or infinity.
+fn check_finite(src: &str, key: &str, m: &FsMatrix) -> Result<(), RigError> {
+    match m.data.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        None => Ok(()),
+        Some((i, v)) => Err(RigError::Invalid {
+            source_name: src.to_string(),
+            field: key.to_string(),
+            message: format!(
+                "must hold finite numbers, got {v} at [{}][{}]",
+                i.checked_div(m.cols).unwrap_or(0),
+                i.checked_rem(m.cols).unwrap_or(i)
+            ),
+        }),
     }
 }
 
@@ -548,7 +740,7 @@ fn pixel_count(src: &str, key: &str, v: f64) -> Result<u32, RigError> {
         Err(RigError::KeyShape {
             source_name: src.to_string(),
             key: key.to_string(),
-            got: v.to_string(),
+            got: num(v),
             want: "a positive whole number of pixels".into(),
         })
     }
@@ -605,7 +797,8 @@ fn read_size(fs: &FileStorage, key: &SizeKey) -> Result<Option<(u32, u32)>, RigE
 fn device(fs: &FileStorage, k_key: &str, d_key: &str, (width, height): (u32, u32)) -> Result<CameraModel, RigError> {
     let src = fs.source.as_str();
     let k = fs.matrix(k_key, 3, 3)?;
-    let kk = |r: usize, c: usize| k.data[r * 3 + c];
+    check_finite(src, k_key, k)?;
+    let kk = |r: usize, c: usize| k.get(r, c).unwrap_or(f64::NAN);
     let shape_err = |what: String| RigError::KeyShape {
         source_name: src.to_string(),
         key: k_key.to_string(),
@@ -620,7 +813,10 @@ fn device(fs: &FileStorage, k_key: &str, d_key: &str, (width, height): (u32, u32
     }
     let d = match fs.get(d_key) {
         None => return Err(RigError::MissingKey { source_name: src.to_string(), key: d_key.to_string() }),
-        Some(FsNode::Matrix(m)) if m.rows == 1 || m.cols == 1 => m.data.clone(),
+        Some(FsNode::Matrix(m)) if m.is_consistent() && (m.rows == 1 || m.cols == 1) => {
+            check_finite(src, d_key, m)?;
+            m.data.clone()
+        }
         Some(other) => {
             return Err(RigError::KeyShape {
                 source_name: src.to_string(),
@@ -655,11 +851,19 @@ fn device(fs: &FileStorage, k_key: &str, d_key: &str, (width, height): (u32, u32
 }
 
 fn vector3(fs: &FileStorage, key: &str) -> Result<Vector3<f64>, RigError> {
-    match fs.get(key) {
-        Some(FsNode::Matrix(m)) if m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => {
-            Ok(Vector3::new(m.data[0], m.data[1], m.data[2]))
-        }
-        _ => fs.matrix(key, 3, 1).map(|m| Vector3::new(m.data[0], m.data[1], m.data[2])),
+    let m = match fs.get(key) {
+        Some(FsNode::Matrix(m)) if m.is_consistent() && m.data.len() == 3 && (m.rows == 1 || m.cols == 1) => m,
+        _ => fs.matrix(key, 3, 1)?,
+    };
+    check_finite(&fs.source, key, m)?;
+    match m.data.as_slice() {
+        &[x, y, z] => Ok(Vector3::new(x, y, z)),
+        _ => Err(RigError::KeyShape {
+            source_name: fs.source.clone(),
+            key: key.to_string(),
+            got: format!("{} values", m.data.len()),
+            want: "3".into(),
+        }),
     }
 }
 
@@ -744,6 +948,170 @@ mod tests {
         assert!(Rig::from_toml_str(&text).unwrap_err().to_string().contains("units"));
     }
 
+    fn rig_err(rig: &Rig) -> String {
+        let e = Rig::parse_toml(&rig.to_toml_string(), "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml: ") && !e.contains('\n'), "{e}");
+        e
+    }
+
+    #[test]
+    fn impossible_rigs_are_refused_with_the_toml_key() {
+        let mut rig = sample_rig();
+        rig.projector_from_camera.translation = Vector3::zeros();
+        let e = rig_err(&rig);
+        assert!(e.starts_with("rig.toml: projector_from_camera.translation is [0, 0, 0] mm:"), "{e}");
+        assert!(e.contains("zero baseline"), "{e}");
+        rig.projector_from_camera.translation = Vector3::new(1e-9, 0.0, 0.0);
+        assert!(rig_err(&rig).contains("zero baseline"));
+        // Turned 180° about y: the projector looks back at the camera.
+        let mut rig = sample_rig();
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI).matrix();
+        let e = rig_err(&rig);
+        assert!(
+            e.starts_with("rig.toml: projector_from_camera.rotation turns the projector's optical axis 180.0° away"),
+            "{e}"
+        );
+        // 95°: still facing away.
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 95f64.to_radians()).matrix();
+        assert!(rig_err(&rig).contains("95.0° away"));
+        // 85° with the projector far out in front: points on the camera axis are behind it.
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 85f64.to_radians()).matrix();
+        rig.projector_from_camera.translation = Vector3::new(0.0, 0.0, -1000.0);
+        let e = rig_err(&rig);
+        assert!(e.starts_with("rig.toml: [projector_from_camera] puts the projector in front of the scene"), "{e}");
+        assert!(e.contains("10000.0 mm away"), "{e}");
+        // 60° of vergence with the projector beside the camera is a real rig.
+        rig.projector_from_camera.rotation =
+            *nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 60f64.to_radians()).matrix();
+        rig.projector_from_camera.translation = Vector3::new(-300.0, 0.0, 100.0);
+        assert!(Rig::parse_toml(&rig.to_toml_string(), "rig.toml").is_ok());
+    }
+
+    #[test]
+    fn nan_and_infinity_anywhere_are_refused() {
+        let text = sample_rig().to_toml_string();
+        let cases: [(&str, &str, &str); 5] = [
+            ("fx = 1754.1123627841946", "fx = nan", "rig.toml: camera.fx must be a positive number (px), got NaN"),
+            ("cy = 547.0095947242822", "cy = inf", "rig.toml: projector.cy must be a finite number (px), got inf"),
+            ("k1 = -0.0711", "k1 = nan", "rig.toml: camera.distortion.k1 must be a finite number, got NaN"),
+            (
+                "translation = [-108.18012009065924",
+                "translation = [inf",
+                "rig.toml: projector_from_camera.translation must hold finite numbers, got [inf,",
+            ),
+            (
+                "units = \"mm\"",
+                "units = \"mm\"\nrms_px = nan",
+                "rig.toml: rms_px must be a number of pixels, 0 or more, got NaN",
+            ),
+        ];
+        for (from, to, want) in cases {
+            assert!(text.contains(from), "{from} not in {text}");
+            let bad = text.replacen(from, to, 1);
+            let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+            assert!(e.starts_with(want), "want {want:?}, got {e:?}");
+        }
+        // The first rotation element replaced by nan.
+        let start = text.find("rotation = [\n    [").unwrap() + "rotation = [\n    [".len();
+        let comma = start + text[start..].find(',').unwrap();
+        let bad = format!("{}nan{}", &text[..start], &text[comma..]);
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert_eq!(e, "rig.toml: projector_from_camera.rotation must hold finite numbers, got NaN in row 1, column 1");
+        let mut rig = sample_rig();
+        rig.camera.fx = -1e300;
+        assert!(rig_err(&rig).contains("camera.fx must be a positive number (px), got -1e300"));
+        rig.camera.projection = Projection::Telecentric;
+        assert!(rig_err(&rig).contains("(px/mm)"));
+    }
+
+    #[test]
+    fn toml_errors_are_file_line_col() {
+        let text = sample_rig().to_toml_string();
+        let bad = text.replacen("width = 1280", "width = -1280", 1);
+        let line = bad.lines().position(|l| l == "width = -1280").unwrap() + 1;
+        let e = Rig::parse_toml(&bad, "bench/rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with(&format!("bench/rig.toml:{line}:9: ")), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        let bad = text.replacen("fx = 1754.1123627841946", "fx = \"a\"", 1);
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml:") && e.contains("invalid type"), "{e}");
+        let e = Rig::parse_toml("[camera\n", "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml:1:"), "{e}");
+        // A pixel grid over the frame limit is refused before anything is sized by it.
+        let bad = text.replacen("width = 1280\nheight = 1024", "width = 4294967295\nheight = 4294967295", 1);
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert!(
+            e.starts_with("rig.toml: camera.width x camera.height: 18446744065119617025 pixels is over the limit"),
+            "{e}"
+        );
+        assert!(e.contains("--limit frame_pixels=N"), "{e}");
+    }
+
+    #[test]
+    fn opencv_rigs_are_checked_in_the_files_keys() {
+        let yaml = sample_rig().to_opencv_yaml().unwrap();
+        let load = |fs: &FileStorage| Rig::from_opencv(fs, &OpenCvKeys::slmaster(), None).unwrap_err().to_string();
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("Tlp", FsNode::Matrix(FsMatrix::new(3, 1, vec![0.0; 3])));
+        let e = load(&fs);
+        assert!(
+            e.starts_with("caliInfo.yml: Tlp is [0, 0, 0] mm: the projector centre is at the camera centre"),
+            "{e}"
+        );
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        let flip = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI);
+        fs.insert("Rlp", FsNode::Matrix(FsMatrix::new(3, 3, flip.matrix().transpose().as_slice().to_vec())));
+        assert!(load(&fs).starts_with("caliInfo.yml: Rlp turns the projector's optical axis 180.0° away"));
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("M4", FsNode::Matrix(FsMatrix::new(3, 3, vec![-5.0, 0.0, 960.0, 0.0, 5.0, 540.0, 0.0, 0.0, 1.0])));
+        assert_eq!(load(&fs), "caliInfo.yml: M4[0][0] (projector fx) must be a positive number (px), got -5");
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert(
+            "M1",
+            FsNode::Matrix(FsMatrix::new(3, 3, vec![f64::NAN, 0.0, 960.0, 0.0, 5.0, 540.0, 0.0, 0.0, 1.0])),
+        );
+        assert_eq!(load(&fs), "caliInfo.yml: M1 must hold finite numbers, got NaN at [0][0]");
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("D1", FsNode::Matrix(FsMatrix::new(1, 5, vec![0.0, f64::INFINITY, 0.0, 0.0, 0.0])));
+        assert_eq!(load(&fs), "caliInfo.yml: D1 must hold finite numbers, got inf at [0][1]");
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("Rlp", FsNode::Matrix(FsMatrix::new(3, 1, vec![f64::NAN, 0.0, 0.0])));
+        assert!(load(&fs).starts_with("caliInfo.yml: Rlp must hold finite numbers, got NaN"));
+        // Matrices a caller built with too few values are errors, not panics.
+        for key in ["M1", "D1", "Rlp", "Tlp", "S"] {
+            let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+            let (rows, cols) = match key {
+                "M1" | "Rlp" => (3, 3),
+                "D1" => (1, 5),
+                "Tlp" => (3, 1),
+                _ => (2, 1),
+            };
+            fs.insert(key, FsNode::Matrix(FsMatrix::new(rows, cols, vec![1.0])));
+            let e = load(&fs);
+            assert!(e.starts_with(&format!("caliInfo.yml: key {key} is")), "{key}: {e}");
+        }
+        let mut fs = FileStorage::parse(&yaml, "caliInfo.yml").unwrap();
+        fs.insert("S", FsNode::Matrix(FsMatrix::new(2, 1, vec![1e300, 5.0])));
+        assert!(load(&fs).contains("key S is 1e300, expected a positive whole number of pixels"));
+    }
+
+    #[test]
+    fn telecentric_rigs_need_an_angle_not_a_baseline() {
+        let mut rig = sample_rig();
+        rig.camera.projection = Projection::Telecentric;
+        rig.projector.projection = Projection::Telecentric;
+        rig.projector_from_camera.translation = Vector3::zeros();
+        assert!(rig.validate().is_ok(), "{:?}", rig.validate());
+        rig.projector_from_camera.rotation = Matrix3::identity();
+        let e = rig.validate().unwrap_err().to_string();
+        assert!(e.contains("parallel") && e.starts_with("rig: projector_from_camera.rotation"), "{e}");
+        rig.projector.projection = Projection::Pinhole;
+        assert!(rig.validate().is_ok());
+    }
+
     #[test]
     fn save_and_load_toml() {
         let dir = tempfile::tempdir().unwrap();
@@ -811,7 +1179,7 @@ mod tests {
             return;
         }
         let e = Rig::load(path).unwrap_err().to_string();
-        assert_eq!(e, "projector size: not in caliInfo.yml, pass --projector-size WxH");
+        assert_eq!(e, format!("projector size: not in {}, pass --projector-size WxH", path.display()));
         let rig = Rig::load_with(path, Some((1920, 1080))).unwrap();
         assert!((rig.camera.fx - 1754.11).abs() < 0.01, "fx {}", rig.camera.fx);
         assert_eq!((rig.camera.width, rig.camera.height), (1280, 1024));

@@ -269,7 +269,12 @@ fn to_frame(path: &Path, img: DynamicImage, policy: ColorPolicy, palette: bool) 
         other => {
             return Err(IoError::Unsupported {
                 path: path.to_path_buf(),
-                got: format!("{:?} samples", other.color()),
+                got: format!(
+                    "{}-channel {}-bit{} samples",
+                    other.color().channel_count(),
+                    8 * other.color().bytes_per_pixel() / other.color().channel_count().max(1),
+                    if other.color().has_color() { " colour" } else { "" }
+                ),
                 want: "8- or 16-bit grey (float maps: read_tiff_f32 or read_pfm)".into(),
             })
         }
@@ -370,7 +375,7 @@ mod tests {
     fn a_capture_over_the_byte_limit_is_refused_from_its_headers() {
         let dir = tempfile::tempdir().unwrap();
         let p = png_claiming(dir.path(), "f.png", 12_000, 12_000);
-        // 80 frames of 144 Mpx is 11.5 GB of 8-bit samples: over the 8 GiB default, refused before decoding.
+        // 80 frames of 144 Mpx is 11.5 GB of 8-bit samples: over the 4 GiB default, refused before decoding.
         let paths = vec![p; 80];
         let e = read_frames(&paths, ColorPolicy::Strict).unwrap_err().to_string();
         assert!(e.contains("80 frames") && e.contains("capture_bytes"), "{e}");
