@@ -383,22 +383,20 @@ fn classify_exit(status: std::process::ExitStatus, stderr: &str) -> (Class, Stri
     (Class::Abort, if last.is_empty() { how } else { format!("{how}: {last}") })
 }
 
-#[derive(Default)]
 struct Tally {
     by_key: BTreeMap<(Class, String), Finding>,
+    /// Print each new finding on stderr.
+    verbose: bool,
+    target: &'static str,
 }
 
 impl Tally {
-    fn add(
-        &mut self,
-        class: Class,
-        signature: String,
-        message: String,
-        input: PathBuf,
-        ms: u64,
-        verbose: bool,
-        target: &str,
-    ) {
+    fn new(cfg: &Config, target: &Target) -> Self {
+        Tally { by_key: BTreeMap::new(), verbose: cfg.verbose, target: target.name }
+    }
+
+    fn add(&mut self, class: Class, signature: String, message: String, input: PathBuf, ms: u64) {
+        let (verbose, target) = (self.verbose, self.target);
         let e = self.by_key.entry((class, signature.clone())).or_insert_with(|| {
             if verbose {
                 eprintln!("  {target}: {} at {signature}: {message} [{}]", class.name(), input.display());
@@ -422,7 +420,7 @@ struct ChildEnd {
     current: Option<usize>,
 }
 
-fn parse_event(line: &str, tally: &mut Tally, cfg: &Config, target: &Target, end: &mut ChildEnd) {
+fn parse_event(line: &str, tally: &mut Tally, cfg: &Config, end: &mut ChildEnd) {
     let (kind, rest) = line.split_once(' ').unwrap_or((line, ""));
     match kind {
         "beat" => end.execs = rest.trim().parse().unwrap_or(end.execs),
@@ -441,34 +439,26 @@ fn parse_event(line: &str, tally: &mut Tally, cfg: &Config, target: &Target, end
             let sig = parts.next().unwrap_or("").to_string();
             let msg = parts.next().unwrap_or("").to_string();
             let file = PathBuf::from(parts.next().unwrap_or(""));
-            tally.add(Class::Panic, sig, msg, file, ms, cfg.verbose, target.name);
+            tally.add(Class::Panic, sig, msg, file, ms);
         }
         "slow" => {
             let mut parts = rest.splitn(2, '\t');
             let ms: u64 = parts.next().and_then(|s| s.parse().ok()).unwrap_or(0);
             let file = PathBuf::from(parts.next().unwrap_or(""));
-            tally.add(
-                Class::Slow,
-                format!(">= {} ms", cfg.slow_ms),
-                format!("{ms} ms"),
-                file,
-                ms,
-                cfg.verbose,
-                target.name,
-            );
+            tally.add(Class::Slow, format!(">= {} ms", cfg.slow_ms), format!("{ms} ms"), file, ms);
         }
         _ => {}
     }
 }
 
 /// Watches one child to its end; on an abort or hang returns the class and message.
-fn watch(run: Running, cfg: &Config, target: &Target, tally: &mut Tally) -> (ChildEnd, Option<(Class, String)>) {
+fn watch(run: Running, cfg: &Config, tally: &mut Tally) -> (ChildEnd, Option<(Class, String)>) {
     let Running { mut child, events, stderr } = run;
     let mut end = ChildEnd { execs: 0, finished: false, current: None };
     let mut hung = false;
     loop {
         match events.recv_timeout(Duration::from_millis(cfg.hang_ms)) {
-            Ok(Event::Line(l)) => parse_event(&l, tally, cfg, target, &mut end),
+            Ok(Event::Line(l)) => parse_event(&l, tally, cfg, &mut end),
             Ok(Event::Eof) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
             Err(mpsc::RecvTimeoutError::Timeout) => {
                 hung = true;
@@ -519,7 +509,7 @@ fn common_args(target: &Target, cfg: &Config, scratch: &Path) -> Vec<String> {
 pub fn fuzz(target: &Target, cfg: &Config, seconds: f64) -> std::io::Result<Report> {
     let t0 = Instant::now();
     let root = scratch_root();
-    let mut tally = Tally::default();
+    let mut tally = Tally::new(cfg, target);
     let mut report = Report { target: target.name.into(), ..Report::default() };
     let mut seed = cfg.seed ^ fnv64(target.name.as_bytes());
     loop {
@@ -532,14 +522,14 @@ pub fn fuzz(target: &Target, cfg: &Config, seconds: f64) -> std::io::Result<Repo
         args.extend(["--seed".into(), seed.to_string(), "--seconds".into(), format!("{left:.3}")]);
         let run = spawn(cfg, &args)?;
         report.children += 1;
-        let (end, bad) = watch(run, cfg, target, &mut tally);
+        let (end, bad) = watch(run, cfg, &mut tally);
         report.execs += end.execs;
         if let Some((class, msg)) = bad {
             // The input the child was running is the target's file in its scratch folder.
             let bytes = std::fs::read(scratch.join(target.file)).unwrap_or_default();
             let path = save_finding(cfg, target, class, &bytes, &format!("{}: {msg}", class.name()));
             let sig = if class == Class::Abort { msg.clone() } else { class.name().to_string() };
-            tally.add(class, sig, msg, path, 0, cfg.verbose, target.name);
+            tally.add(class, sig, msg, path, 0);
             report.execs += 1;
         }
         let _ = std::fs::remove_dir_all(&scratch);
@@ -563,7 +553,7 @@ pub fn replay(target: &Target, cfg: &Config, files: &[PathBuf]) -> std::io::Resu
     let abs: Vec<String> =
         files.iter().map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display().to_string()).collect();
     std::fs::write(&list, abs.join("\n"))?;
-    let mut tally = Tally::default();
+    let mut tally = Tally::new(cfg, target);
     let mut report = Report { target: target.name.into(), ..Report::default() };
     let mut start = 0usize;
     while start < files.len() {
@@ -572,7 +562,7 @@ pub fn replay(target: &Target, cfg: &Config, files: &[PathBuf]) -> std::io::Resu
         args.extend(["--replay-list".into(), list.display().to_string(), "--start".into(), start.to_string()]);
         let run = spawn(cfg, &args)?;
         report.children += 1;
-        let (end, bad) = watch(run, cfg, target, &mut tally);
+        let (end, bad) = watch(run, cfg, &mut tally);
         report.execs += end.execs;
         let _ = std::fs::remove_dir_all(&scratch);
         match bad {
@@ -580,7 +570,7 @@ pub fn replay(target: &Target, cfg: &Config, files: &[PathBuf]) -> std::io::Resu
             Some((class, msg)) => {
                 let i = end.current.unwrap_or(start);
                 let sig = if class == Class::Abort { msg.clone() } else { class.name().to_string() };
-                tally.add(class, sig, msg, files.get(i).cloned().unwrap_or_default(), 0, cfg.verbose, target.name);
+                tally.add(class, sig, msg, files.get(i).cloned().unwrap_or_default(), 0);
                 start = i + 1;
             }
         }

@@ -96,12 +96,12 @@ fn xml(body: &str) -> Vec<u8> {
     format!("<?xml version=\"1.0\"?>\n<opencv_storage>\n{body}</opencv_storage>\n").into_bytes()
 }
 
-/// 20,000 nested elements (F1 in /work/fuzz-findings.md: a stack overflow).
+/// 20,000 nested elements (finding F1: a stack overflow before the parsers fix).
 fn deep_xml() -> Vec<u8> {
     xml(&format!("{}{}", "<a>".repeat(20_000), "</a>".repeat(20_000)))
 }
 
-/// About 1 MB of sibling elements (F2: superlinear time).
+/// About 1 MB of sibling elements (finding F2: over 30 s before the parsers fix).
 fn wide_xml() -> Vec<u8> {
     xml(&(0..50_000).map(|i| format!("<k{i}>1</k{i}>\n")).collect::<String>())
 }
@@ -161,21 +161,18 @@ fn deep_and_wide_toml_is_parsed_or_refused_in_bounded_time() {
 }
 
 #[test]
-#[ignore = "pending F5 in /work/fuzz-findings.md (a 1 MB LUT takes about 1 s): run with --ignored"]
 fn a_1mb_lut_is_parsed_or_refused_in_bounded_time() {
     let (ok, out) = generated("lut", "lut.toml", &big_toml("kind = \"lumetric-lut\"\nversion = 1", "table"));
     assert!(ok, "{out}");
 }
 
 #[test]
-#[ignore = "pending F1 in /work/fuzz-findings.md (stack overflow): run with --ignored"]
 fn deep_xml_does_not_overflow_the_stack() {
     let (ok, out) = generated("fs_xml", "deep.xml", &deep_xml());
     assert!(ok, "{out}");
 }
 
 #[test]
-#[ignore = "pending F2 in /work/fuzz-findings.md (superlinear time): run with --ignored"]
 fn a_1mb_xml_of_siblings_is_parsed_in_bounded_time() {
     let bytes = wide_xml();
     assert!(bytes.len() > 900_000);
@@ -184,7 +181,6 @@ fn a_1mb_xml_of_siblings_is_parsed_in_bounded_time() {
 }
 
 #[test]
-#[ignore = "pending: 100,000 YAML keys took 22 s in issue 9: run with --ignored"]
 fn a_1mb_yaml_map_is_parsed_in_bounded_time() {
     let (ok, out) = generated("fs_yaml", "wide.yml", &wide_yaml());
     assert!(ok, "{out}");
