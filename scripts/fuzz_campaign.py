@@ -503,6 +503,8 @@ def run_case(case: dict, cfg) -> dict:
     before = {str(r): tree_hashes(r) for r in input_roots}
     out_existed = out_path is not None and out_path.exists()
     out_before = tree_hashes(out_path) if out_existed and out_path.is_dir() else None
+    names_before = {p.name for p in out_path.iterdir()} if out_before is not None else set()
+    listed_before = li.recorded(out_path) if out_before is not None else set()
     t0 = time.monotonic()
     timed_out = False
     try:
@@ -548,7 +550,7 @@ def run_case(case: dict, cfg) -> dict:
                 classes.append("mixed-out")
                 reasons.append("failed run changed the existing --out folder")
         elif out_path.is_dir():
-            why = li.record_mismatch(out_path)
+            why = li.record_mismatch(out_path, names_before, listed_before)
             if why:
                 classes.append("stale")
                 reasons.append(why)

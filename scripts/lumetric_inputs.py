@@ -338,8 +338,20 @@ def temp_leftovers(root: Path) -> list[str]:
     return sorted(out)
 
 
-def record_mismatch(out: Path) -> str | None:
-    """None when `out`'s lumetric-files.json lists exactly the files in it."""
+def recorded(out: Path) -> set[str]:
+    """The names `out`'s lumetric-files.json lists (empty without one)."""
+    try:
+        return set(json.loads((out / "lumetric-files.json").read_text())["files"])
+    except Exception:  # noqa: BLE001
+        return set()
+
+
+def record_mismatch(out: Path, before: set[str] | None = None, before_listed: set[str] | None = None) -> str | None:
+    """None when `out`'s lumetric-files.json lists exactly lumetric's files in it.
+
+    `before` names what was in `out` before the run and `before_listed` what its record
+    listed then: an unlisted entry that was there before and was not a previous run's
+    output (a user's file beside the outputs) is not stale."""
     rec = out / "lumetric-files.json"
     if not rec.is_file():
         return "no lumetric-files.json"
@@ -348,7 +360,9 @@ def record_mismatch(out: Path) -> str | None:
     except Exception as e:  # noqa: BLE001
         return f"lumetric-files.json does not parse: {e}"
     present = {p.name for p in out.iterdir() if p.name != rec.name}
-    if listed != present:
+    if before is not None:
+        present -= {n for n in before if n not in (before_listed or set())}
+    if not listed <= {p.name for p in out.iterdir()} or not present <= listed:
         extra = sorted(present - listed)
         missing = sorted(listed - present)
         return f"not listed: {extra[:5]}; listed but absent: {missing[:5]}"
