@@ -7,7 +7,6 @@ mod demo;
 mod demo_integral;
 mod inspect;
 mod integral;
-#[allow(dead_code)] // Until every command writes through it (this change).
 mod outdir;
 mod patterns;
 mod reconstruct;

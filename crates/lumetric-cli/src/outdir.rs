@@ -201,11 +201,6 @@ impl OutDir {
         &self.staging
     }
 
-    /// The final folder, for messages.
-    pub fn target(&self) -> &Path {
-        &self.target
-    }
-
     /// Adds inputs found while running (e.g. the frames a manifest lists), checked again at commit.
     pub fn add_inputs<P: AsRef<Path>>(&mut self, paths: impl IntoIterator<Item = P>) -> Result<()> {
         self.guard.add_all(paths);

@@ -1,9 +1,9 @@
 //! Helpers shared by the subcommands: output folders, sizes, progress.
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Parses `WxH` (e.g. `1024x768`).
@@ -15,25 +15,6 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
         return Err(format!("\"{s}\": width and height must be positive"));
     }
     Ok((w, h))
-}
-
-/// Creates the output folder and refuses one that is (or holds) an input folder,
-/// so that no input is ever overwritten.
-pub fn prepare_out_dir(out: &Path, inputs: &[&Path]) -> Result<PathBuf> {
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
-    let out_c = out.canonicalize().with_context(|| format!("{}: cannot resolve", out.display()))?;
-    for input in inputs {
-        let Ok(in_c) = input.canonicalize() else { continue };
-        let in_dir = if in_c.is_file() { in_c.parent().map(Path::to_path_buf).unwrap_or_default() } else { in_c };
-        if in_dir == out_c {
-            bail!(
-                "{}: the output folder is the input folder {}; choose another --out so no input is overwritten",
-                out.display(),
-                input.display()
-            );
-        }
-    }
-    Ok(out.to_path_buf())
 }
 
 /// Refuses a flag value that is not a finite number above 0, naming the flag.

@@ -3,10 +3,7 @@
 //! to keep in the repository (deep nesting, 1 MB files, many siblings) are
 //! generated here and run the same way.
 //!
-//! Inputs of findings whose fix has not landed yet are in `fuzz/pending/`; the
-//! ignored test `pending_findings_are_fixed` runs them (`cargo test -p
-//! lumetric-fuzz -- --ignored`). When it passes for one, move the file to
-//! `fuzz/regressions/<target>/`.
+//! Every finding's input is kept in `fuzz/regressions/<target>/` once fixed.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -190,22 +187,4 @@ fn a_1mb_yaml_map_is_parsed_in_bounded_time() {
 fn deep_yaml_does_not_overflow_the_stack() {
     let (ok, out) = generated("fs_yaml", "deep.yml", &deep_yaml());
     assert!(ok, "{out}");
-}
-
-#[test]
-#[ignore = "pending findings (fuzz/pending/): run with --ignored; move each fixed input to fuzz/regressions/"]
-fn pending_findings_are_fixed() {
-    let pending = root().join("fuzz/pending");
-    let mut failures = Vec::new();
-    for t in lumetric_fuzz::targets::TARGETS {
-        let dir = pending.join(t.name);
-        if lumetric_fuzz::targets::files_in(&dir).is_empty() {
-            continue;
-        }
-        let (ok, out) = replay(&["--target", t.name, "--replay", dir.to_str().unwrap()]);
-        if !ok {
-            failures.push(out);
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -263,6 +263,9 @@ fn to_u8(img: &Image<u16>) -> Image<u8> {
     img.map(|&v| (f32::from(v) * scale).round().clamp(0.0, 255.0) as u8)
 }
 
+/// The smallest image side searched for a board, px.
+pub const MIN_SIDE_PX: usize = 32;
+
 /// The calib-targets detection: labelled corners `(u, v, position)`.
 fn detect_labelled(
     img: &Image<u8>,
@@ -277,6 +280,11 @@ fn detect_labelled(
     let h = u32::try_from(height).map_err(|_| image_err("height does not fit u32".into()))?;
     if width == 0 || height == 0 {
         return Err(image_err("the image is empty".into()));
+    }
+    // The ChESS detector reads a ring of radius 5 around each pixel and panics on
+    // images narrower than its window; no board of 2x2 inner corners fits below this.
+    if width < MIN_SIDE_PX || height < MIN_SIDE_PX {
+        return Err(image_err(format!("expected at least {MIN_SIDE_PX} pixels a side")));
     }
     let gray = calib_targets::image::GrayImage::from_raw(w, h, img.as_slice().to_vec())
         .ok_or_else(|| image_err("buffer does not match the size".into()))?;

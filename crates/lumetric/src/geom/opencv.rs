@@ -926,8 +926,21 @@ fn fmt_scalar_yaml(node: &FsNode) -> String {
     }
 }
 
+/// A key as YAML writes it: plain when it is an OpenCV-style name, else quoted (so it reads back).
+fn yaml_key(key: &str) -> std::borrow::Cow<'_, str> {
+    let plain = key.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+        && key.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'));
+    if plain || key.contains('"') {
+        key.into()
+    } else {
+        format!("\"{key}\"").into()
+    }
+}
+
 fn write_yaml_entry(out: &mut String, key: &str, node: &FsNode, indent: usize) {
     let pad = " ".repeat(indent);
+    let key = yaml_key(key);
+    let key = key.as_ref();
     match node {
         FsNode::Matrix(m) => {
             let inner = " ".repeat(indent + 3);

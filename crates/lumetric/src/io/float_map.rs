@@ -238,7 +238,7 @@ mod tests {
         let c = dir.path().join("c.tif");
         image::RgbImage::new(2, 2).save(&c).unwrap();
         let e = read_tiff_f32(&c).unwrap_err();
-        assert!(e.to_string().contains("c.tif: RGB(8) TIFF, expected a one-channel grey TIFF"), "{e}");
+        assert!(e.to_string().contains("c.tif: 8-bit RGB TIFF, expected a one-channel grey TIFF"), "{e}");
         let t = dir.path().join("t.tif");
         std::fs::write(&t, "hello").unwrap();
         assert!(read_tiff_f32(&t).unwrap_err().to_string().contains("t.tif: not a TIFF file"));
