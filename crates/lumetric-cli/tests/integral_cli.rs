@@ -287,7 +287,7 @@ fn integral_outputs_never_overwrite_inputs() {
         "--out",
         s(&set_dir),
     ]);
-    assert_fails_with(&out, &["--out", "folder of the input"]);
+    assert_fails_with(&out, &["--out", "is an input folder"]);
     assert_eq!(snapshot(&set_dir), before, "an input was changed or a file added");
     assert_eq!(names(tmp.path()).iter().filter(|n| n.starts_with('.')).count(), 0, "{:?}", names(tmp.path()));
 
