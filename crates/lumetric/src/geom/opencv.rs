@@ -480,7 +480,13 @@ fn split_key(text: &str) -> Option<(String, &str)> {
         let idx = text.find(": ").or_else(|| text.ends_with(':').then(|| text.len() - 1))?;
         (text.get(..idx)?.trim().to_string(), text.get(idx + 1..)?)
     };
-    if key.is_empty() {
+    // FileStorage names: a letter or `_` first, then letters, digits, `_`, `-`, `.`
+    // (and spaces inside quotes). Anything else is not a key, so every key read can be written back.
+    let quoted = text.starts_with('"');
+    let first_ok = key.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_');
+    let rest_ok =
+        key.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') || (quoted && c == ' '));
+    if !(first_ok && rest_ok) {
         return None;
     }
     Some((key, rest.trim()))
@@ -930,7 +936,7 @@ fn fmt_scalar_yaml(node: &FsNode) -> String {
 fn yaml_key(key: &str) -> std::borrow::Cow<'_, str> {
     let plain = key.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
         && key.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'));
-    if plain || key.contains('"') {
+    if plain {
         key.into()
     } else {
         format!("\"{key}\"").into()
