@@ -69,8 +69,8 @@ fn command_line() -> clap::Command {
 }
 
 fn run() -> anyhow::Result<()> {
-    let matches = command_line().get_matches();
-    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let matches = command_line().try_get_matches().unwrap_or_else(|e| usage_exit(&e));
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| usage_exit(&e));
     let mut limits = lumetric::limits::Limits::from_env()?;
     for setting in &cli.limit {
         limits.apply(setting)?;
@@ -98,6 +98,22 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Exits on a command-line error: help and version as clap prints them, any other
+/// error as one line (its first, plus where to look), with clap's exit status 2.
+fn usage_exit(e: &clap::Error) -> ! {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        e.exit();
+    }
+    let text = e.to_string();
+    let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("error: invalid command line");
+    eprintln!("{} (see --help)", cut_middle(first.trim_end(), MAX_MESSAGE));
+    std::process::exit(2);
 }
 
 /// The most characters an error message prints; longer ones are cut in the middle.

@@ -302,3 +302,27 @@ fn a_capture_where_no_pixel_decodes_is_an_error_with_the_reason() {
     let o = lumetric(&["decode", s(&cap), "--out", s(&out)]);
     assert_refused(&o, &["no valid pixel: 81920 of 81920 pixels are shadow", "projector on"], &out);
 }
+
+#[test]
+fn command_line_errors_are_one_line_with_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    for args in [
+        vec!["patterns", "--codec", "phase", "--projector", "64x64", "--steps", "18446744073709551615"],
+        vec!["patterns", "--codec", "phase", "--projector", "64x64", "--steps", "1e9"],
+        vec!["decode", "cap", "--bogus"],
+        vec!["decode", "cap", "--repeat", "100000"],
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", s(&out)]);
+        let o = lumetric(&a);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("error: ") && err.contains("(see --help)"), "{err}");
+        assert!(!out.exists());
+    }
+    // Help is still the whole help.
+    let o = lumetric(&["decode", "--help"]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).lines().count() > 5);
+}

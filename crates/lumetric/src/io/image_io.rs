@@ -104,9 +104,13 @@ pub struct FrameHeader {
 /// per frame, bytes in all) is refused before any pixel is decoded, and a frame
 /// whose size differs from the others is named (the odd one, not the majority).
 pub fn read_frames(paths: &[PathBuf], policy: ColorPolicy) -> Result<FrameStack, IoError> {
-    let headers = paths.par_iter().map(|p| frame_header(p)).collect::<Result<Vec<_>, _>>()?;
+    // Collected in order before the first error is taken, so the error names the first bad
+    // frame whatever the threads' timing.
+    let headers: Vec<_> = paths.par_iter().map(|p| frame_header(p)).collect();
+    let headers = headers.into_iter().collect::<Result<Vec<_>, _>>()?;
     check_capture(paths, &headers)?;
-    let frames = paths.par_iter().map(|p| read_frame_with(p, policy)).collect::<Result<Vec<_>, _>>()?;
+    let frames: Vec<_> = paths.par_iter().map(|p| read_frame_with(p, policy)).collect();
+    let frames = frames.into_iter().collect::<Result<Vec<_>, _>>()?;
     let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
     Ok(FrameStack::from_frames(frames, &names)?)
 }
