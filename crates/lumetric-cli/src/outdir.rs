@@ -273,7 +273,19 @@ impl Drop for OutDir {
 pub fn recorded_files(dir: &Path) -> Option<Vec<String>> {
     let text = std::fs::read_to_string(dir.join(RECORD)).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    Some(v.get("files")?.as_array()?.iter().filter_map(|f| f.as_str().map(str::to_string)).collect())
+    // Only plain names inside the folder: a record edited to list `../x` or `/etc/x` must
+    // never make a later run remove (or reconstruct read) a file elsewhere.
+    let plain = |f: &str| {
+        let mut c = Path::new(f).components();
+        matches!((c.next(), c.next()), (Some(Component::Normal(_)), None)) && f != RECORD
+    };
+    Some(
+        v.get("files")?
+            .as_array()?
+            .iter()
+            .filter_map(|f| f.as_str().filter(|f| plain(f)).map(str::to_string))
+            .collect(),
+    )
 }
 
 /// True when `dir/name` was written by the run recorded in `dir` (or `dir` has no record and the file exists).
@@ -337,6 +349,23 @@ mod tests {
         assert!(has_output(&out, "proj_x.tiff"));
         assert!(!has_output(&out, "proj_y.tiff"));
         assert!(!has_output(&out, "notes.txt"));
+    }
+
+    #[test]
+    fn a_record_naming_files_elsewhere_removes_nothing_there() {
+        let tmp = tempfile::tempdir().unwrap();
+        let victim = tmp.path().join("victim.txt");
+        std::fs::write(&victim, b"keep").unwrap();
+        let out = tmp.path().join("out");
+        std::fs::create_dir(&out).unwrap();
+        let record =
+            serde_json::json!({"files": ["../victim.txt", victim.to_str().unwrap(), "a/../../victim.txt", "ok.txt"]});
+        std::fs::write(out.join(RECORD), record.to_string()).unwrap();
+        assert_eq!(recorded_files(&out).unwrap(), vec!["ok.txt"]);
+        let o = OutDir::new(&out, &[]).unwrap();
+        std::fs::write(o.join("new.txt"), b"1").unwrap();
+        o.commit("test").unwrap();
+        assert_eq!(std::fs::read(&victim).unwrap(), b"keep");
     }
 
     #[test]
