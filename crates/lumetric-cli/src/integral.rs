@@ -21,7 +21,7 @@ use lumetric::limits::{self, Limit};
 use serde_json::json;
 
 use crate::outdir::{check_out_file, resolve, InputGuard, OutDir};
-use crate::util::{write_grey_png, write_json};
+use crate::util::{positive, write_grey_png, write_json};
 
 /// `lumetric integral` subcommands.
 #[derive(Debug, Subcommand)]
@@ -221,19 +221,10 @@ fn rect_fits(r: Rect, flag: &str, set: &ElementalSet) -> Result<()> {
     Ok(())
 }
 
-/// A value that must be a positive finite number.
-fn positive_arg(flag: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        bail!("{flag}: must be a positive number, got {v}")
-    }
-}
-
 /// A range in metres whose disparity on `set` is finite (a positive range so
 /// small that `f/(c·z)` overflows is refused too).
 fn range_arg(flag: &str, z: f64, set: &ElementalSet) -> Result<f64> {
-    let z = positive_arg(flag, z)?;
+    let z = positive(flag, z)?;
     if !set.disparity_per_m(z).is_finite() {
         bail!("{flag}: {z} m is too close: its disparity overflows");
     }
@@ -341,7 +332,7 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
     }
     // Cheap checks of the numbers before the set is read.
     for &z in &a.range_m {
-        positive_arg("--range-m", z)?;
+        positive("--range-m", z)?;
     }
     limits::check_count("--range-m", a.range_m.len(), Limit::Planes)?;
     let mut out = OutDir::new(&a.out, &[a.set.set.as_path()])?;
@@ -612,7 +603,7 @@ fn corrections_cmd(a: &CorrectionsArgs) -> Result<()> {
         bail!("--out {}: is the input manifest; write the corrected manifest to a new file", a.out.display());
     }
     let rect = rect_arg(&a.target, "target")?;
-    positive_arg("--range-m", a.range_m)?;
+    positive("--range-m", a.range_m)?;
     if !(a.search_px.is_finite() && a.search_px >= 0.0) {
         bail!("--search-px: must be a finite number of pixels ≥ 0, got {}", a.search_px);
     }

@@ -17,12 +17,12 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
-/// Refuses a flag value that is not a finite number above 0, naming the flag.
-pub fn positive(flag: &str, v: f64) -> Result<()> {
+/// A flag value that must be a finite number above 0; the error names the flag.
+pub fn positive(flag: &str, v: f64) -> Result<f64> {
     if !(v.is_finite() && v > 0.0) {
         bail!("{flag}: must be a positive number, got {v}");
     }
-    Ok(())
+    Ok(v)
 }
 
 /// A spinner for a long step: drawn on a terminal, silent in a pipe.

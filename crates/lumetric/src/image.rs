@@ -251,6 +251,17 @@ impl<'a, T> ImageView<'a, T> {
     }
 }
 
+/// The size most of `sizes` have (the first of them on a tie), so that the
+/// odd image out is the one blamed, not the majority. `(0, 0)` for none.
+pub(crate) fn common_size(sizes: &[(usize, usize)]) -> (usize, usize) {
+    // size -> (count, first index)
+    let mut counts: std::collections::HashMap<(usize, usize), (usize, usize)> = std::collections::HashMap::new();
+    for (i, s) in sizes.iter().enumerate() {
+        counts.entry(*s).or_insert((0, i)).0 += 1;
+    }
+    counts.into_iter().max_by(|a, b| a.1 .0.cmp(&b.1 .0).then(b.1 .1.cmp(&a.1 .1))).map_or((0, 0), |(s, _)| s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

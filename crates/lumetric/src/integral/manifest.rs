@@ -129,7 +129,7 @@ pub(crate) fn read_all(paths: &[PathBuf], what: &str) -> Result<Vec<Image<f32>>,
         }
     }
     let known: Vec<(usize, usize)> = sizes.iter().flatten().copied().collect();
-    let (w, h) = super::common_size(&known);
+    let (w, h) = crate::image::common_size(&known);
     if let Some((p, (pw, ph))) = paths.iter().zip(&sizes).find_map(|(p, s)| s.filter(|s| *s != (w, h)).map(|s| (p, s)))
     {
         let name = p.display().to_string();

@@ -195,7 +195,7 @@ pub(crate) fn check_views<V>(
         });
     }
     let sizes: Vec<(usize, usize)> = images.iter().map(Image::size).collect();
-    let (w, h) = common_size(&sizes);
+    let (w, h) = crate::image::common_size(&sizes);
     if w == 0 || h == 0 {
         return Err(IntegralError::Parameter {
             field: "image size",
@@ -216,17 +216,6 @@ pub(crate) fn check_views<V>(
         each(v)?;
     }
     Ok(())
-}
-
-/// The size most of `sizes` have (the first of them on a tie), so that the
-/// odd image out is the one blamed, not the majority. `(0, 0)` for none.
-pub(crate) fn common_size(sizes: &[(usize, usize)]) -> (usize, usize) {
-    // size -> (count, first index)
-    let mut counts: std::collections::HashMap<(usize, usize), (usize, usize)> = std::collections::HashMap::new();
-    for (i, s) in sizes.iter().enumerate() {
-        counts.entry(*s).or_insert((0, i)).0 += 1;
-    }
-    counts.into_iter().max_by(|a, b| a.1 .0.cmp(&b.1 .0).then(b.1 .1.cmp(&a.1 .1))).map_or((0, 0), |(s, _)| s)
 }
 
 impl ElementalSet {
@@ -441,8 +430,8 @@ mod tests {
             .collect();
         let e = ElementalSet::new(images, views, 0.1, 1e-5, 0).unwrap_err().to_string();
         assert_eq!(e, "elemental image v0 is 5x6, the other views are 8x6");
-        assert_eq!(common_size(&[(1, 1), (2, 2)]), (1, 1), "a tie goes to the first");
-        assert_eq!(common_size(&[(1, 1), (2, 2), (2, 2)]), (2, 2));
+        assert_eq!(crate::image::common_size(&[(1, 1), (2, 2)]), (1, 1), "a tie goes to the first");
+        assert_eq!(crate::image::common_size(&[(1, 1), (2, 2), (2, 2)]), (2, 2));
     }
 
     #[test]

@@ -118,16 +118,11 @@ pub fn read_frames(paths: &[PathBuf], policy: ColorPolicy) -> Result<FrameStack,
 /// Checks the headers of a capture: one size for all (naming the odd frame), and the total within the limit.
 fn check_capture(paths: &[PathBuf], headers: &[FrameHeader]) -> Result<(), IoError> {
     let size = |h: &FrameHeader| (h.width, h.height);
-    if let Some(first) = headers.first() {
+    if !headers.is_empty() {
         // The size most frames have is the capture's; the first frame that differs is named.
-        let mut counts: Vec<((u32, u32), usize)> = Vec::new();
-        for h in headers {
-            match counts.iter_mut().find(|(s, _)| *s == size(h)) {
-                Some((_, n)) => *n += 1,
-                None => counts.push((size(h), 1)),
-            }
-        }
-        let (want, _) = counts.iter().copied().max_by_key(|&(s, n)| (n, s == size(first))).unwrap_or((size(first), 0));
+        let sizes: Vec<(usize, usize)> = headers.iter().map(|h| (h.width as usize, h.height as usize)).collect();
+        let (w, h) = crate::image::common_size(&sizes);
+        let want = (w as u32, h as u32);
         if let Some((p, h)) = paths.iter().zip(headers).find(|(_, h)| size(h) != want) {
             return Err(IoError::Stack(crate::frames::FrameStackError::Size {
                 name: p.display().to_string(),
