@@ -14,12 +14,12 @@ use lumetric::calib::procam::{
 };
 use lumetric::calib::projector::ProjectorCornerOptions;
 use lumetric::calib::stereo::{to_rig, StereoCalibration, StereoOptions};
+use lumetric::capture::load::load_capture;
 use lumetric::codec::{Codec, FrameKind};
 use lumetric::frames::Frame;
 use lumetric::geom::camera::{CameraModel, Pose};
 use lumetric::geom::opencv::{FileStorage, FsMatrix, FsNode};
 use lumetric::geom::rig::{OpenCvKeys, Rig, RigMetadata};
-use lumetric::io::capture::load_capture;
 use lumetric::io::ColorPolicy;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -114,7 +114,7 @@ struct RigView {
     view: ProCamView,
 }
 
-fn load_rig_view(dir: &Path, args: &RigArgs, layout: Option<lumetric::io::manifest::Layout>) -> Result<RigView> {
+fn load_rig_view(dir: &Path, args: &RigArgs, layout: Option<lumetric::capture::manifest::Layout>) -> Result<RigView> {
     let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
     let capture = load_capture(dir, layout, policy)?;
     let white_index = capture
@@ -139,7 +139,7 @@ fn image_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for p in paths {
         if p.is_dir() {
-            for n in lumetric::io::capture::list_images(p)? {
+            for n in lumetric::capture::load::list_images(p)? {
                 files.push(p.join(n));
             }
         } else {
@@ -482,7 +482,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     let mut files = Vec::new();
     for p in &args.images {
         if p.is_dir() {
-            for n in lumetric::io::capture::list_images(p)? {
+            for n in lumetric::capture::load::list_images(p)? {
                 files.push(p.join(n));
             }
         } else {

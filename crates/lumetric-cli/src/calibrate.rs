@@ -59,7 +59,7 @@ pub fn run(cmd: &CalibrateCommand) -> Result<()> {
 
 /// The frames of a folder of `level_NNN` images, keyed by level, and their files.
 fn replay_from_folder(dir: &Path, projector: (u32, u32)) -> Result<(UniformLevelReplay, Vec<PathBuf>)> {
-    let names = lumetric::io::capture::list_images(dir)?;
+    let names = lumetric::capture::load::list_images(dir)?;
     let mut files: BTreeMap<u8, PathBuf> = BTreeMap::new();
     for n in &names {
         let stem = Path::new(n).file_stem().and_then(|s| s.to_str()).unwrap_or("");

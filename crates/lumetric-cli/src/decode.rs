@@ -4,10 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use lumetric::capture::load::{load_capture_with, Capture};
+use lumetric::capture::manifest::Layout;
 use lumetric::codec::phase::PhaseMaps;
 use lumetric::codec::{AnyCodec, Codec, Correspondence, Status};
-use lumetric::io::capture::{load_capture_with, Capture};
-use lumetric::io::manifest::Layout;
 use lumetric::io::preview::{write_label_png, write_preview, Colormap, PreviewOptions, STATUS_PALETTE};
 use lumetric::io::{write_tiff_f32, ColorPolicy};
 use serde_json::json;
@@ -127,7 +127,8 @@ pub fn check_flags(flags: Flags) -> Result<()> {
         ("--min-modulation", modulation, false),
     ] {
         if let Some(v) = v {
-            lumetric::io::manifest::check_threshold(v, positive).map_err(|why| anyhow::anyhow!("{flag}: {why}"))?;
+            lumetric::capture::manifest::check_threshold(v, positive)
+                .map_err(|why| anyhow::anyhow!("{flag}: {why}"))?;
         }
     }
     Ok(())

@@ -199,7 +199,7 @@ fn size_text(img: &Image<f32>) -> String {
 /// σ(I) from a folder of repeated frames of a static scene; the frames' files for the input guard.
 fn noise_sigma(dir: &Path) -> Result<(f64, Vec<PathBuf>)> {
     let flag = format!("--noise-frames {}", dir.display());
-    let names = lumetric::io::capture::list_images(dir).with_context(|| flag.clone())?;
+    let names = lumetric::capture::load::list_images(dir).with_context(|| flag.clone())?;
     if names.len() < 2 {
         bail!("{flag}: {} image file(s), expected at least 2 repeated frames of a static scene", names.len());
     }

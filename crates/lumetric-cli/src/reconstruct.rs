@@ -4,12 +4,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use lumetric::capture::manifest::Manifest;
 use lumetric::codec::{Correspondence, Status};
 use lumetric::frames::Frame;
 use lumetric::geom::rig::Rig;
 use lumetric::geom::triangulate::{self, depth_image, MeshOptions, Method, TriangulateOptions};
 use lumetric::image::Image;
-use lumetric::io::manifest::Manifest;
 use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
 use lumetric::io::preview::{write_preview, PreviewOptions};
 use serde_json::json;

@@ -5,11 +5,11 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
+use lumetric::capture::manifest::{CameraSection, Manifest};
 use lumetric::codec::gray::GrayCode;
 use lumetric::codec::phase::{exponential_ladder, PhaseCode};
 use lumetric::codec::{AnyCodec, Axis, Codec};
 use lumetric::frames::FrameStack;
-use lumetric::io::manifest::{CameraSection, Manifest};
 
 use crate::outdir::OutDir;
 use crate::util::step;

@@ -151,7 +151,7 @@ fn patterns_write_a_manifest_that_decodes_the_patterns_themselves() {
     let out = lumetric(&["patterns", "--projector", "200x120", "--out", s(&pat)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // A user "captures" by saving each pattern under the frame name: an ideal camera.
-    let m = lumetric::io::manifest::Manifest::parse(
+    let m = lumetric::capture::manifest::Manifest::parse(
         &std::fs::read_to_string(pat.join("capture.toml")).expect("read"),
         "capture.toml",
     )

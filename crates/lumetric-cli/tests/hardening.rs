@@ -68,7 +68,7 @@ fn a_stale_map_of_an_earlier_decode_is_removed_and_never_read() {
     let cols = tmp.path().join("cols");
     std::fs::create_dir(&cols).unwrap();
     let text = std::fs::read_to_string(cap.join("capture.toml")).unwrap();
-    let mut m: lumetric::io::manifest::Manifest = toml::from_str(&text).unwrap();
+    let mut m: lumetric::capture::manifest::Manifest = toml::from_str(&text).unwrap();
     m.frames.retain(|f| f.axis != Some(lumetric::codec::Axis::Y));
     m.codec.rows = false;
     for f in &m.frames {

@@ -8,11 +8,11 @@
 use std::path::{Path, PathBuf};
 
 use lumetric::calib::Lut;
+use lumetric::capture::load::load_capture;
 use lumetric::codec::Codec;
 use lumetric::geom::opencv::FileStorage;
 use lumetric::geom::rig::{OpenCvKeys, Rig};
 use lumetric::image::Image;
-use lumetric::io::capture::load_capture;
 use lumetric::io::ColorPolicy;
 use lumetric::metrology::height::{height_from_phase, Sensitivity};
 
@@ -38,7 +38,7 @@ pub const TARGETS: &[Target] = &[
     Target {
         name: "capture_toml",
         about:
-            "capture.toml (io::capture::load_capture + io::manifest::Manifest::parse) and a decode of its 8x6 frames",
+            "capture.toml (capture::load::load_capture + capture::manifest::Manifest::parse) and a decode of its 8x6 frames",
         file: "capture.toml",
         text: true,
         setup: setup_frames,
@@ -228,7 +228,7 @@ fn show<E: std::fmt::Display>(r: &Result<impl Sized, E>) {
 
 fn run_capture(dir: &Path, _file: &Path, bytes: &[u8]) {
     let t = text(bytes);
-    if let Ok(m) = lumetric::io::manifest::Manifest::parse(&t, "capture.toml") {
+    if let Ok(m) = lumetric::capture::manifest::Manifest::parse(&t, "capture.toml") {
         show(&m.kinds());
         show(&m.codec());
     }

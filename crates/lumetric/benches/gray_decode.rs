@@ -38,8 +38,8 @@ fn synthetic_capture(codec: &GrayCode, kinds: &[FrameKind]) -> FrameStack {
 fn real_capture() -> Option<FrameStack> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/procam-graycode-kamino410/sample_data/capture_0");
-    let layout = lumetric::io::manifest::Layout::OpenCvGrayCode { width: 1024, height: 768 };
-    lumetric::io::capture::load_capture(&dir, Some(layout), lumetric::io::ColorPolicy::Strict).ok().map(|c| c.frames)
+    let layout = lumetric::capture::manifest::Layout::OpenCvGrayCode { width: 1024, height: 768 };
+    lumetric::capture::load::load_capture(&dir, Some(layout), lumetric::io::ColorPolicy::Strict).ok().map(|c| c.frames)
 }
 
 fn bench(c: &mut Criterion) {

@@ -44,7 +44,7 @@ fn main() {
         let t0 = Instant::now();
         let verdict = match *format {
             "fs-xml" | "fs-yaml" => verdict(lumetric::geom::opencv::FileStorage::parse(text, "f").map(|_| ())),
-            "toml-capture" => verdict(lumetric::io::manifest::Manifest::parse(text, "capture.toml").map(|_| ())),
+            "toml-capture" => verdict(lumetric::capture::manifest::Manifest::parse(text, "capture.toml").map(|_| ())),
             "toml-rig" => verdict(lumetric::geom::rig::Rig::parse_toml(text, "rig.toml").map(|_| ())),
             "toml-lut" => verdict(lumetric::calib::Lut::from_toml(text, Path::new("lut.toml")).map(|_| ())),
             _ => verdict(

@@ -7,8 +7,8 @@
 //! 1. a [`codec::Codec`] (e.g. [`codec::gray::GrayCode`]) makes the projector
 //!    patterns and names each frame with a [`codec::FrameKind`];
 //! 2. a [`hw::ProCam`] — the virtual rig in `lumetric-sim`, or real hardware —
-//!    captures a [`frames::FrameStack`], or [`io`] reads one from disk with its
-//!    [`io::manifest`];
+//!    captures a [`frames::FrameStack`], or [`capture::load`] reads one from disk with its
+//!    [`capture::manifest`];
 //! 3. the codec decodes it into a [`codec::Correspondence`] (projector x/y per
 //!    camera pixel, a status and a quality per pixel);
 //! 4. [`geom::triangulate`] turns it, with a calibrated [`geom::rig::Rig`], into
@@ -28,6 +28,7 @@
 #![deny(missing_docs)]
 
 pub mod calib;
+pub mod capture;
 pub mod cloud;
 pub mod codec;
 pub mod frames;

@@ -8,9 +8,9 @@
 
 use std::path::PathBuf;
 
+use lumetric::capture::load::load_capture;
+use lumetric::capture::manifest::Layout;
 use lumetric::codec::{Codec, Correspondence, Status};
-use lumetric::io::capture::load_capture;
-use lumetric::io::manifest::Layout;
 use lumetric::io::ColorPolicy;
 
 fn data_dir() -> Option<PathBuf> {

@@ -22,6 +22,17 @@ pub enum Axis {
     Y,
 }
 
+impl Axis {
+    /// `"x"` or `"y"`, as manifests spell it.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::X => "x",
+            Axis::Y => "y",
+        }
+    }
+}
+
 /// What one projected frame is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
@@ -52,6 +63,23 @@ pub enum FrameKind {
         /// Number of steps N at this frequency.
         steps: u32,
     },
+}
+
+impl FrameKind {
+    /// Describes the frame kind for messages: `white`, `gray x bit 3 inverse`.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        match *self {
+            FrameKind::White => "white".into(),
+            FrameKind::Black => "black".into(),
+            FrameKind::Gray { axis, bit, inverse } => {
+                format!("gray {} bit {bit}{}", axis.name(), if inverse { " inverse" } else { "" })
+            }
+            FrameKind::Phase { axis, periods, step, steps } => {
+                format!("phase {} {periods} periods step {step} of {steps}", axis.name())
+            }
+        }
+    }
 }
 
 /// Per-pixel decoding outcome. Stored as `u8` in [`Correspondence::status`].

@@ -70,7 +70,6 @@ use super::gray::{gray_decode, gray_encode};
 use super::{Axis, Codec, Correspondence, DecodeError, FrameKind, Status};
 use crate::frames::FrameStack;
 use crate::image::Image;
-use crate::io::capture::describe;
 
 /// Decoding thresholds of [`SinusCgc`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -281,7 +280,7 @@ impl SinusCgc {
             return Err(DecodeError::FrameCount { got: n_frames, want: kinds.len() });
         }
         let find = |k: FrameKind| {
-            kinds.iter().position(|q| *q == k).ok_or_else(|| DecodeError::MissingFrame { what: describe(&k) })
+            kinds.iter().position(|q| *q == k).ok_or_else(|| DecodeError::MissingFrame { what: k.describe() })
         };
         let phase = self.subset.iter().map(|&s| find(self.phase_kind(s))).collect::<Result<Vec<_>, _>>()?;
         let shifts = self

@@ -1,4 +1,4 @@
-//! Reading and writing images, captures, maps, clouds and meshes.
+//! Reading and writing images, maps, clouds and meshes (captures: [`crate::capture`]).
 //!
 //! - [`read_frame`], [`read_frames`]: grey camera frames from PNG/BMP/TIFF;
 //!   [`write_png_u8`], [`write_png_u16`], [`write_rgb_png`].
@@ -10,12 +10,10 @@
 //! target, renamed when complete. Every error is an [`IoError`] naming the file.
 
 pub mod atomic;
-pub mod capture;
 mod error;
 pub mod float_map;
 mod font;
 pub mod image_io;
-pub mod manifest;
 pub mod obj;
 pub mod ply;
 pub mod preview;

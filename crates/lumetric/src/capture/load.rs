@@ -2,11 +2,11 @@
 
 use std::path::{Path, PathBuf};
 
-use super::image_io::{read_frames, ColorPolicy};
 use super::manifest::{Layout, Manifest, ManifestError};
-use super::IoError;
 use crate::codec::FrameKind;
 use crate::frames::FrameStack;
+use crate::io::image_io::{read_frames, ColorPolicy};
+use crate::io::IoError;
 
 /// The manifest file name inside a capture folder.
 pub const MANIFEST_FILE: &str = "capture.toml";
@@ -70,23 +70,6 @@ pub struct Capture {
     pub files: Vec<PathBuf>,
     /// The frames.
     pub frames: FrameStack,
-}
-
-/// Describes a frame kind for messages: `white`, `gray x bit 3 inverse`.
-#[must_use]
-pub fn describe(kind: &FrameKind) -> String {
-    match kind {
-        FrameKind::White => "white".into(),
-        FrameKind::Black => "black".into(),
-        FrameKind::Gray { axis, bit, inverse } => {
-            let a = if *axis == crate::codec::Axis::X { "x" } else { "y" };
-            format!("gray {a} bit {bit}{}", if *inverse { " inverse" } else { "" })
-        }
-        FrameKind::Phase { axis, periods, step, steps } => {
-            let a = if *axis == crate::codec::Axis::X { "x" } else { "y" };
-            format!("phase {a} {periods} periods step {step} of {steps}")
-        }
-    }
 }
 
 /// True for file names lumetric reads as frames.
@@ -194,12 +177,12 @@ pub fn load_capture_with(
     let real_dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
     for (path, kind) in files.iter().zip(&kinds) {
         if !path.is_file() {
-            return Err(CaptureError::MissingFrame { path: path.clone(), manifest: source, what: describe(kind) });
+            return Err(CaptureError::MissingFrame { path: path.clone(), manifest: source, what: kind.describe() });
         }
         let real = path.canonicalize().unwrap_or_else(|_| path.clone());
         if !allow_outside_paths && !real.starts_with(&real_dir) {
             return Err(CaptureError::Manifest(ManifestError::Field {
-                field: format!("{source}: the {} frame {}", describe(kind), path.display()),
+                field: format!("{source}: the {} frame {}", kind.describe(), path.display()),
                 why: format!(
                     "leads to {} outside the capture folder (a symlink?); pass --allow-outside-paths to allow it",
                     real.display()

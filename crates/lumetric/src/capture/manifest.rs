@@ -564,7 +564,7 @@ impl Manifest {
 ///
 /// Lexical: absolute paths, drive or UNC prefixes, and `..` that climbs above
 /// the folder. Symlinks are checked when the file is opened
-/// ([`crate::io::capture::load_capture_with`]).
+/// ([`crate::capture::load::load_capture_with`]).
 #[must_use]
 pub fn leaves_folder(file: &str) -> Option<&'static str> {
     use std::path::Component;

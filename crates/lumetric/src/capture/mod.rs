@@ -1,0 +1,20 @@
+//! The capture description: what each frame of a capture is, and how a folder of
+//! frames is read.
+//!
+//! - [`manifest`]: `capture.toml` (codec, camera, decode thresholds, one entry per
+//!   frame) and the [`manifest::Layout`]s of folders made by other tools (OpenCV's
+//!   `GrayCodePattern`, SLMaster), which build the codec a capture needs;
+//! - [`load`]: reading a capture folder into a [`crate::frames::FrameStack`] with
+//!   the kind of every frame.
+//!
+//! The dependency runs one way: `codec/` knows frame kinds and decoding, this module
+//! knows manifests and builds codecs from them, and `io/` knows files. Neither
+//! `codec/` nor `io/` imports this module.
+//!
+//! `docs/capture-manifest.md` documents every key of `capture.toml`.
+
+pub mod load;
+pub mod manifest;
+
+pub use load::{load_capture, load_capture_with, Capture, CaptureError};
+pub use manifest::{Layout, Manifest, ManifestError};
