@@ -52,8 +52,10 @@ pub struct DecodeArgs {
     /// Flag pixels whose global light on the finest pattern exceeds RATIO × direct light.
     #[arg(long, value_name = "RATIO")]
     pub global_ratio: Option<f32>,
-    /// Convert colour frames to grey instead of refusing them.
-    #[arg(long)]
+    /// Colour frames are always converted to grey (Rec.601 luma of the stored samples,
+    /// Y = 0.299 R + 0.587 G + 0.114 B) and the white frame's colour is written as
+    /// texture_rgb.png; this flag is kept for older scripts and changes nothing.
+    #[arg(long, hide = true)]
     pub grey: bool,
     /// Accept frame files that capture.toml lists outside its folder (absolute paths, `..`, symlinks out).
     #[arg(long)]
@@ -244,7 +246,7 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
     check_flags(flags)?;
     let mut out = OutDir::new(&args.out, &[&args.capture])?;
     let Decoded { mut corr, phase, capture, codec } =
-        decode_folder_with(&args.capture, layout, args.grey, flags, args.allow_outside_paths)?;
+        decode_folder_with(&args.capture, layout, true, flags, args.allow_outside_paths)?;
     out.add_inputs(&capture.files)?;
     if corr.valid_count() == 0 {
         bail!("{}: {}", args.capture.display(), no_valid_reason(&corr));
@@ -266,6 +268,12 @@ pub fn run(args: &DecodeArgs) -> Result<()> {
         }
     }
     let mut summary = write_correspondence(out.path(), &corr)?;
+    // A colour capture keeps its colour for the texture (reconstruct colours the cloud with it).
+    if let Some(rgb) = capture.colour.as_ref().filter(|c| c.size() == corr.size()) {
+        lumetric::io::write_rgb_image(&out.join("texture_rgb.png"), rgb)?;
+        summary["files"]["texture_rgb"] = json!("texture_rgb.png");
+    }
+    summary["colour_frames"] = json!(capture.colour.is_some());
     if let Some(maps) = &phase {
         write_phase_maps(out.path(), maps)?;
         summary["files"]["phase"] = json!("phase.tiff");

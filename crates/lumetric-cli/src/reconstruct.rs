@@ -73,6 +73,17 @@ fn read_optional_map(dir: &Path, name: &str) -> Result<Option<Image<f32>>> {
     }
 }
 
+/// The colour texture `lumetric decode` wrote for a colour capture, if its last run wrote one.
+fn read_texture_rgb(dir: &Path) -> Result<Option<lumetric::io::RgbImage>> {
+    if !has_output(dir, "texture_rgb.png") {
+        return Ok(None);
+    }
+    let p = dir.join("texture_rgb.png");
+    lumetric::io::read_colour(&p)?
+        .map(Some)
+        .with_context(|| format!("{}: grey, expected the colour texture `lumetric decode` writes", p.display()))
+}
+
 /// Reads the maps `lumetric decode` wrote back into a correspondence.
 pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
     let manifest_path = dir.join("capture.toml");
@@ -159,7 +170,7 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap_mm, z_range_mm };
     let points = triangulate::triangulate(&corr, &rig, &opts)
         .with_context(|| format!("{} with the rig {}", args.decoded.display(), args.rig.display()))?;
-    let cloud = triangulate::point_cloud(&points, &corr);
+    let mut cloud = triangulate::point_cloud(&points, &corr);
     if cloud.is_empty() {
         let valid = corr.valid_count();
         if valid == 0 {
@@ -172,8 +183,14 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
             if args.projector_size.is_some() { ", --projector-size" } else { "" }
         );
     }
-    let mesh =
+    let mut mesh =
         triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
+    // A colour capture's texture colours the points; the mesh's vertices are the cloud's, in order.
+    if let Some(rgb) = read_texture_rgb(&args.decoded)? {
+        if cloud.set_colour(&rgb) {
+            mesh.colour.clone_from(&cloud.colour);
+        }
+    }
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
     write_cloud_ply(&out.join("cloud.ply"), &cloud, format)?;
     write_mesh_ply(&out.join("mesh.ply"), &mesh, format)?;

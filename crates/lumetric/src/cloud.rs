@@ -12,6 +12,9 @@ pub struct PointCloud {
     pub intensity: Vec<f32>,
     /// Camera pixel `(x, y)` of each point, same length as `points`.
     pub pixel: Vec<[u32; 2]>,
+    /// Colour per point (8-bit RGB, as the camera stored it) for colour captures, same
+    /// length as `points`; empty for grey captures, whose writers colour by `intensity`.
+    pub colour: Vec<[u8; 3]>,
 }
 
 impl PointCloud {
@@ -26,6 +29,19 @@ impl PointCloud {
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
+
+    /// Colours every point from `rgb` at its camera pixel (a colour capture's texture,
+    /// the camera's size). An image of another size leaves the cloud grey and returns false.
+    pub fn set_colour(&mut self, rgb: &crate::image::Image<[u8; 3]>) -> bool {
+        let (w, h) = rgb.size();
+        if self.pixel.len() != self.points.len() || self.pixel.iter().any(|p| p[0] as usize >= w || p[1] as usize >= h)
+        {
+            self.colour.clear();
+            return false;
+        }
+        self.colour = self.pixel.iter().map(|p| rgb.as_slice()[p[1] as usize * w + p[0] as usize]).collect();
+        true
+    }
 }
 
 /// A triangle mesh with per-vertex intensity.
@@ -35,6 +51,9 @@ pub struct Mesh {
     pub vertices: Vec<[f32; 3]>,
     /// Intensity per vertex in 0..=1, same length as `vertices`.
     pub intensity: Vec<f32>,
+    /// Colour per vertex (8-bit RGB) for colour captures, same length as `vertices`;
+    /// empty for grey captures.
+    pub colour: Vec<[u8; 3]>,
     /// Triangles as indices into `vertices`, counter-clockwise seen from the camera.
     pub faces: Vec<[u32; 3]>,
 }

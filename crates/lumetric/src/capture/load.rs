@@ -68,8 +68,13 @@ pub struct Capture {
     pub kinds: Vec<FrameKind>,
     /// The frames' files, in capture order.
     pub files: Vec<PathBuf>,
-    /// The frames.
+    /// The frames (grey: colour files are converted by Rec.601 luma, see
+    /// [`crate::io::image_io`]).
     pub frames: FrameStack,
+    /// For a colour capture, the colour of its white frame (8-bit RGB, as stored):
+    /// the texture of the scene in colour. `None` when the frames are grey or the
+    /// capture has no white frame.
+    pub colour: Option<crate::io::RgbImage>,
 }
 
 /// True for file names lumetric reads as frames.
@@ -77,7 +82,7 @@ pub struct Capture {
 pub fn is_image_file(p: &Path) -> bool {
     matches!(
         p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(),
-        Some("png" | "bmp" | "tif" | "tiff")
+        Some("png" | "bmp" | "tif" | "tiff" | "jpg" | "jpeg")
     )
 }
 
@@ -203,7 +208,12 @@ pub fn load_capture_with(
             });
         }
     }
-    Ok(Capture { dir: dir.to_path_buf(), manifest, kinds, files, frames })
+    // The white frame's colour, when it has any (the frames themselves are grey by now).
+    let colour = match kinds.iter().position(|k| *k == FrameKind::White) {
+        Some(i) if policy == ColorPolicy::ToGrey => crate::io::read_colour(&files[i])?,
+        _ => None,
+    };
+    Ok(Capture { dir: dir.to_path_buf(), manifest, kinds, files, frames, colour })
 }
 
 #[cfg(test)]

@@ -615,7 +615,7 @@ pub fn grid_mesh(points: &PointMap, corr: &Correspondence, camera: &CameraModel,
             }
         }
     }
-    Mesh { vertices: cloud.points, intensity: cloud.intensity, faces }
+    Mesh { vertices: cloud.points, intensity: cloud.intensity, colour: cloud.colour, faces }
 }
 
 #[cfg(test)]

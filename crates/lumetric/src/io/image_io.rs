@@ -1,10 +1,17 @@
-//! Camera frames from and to PNG, BMP and TIFF files.
+//! Camera frames from PNG, BMP, TIFF and JPEG files, and to PNG.
 //!
 //! The format is found from the file's first bytes, not its extension. Frames
 //! are 8- or 16-bit grey; a colour file is an error unless the caller asks for
-//! [`ColorPolicy::ToGrey`], which converts with Rec.601 luma
-//! (`Y = 0.299 R + 0.587 G + 0.114 B`). A palette image (8-bit BMP as Windows
-//! writes it, palette PNG) whose every pixel is grey counts as grey.
+//! [`ColorPolicy::ToGrey`], which converts with Rec.601 luma on the stored
+//! (gamma-encoded) samples, `Y = 0.299 R + 0.587 G + 0.114 B`, rounded, and drops
+//! any alpha channel. A palette image (8-bit BMP as Windows writes it, palette
+//! PNG) whose every pixel is grey counts as grey. [`read_colour`] keeps the
+//! colour of a colour file (as 8-bit RGB) for textures.
+//!
+//! JPEG frames are 8-bit (baseline or progressive; 12-bit and arithmetic-coded
+//! JPEG are refused by the decoder with its message). JPEG is lossy: its 8×8
+//! block artefacts sit on stripe edges, so decode margins are smaller than from
+//! the same frames saved as PNG.
 
 use std::io;
 use std::path::{Path, PathBuf};
@@ -70,7 +77,9 @@ pub fn frame_header(path: &Path) -> Result<FrameHeader, IoError> {
     io::Read::read_to_end(&mut io::Read::take(file, 64 << 10), &mut head).map_err(|e| IoError::read(path, e))?;
     let (format, name) = sniff(&head).ok_or_else(|| IoError::NotImage { path: path.to_path_buf() })?;
     let owned;
-    let bytes: &[u8] = if format == ImageFormat::Tiff {
+    // TIFF's IFD, and a JPEG's frame header after large EXIF/ICC segments, may lie past the head.
+    let whole = format == ImageFormat::Tiff || (format == ImageFormat::Jpeg && head.len() == 64 << 10);
+    let bytes: &[u8] = if whole {
         owned = read_image_bytes(path)?;
         &owned
     } else {
@@ -151,6 +160,7 @@ fn sniff(bytes: &[u8]) -> Option<(ImageFormat, &'static str)> {
         ImageFormat::Png => Some((ImageFormat::Png, "PNG")),
         ImageFormat::Bmp => Some((ImageFormat::Bmp, "BMP")),
         ImageFormat::Tiff => Some((ImageFormat::Tiff, "TIFF")),
+        ImageFormat::Jpeg => Some((ImageFormat::Jpeg, "JPEG")),
         _ => None,
     }
 }
@@ -310,6 +320,41 @@ pub fn write_frame_png(path: &Path, frame: &Frame) -> Result<(), IoError> {
         Frame::U8(i) => write_png_u8(path, i),
         Frame::U16(i) => write_png_u16(path, i),
     }
+}
+
+/// An 8-bit RGB image, interleaved `[r, g, b]` per pixel (textures of colour captures).
+pub type RgbImage = Image<[u8; 3]>;
+
+/// The colour of an image file as 8-bit RGB, or `None` when the file is grey
+/// (or a palette image whose every entry is grey). 16-bit samples keep their high
+/// byte; alpha is dropped. The size is checked against the limits before decoding.
+pub fn read_colour(path: &Path) -> Result<Option<RgbImage>, IoError> {
+    let bytes = read_image_bytes(path)?;
+    let (format, name) = sniff(&bytes).ok_or_else(|| IoError::NotImage { path: path.to_path_buf() })?;
+    let corrupt = |e: image::ImageError| IoError::corrupt(path, name, e.to_string());
+    let mut reader = image::ImageReader::with_format(io::Cursor::new(&bytes), format);
+    // The header alone is read; the size is checked against lumetric's limits just below.
+    reader.no_limits();
+    let decoder = reader.into_decoder().map_err(corrupt)?;
+    let (w, h) = image::ImageDecoder::dimensions(&decoder);
+    crate::limits::check_pixels(&path.display().to_string(), u64::from(w), u64::from(h))?;
+    if !image::ImageDecoder::color_type(&decoder).has_color() {
+        return Ok(None);
+    }
+    let img = DynamicImage::from_decoder(decoder).map_err(corrupt)?;
+    let rgb = img.to_rgb8();
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    let px: Vec<[u8; 3]> = rgb.into_raw().chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    if is_palette(&bytes, format) && px.iter().all(|p| p[0] == p[1] && p[1] == p[2]) {
+        return Ok(None);
+    }
+    Image::from_vec(w, h, px).map(Some).map_err(|e| IoError::corrupt(path, name, e.to_string()))
+}
+
+/// Writes an [`RgbImage`] as an 8-bit RGB PNG (atomically).
+pub fn write_rgb_image(path: &Path, img: &RgbImage) -> Result<(), IoError> {
+    let bytes: Vec<u8> = img.as_slice().iter().flatten().copied().collect();
+    write_png(path, img.width(), img.height(), &bytes, ExtendedColorType::Rgb8)
 }
 
 /// Writes an interleaved 8-bit RGB buffer (`width * height * 3` bytes) as a PNG (atomically).

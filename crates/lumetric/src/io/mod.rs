@@ -1,6 +1,7 @@
 //! Reading and writing images, maps, clouds and meshes (captures: [`crate::capture`]).
 //!
-//! - [`read_frame`], [`read_frames`]: grey camera frames from PNG/BMP/TIFF;
+//! - [`read_frame`], [`read_frames`]: grey camera frames from PNG/BMP/TIFF/JPEG;
+//!   [`read_colour`]: the colour of a colour frame;
 //!   [`write_png_u8`], [`write_png_u16`], [`write_rgb_png`].
 //! - [`write_tiff_f32`], [`read_tiff_f32`], [`write_pfm`], [`read_pfm`]: float maps.
 //! - [`ply`], [`obj`]: point clouds and meshes.
@@ -23,5 +24,6 @@ pub use atomic::write_atomic;
 pub use error::IoError;
 pub use float_map::{pfm_from_bytes, read_pfm, read_pfm_channels, read_tiff_f32, write_pfm, write_tiff_f32};
 pub use image_io::{
-    read_frame, read_frame_with, read_frames, write_frame_png, write_png_u16, write_png_u8, write_rgb_png, ColorPolicy,
+    read_colour, read_frame, read_frame_with, read_frames, write_frame_png, write_png_u16, write_png_u8,
+    write_rgb_image, write_rgb_png, ColorPolicy, RgbImage,
 };

@@ -1,7 +1,8 @@
-//! Wavefront OBJ meshes with per-vertex grey colour.
+//! Wavefront OBJ meshes with per-vertex colour.
 //!
-//! Each vertex is `v x y z r g b` with `r = g = b` the intensity clamped to
-//! 0..=1 (the vertex-colour extension MeshLab, CloudCompare and Blender read);
+//! Each vertex is `v x y z r g b` (the vertex-colour extension MeshLab,
+//! CloudCompare and Blender read) with `r g b` the mesh's colour in 0..=1 when it
+//! has one, else `r = g = b` the intensity clamped to 0..=1;
 //! each triangle is `f a b c` with 1-based indices.
 
 use std::io::Write;
@@ -17,6 +18,12 @@ pub fn write_mesh_obj(path: &Path, mesh: &Mesh) -> Result<(), IoError> {
     if mesh.intensity.len() != n {
         return Err(IoError::bad_data(path, format!("{} intensities for {n} vertices", mesh.intensity.len())));
     }
+    if !mesh.colour.is_empty() && mesh.colour.len() != n {
+        return Err(IoError::bad_data(
+            path,
+            format!("{} colours for {n} vertices, expected one each or none", mesh.colour.len()),
+        ));
+    }
     if let Some(i) = mesh.vertices.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
         return Err(IoError::bad_data(path, format!("vertex {i} is {:?}, expected finite", mesh.vertices[i])));
     }
@@ -24,9 +31,14 @@ pub fn write_mesh_obj(path: &Path, mesh: &Mesh) -> Result<(), IoError> {
     write_atomic(path, |w| {
         writeln!(w, "# lumetric mesh: millimetres, camera frame (x right, y down, z forward)")?;
         writeln!(w, "# {n} vertices, {} triangles", mesh.faces.len())?;
-        for (p, &i) in mesh.vertices.iter().zip(&mesh.intensity) {
-            let g = if i.is_finite() { i.clamp(0.0, 1.0) } else { 0.0 };
-            writeln!(w, "v {} {} {} {g} {g} {g}", p[0], p[1], p[2])?;
+        for (k, (p, &i)) in mesh.vertices.iter().zip(&mesh.intensity).enumerate() {
+            if let Some(c) = mesh.colour.get(k) {
+                let [r, g, b] = c.map(|v| f32::from(v) / 255.0);
+                writeln!(w, "v {} {} {} {r} {g} {b}", p[0], p[1], p[2])?;
+            } else {
+                let g = if i.is_finite() { i.clamp(0.0, 1.0) } else { 0.0 };
+                writeln!(w, "v {} {} {} {g} {g} {g}", p[0], p[1], p[2])?;
+            }
         }
         for f in &mesh.faces {
             writeln!(w, "f {} {} {}", u64::from(f[0]) + 1, u64::from(f[1]) + 1, u64::from(f[2]) + 1)?;
@@ -117,6 +129,7 @@ mod tests {
             vertices: vec![[0.0, 0.0, 10.0], [1.25, 0.0, 10.0], [0.0, -1.0, 1e-3], [7.0, 8.0, 9.0]],
             intensity: vec![0.0, 0.25, 1.0, 0.75],
             faces: vec![[0, 1, 2], [2, 1, 3]],
+            ..Mesh::default()
         };
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("m.obj");
@@ -169,7 +182,7 @@ mod tests {
 
     #[test]
     fn bad_faces_are_write_errors() {
-        let mesh = Mesh { vertices: vec![[0.0; 3]], intensity: vec![0.0], faces: vec![[0, 0, 1]] };
+        let mesh = Mesh { vertices: vec![[0.0; 3]], intensity: vec![0.0], faces: vec![[0, 0, 1]], ..Mesh::default() };
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("bad.obj");
         assert!(write_mesh_obj(&p, &mesh).unwrap_err().to_string().contains("bad.obj: cannot write: face 0"));

@@ -63,7 +63,13 @@ fn grey(i: f32) -> u8 {
     }
 }
 
-fn check_vertices(path: &Path, points: &[[f32; 3]], intensity: &[f32]) -> Result<(), IoError> {
+fn check_vertices(path: &Path, points: &[[f32; 3]], intensity: &[f32], colour: &[[u8; 3]]) -> Result<(), IoError> {
+    if !colour.is_empty() && colour.len() != points.len() {
+        return Err(IoError::bad_data(
+            path,
+            format!("{} colours for {} points, expected one per point or none", colour.len(), points.len()),
+        ));
+    }
     if intensity.len() != points.len() {
         return Err(IoError::bad_data(
             path,
@@ -93,9 +99,17 @@ fn header(format: PlyFormat, n_vertices: usize, n_faces: Option<usize>) -> Strin
     h
 }
 
-fn write_vertices(w: &mut impl Write, format: PlyFormat, points: &[[f32; 3]], intensity: &[f32]) -> io::Result<()> {
-    for (p, &i) in points.iter().zip(intensity) {
+/// Writes the vertex records: red, green, blue from `colour` when given (one per point), else grey from `intensity`.
+fn write_vertices(
+    w: &mut impl Write,
+    format: PlyFormat,
+    points: &[[f32; 3]],
+    intensity: &[f32],
+    colour: &[[u8; 3]],
+) -> io::Result<()> {
+    for (k, (p, &i)) in points.iter().zip(intensity).enumerate() {
         let g = grey(i);
+        let [r, gr, b] = colour.get(k).copied().unwrap_or([g, g, g]);
         let i = if i.is_finite() { i } else { 0.0 };
         match format {
             PlyFormat::BinaryLittleEndian => {
@@ -103,12 +117,12 @@ fn write_vertices(w: &mut impl Write, format: PlyFormat, points: &[[f32; 3]], in
                 for (k, c) in p.iter().enumerate() {
                     rec[4 * k..4 * k + 4].copy_from_slice(&c.to_le_bytes());
                 }
-                rec[12..15].copy_from_slice(&[g, g, g]);
+                rec[12..15].copy_from_slice(&[r, gr, b]);
                 rec[15..19].copy_from_slice(&i.to_le_bytes());
                 w.write_all(&rec)?;
             }
             // `{}` on f32 prints the shortest text that parses back to the same value.
-            PlyFormat::Ascii => writeln!(w, "{} {} {} {g} {g} {g} {i}", p[0], p[1], p[2])?,
+            PlyFormat::Ascii => writeln!(w, "{} {} {} {r} {gr} {b} {i}", p[0], p[1], p[2])?,
         }
     }
     Ok(())
@@ -116,20 +130,20 @@ fn write_vertices(w: &mut impl Write, format: PlyFormat, points: &[[f32; 3]], in
 
 /// Writes a point cloud as PLY (atomically). `pixel` is not written.
 pub fn write_cloud_ply(path: &Path, cloud: &PointCloud, format: PlyFormat) -> Result<(), IoError> {
-    check_vertices(path, &cloud.points, &cloud.intensity)?;
+    check_vertices(path, &cloud.points, &cloud.intensity, &cloud.colour)?;
     write_atomic(path, |w| {
         w.write_all(header(format, cloud.points.len(), None).as_bytes())?;
-        write_vertices(w, format, &cloud.points, &cloud.intensity)
+        write_vertices(w, format, &cloud.points, &cloud.intensity, &cloud.colour)
     })
 }
 
 /// Writes a triangle mesh as PLY (atomically); face indices must be below the vertex count.
 pub fn write_mesh_ply(path: &Path, mesh: &Mesh, format: PlyFormat) -> Result<(), IoError> {
-    check_vertices(path, &mesh.vertices, &mesh.intensity)?;
+    check_vertices(path, &mesh.vertices, &mesh.intensity, &mesh.colour)?;
     check_faces(path, mesh)?;
     write_atomic(path, |w| {
         w.write_all(header(format, mesh.vertices.len(), Some(mesh.faces.len())).as_bytes())?;
-        write_vertices(w, format, &mesh.vertices, &mesh.intensity)?;
+        write_vertices(w, format, &mesh.vertices, &mesh.intensity, &mesh.colour)?;
         for f in &mesh.faces {
             match format {
                 PlyFormat::BinaryLittleEndian => {
@@ -477,6 +491,7 @@ mod tests {
             points: vec![[1.5, -2.25, 300.0], [0.1, 0.2, 0.3], [-1e-7, 1e6, 123.456]],
             intensity: vec![0.0, 0.5, 1.0],
             pixel: vec![[0, 0], [1, 0], [2, 0]],
+            colour: Vec::new(),
         }
     }
 
@@ -485,7 +500,21 @@ mod tests {
             vertices: vec![[0.0, 0.0, 10.0], [1.0, 0.0, 10.0], [0.0, 1.0, 10.5], [1.0, 1.0, 11.0]],
             intensity: vec![0.1, 0.2, f32::NAN, 2.0],
             faces: vec![[0, 2, 1], [1, 2, 3]],
+            colour: Vec::new(),
         }
+    }
+
+    #[test]
+    fn colour_is_written_when_given_and_must_match_the_points() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = cloud();
+        c.colour = vec![[200, 100, 50], [1, 2, 3], [255, 0, 255]];
+        let p = dir.path().join("c.ply");
+        write_cloud_ply(&p, &c, PlyFormat::BinaryLittleEndian).unwrap();
+        assert_eq!(read_ply(&p).unwrap().colours, c.colour);
+        c.colour.pop();
+        let err = write_cloud_ply(&p, &c, PlyFormat::Ascii).unwrap_err().to_string();
+        assert!(err.contains("2 colours for 3 points"), "{err}");
     }
 
     #[test]
