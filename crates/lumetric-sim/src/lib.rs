@@ -39,6 +39,7 @@ pub mod rail;
 pub mod rig;
 pub mod scene;
 pub mod scenes;
+pub mod stereo;
 pub mod truth;
 
 pub use rig::{SimOptions, VirtualRig};

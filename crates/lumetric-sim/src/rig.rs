@@ -194,6 +194,9 @@ pub struct VirtualRig {
     camera: CameraModel,
     projector: CameraModel,
     projector_from_camera: Pose,
+    /// Maps this camera's frame into the scene's frame (identity unless built
+    /// by [`VirtualRig::viewed_from`]: a second camera of the same scene).
+    scene_from_camera: Pose,
     options: SimOptions,
     samples: Vec<PixelSample>,
     truth: GroundTruth,
@@ -230,6 +233,33 @@ impl VirtualRig {
         projector_from_camera: Pose,
         options: SimOptions,
     ) -> Result<Self, SimError> {
+        Self::viewed_from(scene, camera, projector, projector_from_camera, Pose::identity(), options)
+    }
+
+    /// A rig whose camera sees `scene` (given in its own frame, e.g. another
+    /// camera's) from `scene_from_camera`: a second camera of the same scene and
+    /// projector. `projector_from_scene` maps scene-frame points into the
+    /// projector frame. The ground truth (points, depth, normals) is in this
+    /// camera's frame; [`VirtualRig::projector_from_camera`] is
+    /// `projector_from_scene ∘ scene_from_camera`.
+    pub fn viewed_from(
+        scene: Scene,
+        camera: CameraModel,
+        projector: CameraModel,
+        projector_from_scene: Pose,
+        scene_from_camera: Pose,
+        options: SimOptions,
+    ) -> Result<Self, SimError> {
+        let r = &scene_from_camera.rotation;
+        if (r.transpose() * r - nalgebra::Matrix3::identity()).norm() > 1e-6
+            || !scene_from_camera.translation.iter().all(|v| v.is_finite())
+        {
+            return Err(SimError::Device {
+                device: "camera",
+                reason: "scene_from_camera is not a rigid transform".to_string(),
+            });
+        }
+        let projector_from_camera = projector_from_scene.compose(&scene_from_camera);
         options.validate()?;
         check_model("camera", &camera)?;
         check_model("projector", &projector)?;
@@ -248,6 +278,7 @@ impl VirtualRig {
             camera,
             projector,
             projector_from_camera,
+            scene_from_camera,
             options,
             samples: Vec::new(),
             truth: GroundTruth {
@@ -286,6 +317,12 @@ impl VirtualRig {
     #[must_use]
     pub fn projector_from_camera(&self) -> Pose {
         self.projector_from_camera
+    }
+
+    /// Maps this camera's frame into the scene's frame (identity for [`VirtualRig::new`]).
+    #[must_use]
+    pub fn scene_from_camera(&self) -> Pose {
+        self.scene_from_camera
     }
 
     /// The scene.
@@ -377,17 +414,25 @@ impl VirtualRig {
     /// The full geometric and photometric answer for camera pixel `(u, v)`.
     fn cast_pixel(&self, u: f64, v: f64) -> PixelCast {
         let Some(ray) = self.camera.ray(u, v) else { return PixelCast::default() };
+        // Everything below is in the scene's frame; the truth goes back to the camera's.
+        let s = &self.scene_from_camera;
+        let ray = lumetric::geom::camera::Ray {
+            origin: s.transform_point(&ray.origin),
+            dir: s.transform_vector(&ray.dir),
+        };
         let Some(hit) = self.scene.intersect(&ray) else { return PixelCast::default() };
+        let camera_from_scene = s.inverse();
         let mut c = PixelCast {
             visibility: Visibility::OutsideProjector,
             surface: hit.surface_id,
-            point: hit.point.into(),
-            normal: hit.normal.into(),
+            point: camera_from_scene.transform_point(&hit.point).into(),
+            normal: camera_from_scene.transform_vector(&hit.normal).into(),
             albedo: hit.albedo,
             ..PixelCast::default()
         };
-        let p_proj = self.projector_from_camera.transform_point(&hit.point);
-        let camera_from_projector = self.projector_from_camera.inverse();
+        let projector_from_scene = self.projector_from_camera.compose(&camera_from_scene);
+        let p_proj = projector_from_scene.transform_point(&hit.point);
+        let scene_from_projector = projector_from_scene.inverse();
         if p_proj.z <= 1e-9 {
             return c;
         }
@@ -399,13 +444,13 @@ impl VirtualRig {
         // Direction towards the projector and the point where its light leaves it.
         let (to_light, source, dist) = match self.projector.projection {
             Projection::Pinhole => {
-                let centre = camera_from_projector.translation;
+                let centre = scene_from_projector.translation;
                 let v = centre - hit.point;
                 let d = v.norm();
                 (v / d, centre, d)
             }
             Projection::Telecentric => {
-                let l = camera_from_projector.transform_vector(&-Vector3::z());
+                let l = scene_from_projector.transform_vector(&-Vector3::z());
                 (l, hit.point + l * p_proj.z, p_proj.z)
             }
         };

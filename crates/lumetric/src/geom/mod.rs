@@ -3,6 +3,8 @@
 pub mod camera;
 pub mod opencv;
 pub mod rig;
+pub mod stereo_match;
+pub mod stereo_rig;
 pub mod triangulate;
 
 pub use camera::{CameraModel, Distortion, Pose, Projection, Ray};

@@ -517,32 +517,7 @@ impl Rig {
         let invalid =
             |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
         for (name, c) in [("camera", &self.camera), ("projector", &self.projector)] {
-            let size = spell.size(name);
-            if c.width == 0 || c.height == 0 {
-                return Err(invalid(size, format!("is {}x{}, expected at least 1x1 pixels", c.width, c.height)));
-            }
-            limits::check_pixels(&format!("{source}: {size}"), u64::from(c.width), u64::from(c.height))?;
-            for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
-                if !(v.is_finite() && v > 0.0) {
-                    let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
-                    return Err(invalid(
-                        spell.device(name, field),
-                        format!("must be a positive number ({unit}), got {}", num(v)),
-                    ));
-                }
-            }
-            for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
-                if !v.is_finite() {
-                    return Err(invalid(
-                        spell.device(name, field),
-                        format!("must be a finite number (px), got {}", num(v)),
-                    ));
-                }
-            }
-            let coefs = ["k1", "k2", "p1", "p2", "k3"];
-            if let Some((coef, v)) = coefs.iter().zip(c.distortion.to_array()).find(|(_, v)| !v.is_finite()) {
-                return Err(invalid(spell.distortion(name, coef), format!("must be a finite number, got {v}")));
-            }
+            check_device(source, spell, name, c)?;
         }
         let p = &self.projector_from_camera;
         if let Some((i, v)) = p.rotation.transpose().iter().enumerate().find(|(_, v)| !v.is_finite()) {
@@ -619,6 +594,45 @@ impl Rig {
     }
 }
 
+/// Checks one device of a rig TOML file, named by its table (`camera`,
+/// `camera2`, ...): its size within [`limits::Limit::FramePixels`], positive
+/// finite focal lengths, finite principal point and distortion. Errors name
+/// `TABLE.FIELD` as the file spells it.
+pub(crate) fn check_device_toml(source: &str, name: &str, c: &CameraModel) -> Result<(), RigError> {
+    check_device(source, &Spelling::Toml, name, c)
+}
+
+fn check_device(source: &str, spell: &Spelling<'_>, name: &str, c: &CameraModel) -> Result<(), RigError> {
+    let invalid = |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
+        let size = spell.size(name);
+        if c.width == 0 || c.height == 0 {
+            return Err(invalid(size, format!("is {}x{}, expected at least 1x1 pixels", c.width, c.height)));
+        }
+        limits::check_pixels(&format!("{source}: {size}"), u64::from(c.width), u64::from(c.height))?;
+        for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
+            if !(v.is_finite() && v > 0.0) {
+                let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
+                return Err(invalid(
+                    spell.device(name, field),
+                    format!("must be a positive number ({unit}), got {}", num(v)),
+                ));
+            }
+        }
+        for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
+            if !v.is_finite() {
+                return Err(invalid(
+                    spell.device(name, field),
+                    format!("must be a finite number (px), got {}", num(v)),
+                ));
+            }
+        }
+        let coefs = ["k1", "k2", "p1", "p2", "k3"];
+        if let Some((coef, v)) = coefs.iter().zip(c.distortion.to_array()).find(|(_, v)| !v.is_finite()) {
+            return Err(invalid(spell.distortion(name, coef), format!("must be a finite number, got {v}")));
+        }
+    Ok(())
+}
+
 /// How the fields of a rig are spelled in the file it came from, for messages.
 enum Spelling<'a> {
     /// lumetric's TOML keys (`camera.fx`, `projector_from_camera.rotation`).
@@ -690,7 +704,7 @@ impl Spelling<'_> {
 }
 
 /// At most 60 characters of user text, for messages.
-fn short(s: &str) -> String {
+pub(crate) fn short(s: &str) -> String {
     match s.char_indices().nth(60) {
         None => s.to_string(),
         Some((cut, _)) => format!("{}…", &s[..cut]),
@@ -747,7 +761,7 @@ fn pixel_count(src: &str, key: &str, v: f64) -> Result<u32, RigError> {
 }
 
 /// A float in TOML syntax, round-trip exact.
-fn toml_float(v: f64) -> String {
+pub(crate) fn toml_float(v: f64) -> String {
     if v.is_nan() {
         "nan".into()
     } else if v.is_infinite() {
