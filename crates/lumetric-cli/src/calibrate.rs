@@ -28,6 +28,8 @@ pub enum CalibrateCommand {
     Rig(crate::calib_rig::RigArgs),
     /// Calibrate a camera alone from chessboard images.
     Camera(crate::calib_rig::CameraArgs),
+    /// Calibrate two cameras (and the projector, from Gray-code captures) from chessboard image pairs.
+    Stereo(crate::calib_stereo::StereoArgs),
 }
 
 /// Options of `lumetric calibrate response`.
@@ -54,6 +56,7 @@ pub fn run(cmd: &CalibrateCommand) -> Result<()> {
         CalibrateCommand::Sensitivity(a) => crate::inspect::sensitivity(a),
         CalibrateCommand::Rig(a) => crate::calib_rig::rig(a),
         CalibrateCommand::Camera(a) => crate::calib_rig::camera(a),
+        CalibrateCommand::Stereo(a) => crate::calib_stereo::run(a),
     }
 }
 

@@ -1,6 +1,7 @@
 //! `lumetric`: structured light and multi-view imaging to trusted 3D measurements.
 
 mod calib_rig;
+mod calib_stereo;
 mod calibrate;
 mod decode;
 mod demo;
@@ -10,6 +11,7 @@ mod integral;
 mod outdir;
 mod patterns;
 mod reconstruct;
+mod reconstruct_stereo;
 mod simulate;
 mod util;
 

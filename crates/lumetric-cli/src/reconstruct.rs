@@ -33,9 +33,14 @@ pub enum MethodArg {
 pub struct ReconstructArgs {
     /// Folder written by `lumetric decode` (proj_x.tiff, proj_y.tiff, status.png, texture.tiff, capture.toml).
     pub decoded: PathBuf,
-    /// Calibrated rig: lumetric TOML, or OpenCV FileStorage YAML/XML (SLMaster or stereoCalibrate keys).
+    /// Calibrated rig: lumetric TOML, or OpenCV FileStorage YAML/XML (SLMaster or stereoCalibrate keys);
+    /// with --camera2, a two-camera rig TOML (`calibrate stereo` writes rig2.toml).
     #[arg(long)]
     pub rig: PathBuf,
+    /// Camera 2's decoded folder of the same projection: match the two cameras by projector
+    /// code and triangulate between them (DECODED is camera 1's).
+    #[arg(long, value_name = "DECODED2")]
+    pub camera2: Option<PathBuf>,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -137,6 +142,9 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
 
 /// Runs `lumetric reconstruct`.
 pub fn run(args: &ReconstructArgs) -> Result<()> {
+    if let Some(decoded2) = &args.camera2 {
+        return crate::reconstruct_stereo::run(args, decoded2);
+    }
     let t0 = std::time::Instant::now();
     positive("--max-ray-gap-mm", args.max_ray_gap_mm)?;
     positive("--max-edge-ratio", args.max_edge_ratio)?;

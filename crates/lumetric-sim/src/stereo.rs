@@ -22,7 +22,7 @@ use lumetric::geom::camera::{CameraModel, Distortion, Pose};
 use lumetric::geom::stereo_match::{self, CodeMaps, StereoMatchOptions};
 use lumetric::geom::stereo_rig::{StereoProjector, StereoRig};
 use lumetric::geom::triangulate::PointMap;
-use lumetric::hw::{HwError, ProCam};
+use lumetric::hw::HwError;
 use lumetric::image::Image;
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -284,4 +284,73 @@ pub fn evaluate_stereo(
         error_to_quantization_ratio: rms_error_mm / quantization_rms_mm,
         match_rms_px: rms(&merr),
     })
+}
+
+/// `n` camera1_from_board poses of `spec` that both cameras see whole (the
+/// printed board, margin included, at least 15 px inside both images, its
+/// printed face towards both): the board centre 480–650 mm from camera 1,
+/// between the two cameras' axes, tilted 15–35° about x and y and turned up to
+/// ±10° about z. Reproducible for a `seed`; fewer than `n` only if 2000·n draws
+/// did not find them.
+#[must_use]
+pub fn stereo_board_poses(
+    spec: &crate::board::BoardSpec,
+    camera1: &CameraModel,
+    camera2: &CameraModel,
+    camera2_from_camera1: &Pose,
+    n: usize,
+    seed: u64,
+) -> Vec<Pose> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let [x0, y0, x1, y1] = spec.extent();
+    let [cx, cy] = spec.center();
+    let centre2 = camera2_from_camera1.inverse().translation;
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n.saturating_mul(2000) {
+        if out.len() == n {
+            break;
+        }
+        let sign = |r: &mut rand_chacha::ChaCha8Rng| if r.gen_bool(0.5) { 1.0 } else { -1.0 };
+        let ax = sign(&mut rng) * rng.gen_range(0.0..35.0f64);
+        let ay = sign(&mut rng) * rng.gen_range(0.0..35.0f64);
+        if ax.hypot(ay) < 15.0 {
+            continue;
+        }
+        let az = rng.gen_range(-10.0..10.0f64);
+        let z = rng.gen_range(480.0..650.0);
+        // Between camera 1's axis (x = 0) and camera 2's line of sight at this depth.
+        let mid = 0.5 * centre2.x * (1.0 - z / 880.0);
+        let c = Vector3::new(mid + rng.gen_range(-40.0..40.0), rng.gen_range(-50.0..50.0), z);
+        let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), az.to_radians())
+            * nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), ay.to_radians())
+            * nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), ax.to_radians());
+        let r = *rot.matrix();
+        let pose = Pose::new(r, c - r * Vector3::new(cx, cy, 0.0));
+        let normal = pose.transform_vector(&-Vector3::z());
+        if normal.dot(&-pose.translation) <= 0.0 || normal.dot(&(centre2 - pose.translation)) <= 0.0 {
+            continue;
+        }
+        let inside = |cam: &CameraModel, device_from_camera1: &Pose| {
+            let steps = 16;
+            (0..=steps).all(|i| {
+                let f = f64::from(i) / f64::from(steps);
+                [[x0 + f * (x1 - x0), y0], [x0 + f * (x1 - x0), y1], [x0, y0 + f * (y1 - y0)], [x1, y0 + f * (y1 - y0)]]
+                    .iter()
+                    .all(|&[x, y]| {
+                        let p = device_from_camera1.transform_point(&pose.transform_point(&Vector3::new(x, y, 0.0)));
+                        cam.project(&p).is_some_and(|q| {
+                            q.x >= 15.0
+                                && q.y >= 15.0
+                                && q.x <= f64::from(cam.width) - 16.0
+                                && q.y <= f64::from(cam.height) - 16.0
+                        })
+                    })
+            })
+        };
+        if inside(camera1, &Pose::identity()) && inside(camera2, camera2_from_camera1) {
+            out.push(pose);
+        }
+    }
+    out
 }

@@ -34,6 +34,7 @@ pub mod procam;
 pub mod projector;
 pub mod response;
 pub mod stereo;
+pub mod stereo_pair;
 pub mod subpix;
 
 use std::path::PathBuf;

@@ -20,7 +20,10 @@
 //!   included, within the depth range); where the sampled code crosses the
 //!   target, a straight line is fitted to the code against the arc length
 //!   ([`fit_line`]) and solved. A line crossed at two places far apart (two
-//!   surfaces carrying the same code) is ambiguous and left unmatched.
+//!   surfaces carrying the same code) is ambiguous and left unmatched. To keep
+//!   this fast, a pixel first searches only a few windows around the depth of
+//!   its left neighbour's match, and the whole curve when that finds nothing
+//!   (so a second crossing far from the neighbour's depth goes unseen there).
 //!
 //! Samples whose code differs from the target by more than the window can hold
 //! (another surface beyond an edge) are left out of the fits, then samples off
@@ -345,18 +348,49 @@ pub fn invert_along_epipolar(
     target: f64,
     opts: &StereoMatchOptions,
 ) -> Option<[f64; 2]> {
+    invert_epipolar_hinted(maps, rig, (u1, v1), target, opts, None).map(|(p, _)| p)
+}
+
+/// [`invert_along_epipolar`] that first searches only near inverse depth `hint`
+/// (a neighbour's match: a few windows of arc length around it), then the
+/// whole curve; returns the position and its inverse depth.
+fn invert_epipolar_hinted(
+    maps: &CodeMaps,
+    rig: &StereoRig,
+    (u1, v1): (f64, f64),
+    target: f64,
+    opts: &StereoMatchOptions,
+    hint: Option<f64>,
+) -> Option<([f64; 2], f64)> {
+    if let Some(w) = hint {
+        let span = 4.0 * opts.half_window_px.max(1) as f64 + 8.0;
+        if let Some(found) = epipolar_crossing(maps, rig, (u1, v1), target, opts, Some((w, span))) {
+            return Some(found);
+        }
+    }
+    epipolar_crossing(maps, rig, (u1, v1), target, opts, None)
+}
+
+fn epipolar_crossing(
+    maps: &CodeMaps,
+    rig: &StereoRig,
+    (u1, v1): (f64, f64),
+    target: f64,
+    opts: &StereoMatchOptions,
+    around: Option<(f64, f64)>,
+) -> Option<([f64; 2], f64)> {
     let axis = maps.single_axis()?;
     if rig.camera1.projection != Projection::Pinhole || rig.camera2.projection != Projection::Pinhole {
         return None;
     }
-    let samples = epipolar_samples(maps, rig, (u1, v1), axis, opts.z_range)?;
+    let samples = epipolar_samples(maps, rig, (u1, v1), axis, opts.z_range, around)?;
     // Crossings: sign changes of code − target over valid neighbours (a run of
     // samples exactly on the target sits between).
     let h = opts.half_window_px.max(1) as f64;
     let mut crossings: Vec<f64> = Vec::new();
     let mut last: Option<(f64, f64)> = None; // (s, sign) of the last valid sample off the target
     let mut prev: Option<(f64, f64)> = None;
-    for &(s, _, _, c) in &samples {
+    for &(s, _, _, c, _) in &samples {
         if !c.is_finite() {
             last = None;
             prev = None;
@@ -385,8 +419,8 @@ pub fn invert_along_epipolar(
     let gate = 2.0 * h + 2.0;
     let mut fit: Vec<(f64, f64)> = samples
         .iter()
-        .filter(|&&(s, _, _, c)| c.is_finite() && (s - first).abs() <= h && (c - target).abs() <= gate)
-        .map(|&(s, _, _, c)| (s - first, c))
+        .filter(|&&(s, _, _, c, _)| c.is_finite() && (s - first).abs() <= h && (c - target).abs() <= gate)
+        .map(|&(s, _, _, c, _)| (s - first, c))
         .collect();
     let (p, _) = fit_line(&fit)?;
     fit.retain(|&(s, c)| (p[0] + p[1] * s - c).abs() <= 1.5);
@@ -399,22 +433,24 @@ pub fn invert_along_epipolar(
         return None;
     }
     // Interpolate the pixel position at arc length s.
-    let k = samples.partition_point(|&(sk, _, _, _)| sk < s);
+    let k = samples.partition_point(|&(sk, _, _, _, _)| sk < s);
     let (a, b) = (samples.get(k.checked_sub(1)?)?, samples.get(k)?);
     let t = if b.0 > a.0 { (s - a.0) / (b.0 - a.0) } else { 0.0 };
-    Some([a.1 + t * (b.1 - a.1), a.2 + t * (b.2 - a.2)])
+    Some(([a.1 + t * (b.1 - a.1), a.2 + t * (b.2 - a.2)], a.4 + t * (b.4 - a.4)))
 }
 
-/// Samples `(arc length px, u, v, code)` of camera 2's code along the epipolar
-/// curve of camera-1 pixel `(u1, v1)`, about half a pixel apart, inside camera
-/// 2's image and the depth range, nearest to farthest.
+/// Samples `(arc length px, u, v, code, inverse depth)` of camera 2's code along
+/// the epipolar curve of camera-1 pixel `(u1, v1)`, about half a pixel apart,
+/// inside camera 2's image and the depth range, farthest to nearest; with
+/// `around = (w, span)`, only within `span` px of the curve's point at inverse depth `w`.
 fn epipolar_samples(
     maps: &CodeMaps,
     rig: &StereoRig,
     (u1, v1): (f64, f64),
     axis: usize,
     z_range: (f64, f64),
-) -> Option<Vec<(f64, f64, f64, f64)>> {
+    around: Option<(f64, f64)>,
+) -> Option<Vec<(f64, f64, f64, f64, f64)>> {
     let ray = rig.camera1.ray(u1, v1)?;
     let p = &rig.camera2_from_camera1;
     let (o, d) = (p.transform_point(&ray.origin), p.transform_vector(&ray.dir));
@@ -426,18 +462,50 @@ fn epipolar_samples(
     let t_lo = ((z_range.0 - ray.origin.z) / dz).max(1e-6);
     let t_hi = (z_range.1 - ray.origin.z) / dz;
     // March in inverse depth w = 1/t (the far end, w → 0, stays finite).
-    let w_hi = 1.0 / t_lo;
-    let w_lo = if t_hi.is_finite() { 1.0 / t_hi.max(t_lo) } else { 0.0 };
+    let mut w_hi = 1.0 / t_lo;
+    let mut w_lo = if t_hi.is_finite() { 1.0 / t_hi.max(t_lo) } else { 0.0 };
     let cam = &rig.camera2;
     let project = |w: f64| cam.project(&(d + o * w)); // = the point at t = 1/w, scaled by w
+    // Inverse-depth change for a move of half a pixel at w (sign: direction of travel).
+    let step = |w: f64, dir: f64| -> Option<f64> {
+        let px = project(w)?;
+        let dw = (w.abs() * 1e-6).max(1e-12) * dir;
+        let q = project(w + dw)?;
+        let speed = (q.x - px.x).hypot(q.y - px.y) / dw.abs();
+        (speed.is_finite() && speed > 0.0).then(|| 0.5 / speed)
+    };
     let (width, height) = maps.size();
     let max_steps = 8 * (width + height) + 16;
+    let mut max_len = f64::INFINITY;
+    if let Some((w0, span)) = around {
+        if !(w0 >= w_lo && w0 <= w_hi) {
+            return Some(Vec::new());
+        }
+        // Walk back `span` px from w0, then march at most 2·span forward.
+        let mut w = w0;
+        let mut walked = 0.0;
+        while walked < span && w > w_lo {
+            let Some(dw) = step(w, -1.0) else { break };
+            w = (w - dw).max(w_lo);
+            walked += 0.5;
+        }
+        w_lo = w;
+        let mut w = w0;
+        let mut walked = 0.0;
+        while walked < span && w < w_hi {
+            let Some(dw) = step(w, 1.0) else { break };
+            w += dw;
+            walked += 0.5;
+        }
+        w_hi = w_hi.min(w);
+        max_len = 2.0 * span + 1.0;
+    }
     let mut out = Vec::new();
     let mut w = w_lo;
     let mut prev: Option<(f64, f64)> = None;
     let mut s = 0.0;
     for _ in 0..max_steps {
-        if w > w_hi {
+        if w > w_hi || s > max_len {
             break;
         }
         let Some(px) = project(w) else { break };
@@ -452,17 +520,12 @@ fn epipolar_samples(
             } else {
                 f64::NAN
             };
-            out.push((s, px.x, px.y, c));
+            out.push((s, px.x, px.y, c, w));
         } else if !out.is_empty() {
             break;
         }
-        // Step so that the image point moves about half a pixel.
-        let dw = (w.abs() * 1e-6).max(1e-12);
-        let speed = project(w + dw).map_or(f64::NAN, |q| (q.x - px.x).hypot(q.y - px.y) / dw);
-        if !(speed.is_finite() && speed > 0.0) {
-            break;
-        }
-        w += 0.5 / speed;
+        let Some(dw) = step(w, 1.0) else { break };
+        w += dw;
     }
     Some(out)
 }
@@ -509,9 +572,16 @@ pub fn match_codes(
             }
         }
         out.as_mut_slice().par_chunks_mut(w1).enumerate().for_each(|(v, row)| {
+            // The left neighbour's inverse depth: where to look first.
+            let mut hint = None;
             for (u, slot) in row.iter_mut().enumerate() {
-                let Some(code) = c1.at(u, v).and_then(|c| c1.single_axis().map(|a| c[a])) else { continue };
-                if let Some(p) = invert_along_epipolar(c2, rig, (u as f64, v as f64), code, opts) {
+                let Some(code) = c1.at(u, v).and_then(|c| c1.single_axis().map(|a| c[a])) else {
+                    hint = None;
+                    continue;
+                };
+                let found = invert_epipolar_hinted(c2, rig, (u as f64, v as f64), code, opts, hint);
+                hint = found.map(|(_, w)| w);
+                if let Some((p, _)) = found {
                     *slot = f32_pair(p);
                 }
             }
@@ -681,4 +751,164 @@ pub fn reconstruct_stereo(
     let matches = match_codes(&c1, &c2, corr1.projector_size, rig, opts)?;
     let points = triangulate_matches(&matches, rig, opts)?;
     Ok((matches, points))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::camera::{CameraModel, Distortion, Pose};
+    use crate::geom::stereo_rig::StereoProjector;
+    use nalgebra::DMatrix;
+
+    /// A plain least-squares oracle: the SVD solution of the design matrix.
+    fn lstsq(rows: &[Vec<f64>], rhs: &[f64]) -> Vec<f64> {
+        let a = DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j]);
+        let b = nalgebra::DVector::from_column_slice(rhs);
+        a.svd(true, true).solve(&b, 1e-12).unwrap().iter().copied().collect()
+    }
+
+    #[test]
+    fn plane_and_line_fits_match_a_plain_least_squares() {
+        let samples: Vec<(f64, f64, f64)> = (0..25)
+            .map(|k| {
+                let (du, dv) = (f64::from(k % 5) - 2.0, f64::from(k / 5) - 2.0);
+                (du, dv, 3.0 + 0.7 * du - 0.2 * dv + 0.3 * ((k * 7919) % 11) as f64 / 11.0)
+            })
+            .collect();
+        let (p, rms) = fit_plane(&samples).unwrap();
+        let rows: Vec<Vec<f64>> = samples.iter().map(|s| vec![1.0, s.0, s.1]).collect();
+        let want = lstsq(&rows, &samples.iter().map(|s| s.2).collect::<Vec<_>>());
+        for k in 0..3 {
+            assert!((p[k] - want[k]).abs() < 1e-9, "{p:?} vs {want:?}");
+        }
+        assert!(rms > 0.0 && rms < 0.2);
+        // Exact data is recovered exactly; samples on one line are refused.
+        let exact: Vec<_> = samples.iter().map(|s| (s.0, s.1, 1.0 + 2.0 * s.0 - 0.5 * s.1)).collect();
+        let (p, rms) = fit_plane(&exact).unwrap();
+        assert!((p[0] - 1.0).abs() < 1e-12 && (p[1] - 2.0).abs() < 1e-12 && (p[2] + 0.5).abs() < 1e-12 && rms < 1e-12);
+        let line: Vec<_> = (0..6).map(|k| (f64::from(k), f64::from(k), 1.0)).collect();
+        assert!(fit_plane(&line).is_none());
+        let s1: Vec<(f64, f64)> = (0..9).map(|k| (f64::from(k), 2.0 - 0.3 * f64::from(k) + f64::from(k % 3) * 0.1)).collect();
+        let (l, _) = fit_line(&s1).unwrap();
+        let want = lstsq(&s1.iter().map(|s| vec![1.0, s.0]).collect::<Vec<_>>(), &s1.iter().map(|s| s.1).collect::<Vec<_>>());
+        assert!((l[0] - want[0]).abs() < 1e-9 && (l[1] - want[1]).abs() < 1e-9);
+        assert!(fit_line(&[(1.0, 1.0), (1.0, 2.0), (1.0, 3.0)]).is_none());
+    }
+
+    #[test]
+    fn affine_pair_solution_plugs_back() {
+        let (px, py) = ([10.0, 1.3, 0.2], [-4.0, -0.1, 0.9]);
+        let (du, dv) = solve_affine_pair(px, py, 12.0, -3.0).unwrap();
+        assert!((px[0] + px[1] * du + px[2] * dv - 12.0).abs() < 1e-12);
+        assert!((py[0] + py[1] * du + py[2] * dv + 3.0).abs() < 1e-12);
+        assert!(solve_affine_pair([0.0, 1.0, 2.0], [0.0, 2.0, 4.0], 1.0, 1.0).is_none());
+        assert!(solve_affine_pair([0.0, f64::NAN, 2.0], [0.0, 2.0, 4.0], 1.0, 1.0).is_none());
+    }
+
+    fn maps_from(f: impl Fn(f64, f64) -> [f64; 2], w: usize, h: usize) -> CodeMaps {
+        let x = Image::from_fn(w, h, |u, v| f(u as f64, v as f64)[0] as f32);
+        let y = Image::from_fn(w, h, |u, v| f(u as f64, v as f64)[1] as f32);
+        CodeMaps::from_maps(Some(&x), Some(&y)).unwrap()
+    }
+
+    #[test]
+    fn inversion_is_exact_on_affine_maps_and_subpixel_on_staircases() {
+        let f = |u: f64, v: f64| [5.0 + 0.75 * u + 0.05 * v, 2.0 - 0.04 * u + 0.74 * v];
+        let maps = maps_from(f, 60, 50);
+        let opts = StereoMatchOptions::default();
+        for (tu, tv) in [(20.3, 17.8), (40.0, 10.25), (5.5, 44.1)] {
+            let target = f(tu, tv);
+            let got = invert_2d(&maps, (30, 25), target, &opts).unwrap();
+            assert!((got[0] - tu).abs() < 1e-6 && (got[1] - tv).abs() < 1e-6, "{got:?} vs {tu},{tv}");
+        }
+        // Whole codes (a Gray code's staircase): the fit averages the steps.
+        let stairs = maps_from(|u, v| f(u, v).map(|c| (c + 0.5).floor()), 60, 50);
+        let mut worst: f64 = 0.0;
+        for k in 0..200 {
+            let (tu, tv) = (8.0 + (k as f64 * 0.618_034) % 1.0 * 44.0, 8.0 + (k as f64 * 0.414_214) % 1.0 * 34.0);
+            let target = f(tu, tv);
+            let Some(got) = invert_2d(&stairs, (tu as usize, tv as usize), target, &opts) else { panic!("no match at {tu},{tv}") };
+            worst = worst.max((got[0] - tu).hypot(got[1] - tv));
+        }
+        assert!(worst < 0.2, "staircase inversion off by {worst} px");
+        // A seed far from the target walks there; a target the map never takes has no match.
+        let got = invert_2d(&maps, (2, 2), f(50.0, 40.0), &opts).unwrap();
+        assert!((got[0] - 50.0).abs() < 1e-6 && (got[1] - 40.0).abs() < 1e-6);
+        assert!(invert_2d(&maps, (30, 25), f(100.0, 25.0), &opts).is_none());
+    }
+
+    /// Two cameras and a projector over the plane z = 600 mm; code maps from the geometry.
+    fn plane_rig() -> (StereoRig, CodeMaps, CodeMaps) {
+        let mut camera1 = CameraModel::pinhole(160, 128, 220.0);
+        camera1.distortion = Distortion { k1: -0.05, ..Distortion::default() };
+        let mut camera2 = CameraModel::pinhole(170, 120, 240.0);
+        camera2.distortion = Distortion { k1: 0.03, p1: 1e-3, ..Distortion::default() };
+        let c21 = Pose::from_rotation_vector(Vector3::new(0.0, -0.3, 0.0), Vector3::new(-200.0, 0.0, 30.0));
+        let pfc = Pose::from_rotation_vector(Vector3::new(0.0, -0.15, 0.0), Vector3::new(-100.0, 0.0, 0.0));
+        let projector = CameraModel::pinhole(200, 150, 200.0);
+        let rig = StereoRig {
+            camera1,
+            camera2,
+            camera2_from_camera1: c21,
+            projector: Some(StereoProjector { model: projector, projector_from_camera1: pfc }),
+            units: "mm".into(),
+        };
+        let codes = |cam: &CameraModel, camera1_from_cam: Pose| {
+            let x = Image::from_fn(cam.width as usize, cam.height as usize, |u, v| {
+                let r = cam.ray(u as f64, v as f64).unwrap();
+                let (o, d) = (camera1_from_cam.transform_point(&r.origin), camera1_from_cam.transform_vector(&r.dir));
+                let p = o + d * ((600.0 - o.z) / d.z);
+                projector.project(&pfc.transform_point(&p)).map_or([f32::NAN; 2], |q| [q.x as f32, q.y as f32])
+            });
+            (x.map(|c| c[0]), x.map(|c| c[1]))
+        };
+        let (x1, y1) = codes(&camera1, Pose::identity());
+        let (x2, y2) = codes(&camera2, c21.inverse());
+        (rig, CodeMaps::from_maps(Some(&x1), Some(&y1)).unwrap(), CodeMaps::from_maps(Some(&x2), Some(&y2)).unwrap())
+    }
+
+    #[test]
+    fn both_axes_and_one_axis_triangulate_the_plane() {
+        let (rig, c1, c2) = plane_rig();
+        let opts = StereoMatchOptions::default();
+        let m = match_codes(&c1, &c2, (200, 150), &rig, &opts).unwrap();
+        let pts = triangulate_matches(&m, &rig, &opts).unwrap();
+        let z: Vec<f64> = pts.points.as_slice().iter().filter(|p| p[2].is_finite()).map(|p| f64::from(p[2])).collect();
+        assert!(z.len() > 5000, "only {} points", z.len());
+        assert!(z.iter().all(|z| (z - 600.0).abs() < 0.05), "off the plane: {:?}", z.iter().fold(0.0f64, |a, z| a.max((z - 600.0).abs())));
+        // Columns only: along the epipolar lines.
+        let x_only = |c: &CodeMaps| CodeMaps { y: None, ..c.clone() };
+        let m1 = match_codes(&x_only(&c1), &x_only(&c2), (200, 150), &rig, &opts).unwrap();
+        let pts1 = triangulate_matches(&m1, &rig, &opts).unwrap();
+        let z1: Vec<f64> = pts1.points.as_slice().iter().filter(|p| p[2].is_finite()).map(|p| f64::from(p[2])).collect();
+        assert!(z1.len() > 5000, "only {} points", z1.len());
+        assert!(z1.iter().all(|z| (z - 600.0).abs() < 0.05));
+        // The depth range bounds the epipolar search: nothing lies in 700..800 mm.
+        let far = StereoMatchOptions { z_range: (700.0, 800.0), ..opts };
+        let m2 = match_codes(&x_only(&c1), &x_only(&c2), (200, 150), &rig, &far).unwrap();
+        assert_eq!(m2.as_slice().iter().filter(|m| m[0].is_finite()).count(), 0);
+    }
+
+    #[test]
+    fn inputs_that_do_not_fit_are_refused_with_a_message() {
+        let (rig, c1, c2) = plane_rig();
+        let opts = StereoMatchOptions::default();
+        let e = match_codes(&c2, &c1, (200, 150), &rig, &opts).unwrap_err().to_string();
+        assert_eq!(e, "camera1's decoded capture is 170x120 pixels, the rig's camera1 is 160x128");
+        let x_only = CodeMaps { y: None, ..c2.clone() };
+        let e = match_codes(&c1, &x_only, (200, 150), &rig, &opts).unwrap_err().to_string();
+        assert_eq!(e, "camera1's capture codes columns and rows, camera2's codes columns only: expected the same axes in both");
+        for bad in [
+            StereoMatchOptions { max_ray_gap: f64::NAN, ..opts },
+            StereoMatchOptions { max_ray_gap: -1.0, ..opts },
+            StereoMatchOptions { max_fit_rms_code: 0.0, ..opts },
+            StereoMatchOptions { half_window_px: 0, ..opts },
+            StereoMatchOptions { z_range: (5.0, 5.0), ..opts },
+        ] {
+            let e = match_codes(&c1, &c2, (200, 150), &rig, &bad).unwrap_err().to_string();
+            assert!(e.contains("must be"), "{e}");
+        }
+        let e = match_codes(&c1, &c2, (1 << 20, 1 << 20), &rig, &opts).unwrap_err().to_string();
+        assert!(e.contains("the decoded captures' projector") && e.contains("--limit"), "{e}");
+    }
 }

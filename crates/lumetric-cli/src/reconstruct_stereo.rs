@@ -1,0 +1,118 @@
+//! `lumetric reconstruct DECODED1 --camera2 DECODED2 --rig rig2.toml`: a capture
+//! seen by two cameras, matched by projector code and triangulated between the cameras.
+//!
+//! Each camera's capture is decoded by `lumetric decode` first (the same
+//! projector patterns, one folder per camera). The rig is a two-camera rig file
+//! (`lumetric calibrate stereo` writes one; see `geom/stereo_rig.rs` for the
+//! format); the projector's calibration is not needed. Outputs are those of the
+//! one-camera `reconstruct` (cloud, mesh, depth map, preview, JSON summary), in
+//! camera 1's frame and pixels, plus camera 1 → camera 2 match maps and the ray gap.
+
+use anyhow::{bail, Context, Result};
+use lumetric::geom::stereo_match::{reconstruct_stereo, StereoMatchOptions};
+use lumetric::geom::stereo_rig::StereoRig;
+use lumetric::geom::triangulate::{self, depth_image, MeshOptions};
+use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
+use lumetric::io::preview::{write_preview, PreviewOptions};
+use serde_json::json;
+
+use crate::outdir::OutDir;
+use crate::reconstruct::{read_correspondence, MethodArg, ReconstructArgs};
+use crate::util::positive;
+
+/// Runs the two-camera reconstruction of `args` with camera 2's decoded folder `decoded2`.
+pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    if args.method != MethodArg::Auto {
+        bail!("--method: two cameras are triangulated camera ray with camera ray; leave --method at auto with --camera2");
+    }
+    if args.projector_size.is_some() {
+        bail!("--projector-size: a two-camera rig does not need the projector; leave it out with --camera2");
+    }
+    positive("--max-ray-gap-mm", args.max_ray_gap_mm)?;
+    positive("--max-edge-ratio", args.max_edge_ratio)?;
+    let z_range = match args.z_range_mm.as_deref() {
+        Some(&[a, b]) if a.is_finite() && a >= 0.0 && b > a => (a, b),
+        Some(v) => bail!(
+            "--z-range-mm {}: expected MIN,MAX in the rig's unit with 0 <= MIN < MAX",
+            v.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
+        ),
+        None => (0.0, f64::INFINITY),
+    };
+    if args.decoded == decoded2 {
+        bail!("--camera2 {}: the same folder as camera 1's, expected camera 2's decoded capture", decoded2.display());
+    }
+    let out = OutDir::new(&args.out, &[&args.decoded, decoded2, &args.rig])?;
+    let (rig, _) = StereoRig::load(&args.rig)?;
+    let corr1 = read_correspondence(&args.decoded)?;
+    let corr2 = read_correspondence(decoded2)?;
+    let opts = StereoMatchOptions { max_ray_gap: args.max_ray_gap_mm, z_range, ..StereoMatchOptions::default() };
+    let (matches, points) = reconstruct_stereo(&corr1, &corr2, &rig, &opts).with_context(|| {
+        format!("{} and {} with the rig {}", args.decoded.display(), decoded2.display(), args.rig.display())
+    })?;
+    let cloud = triangulate::point_cloud(&points, &corr1);
+    let matched = matches.as_slice().iter().filter(|m| m[0].is_finite()).count();
+    if cloud.is_empty() {
+        let (v1, v2) = (corr1.valid_count(), corr2.valid_count());
+        if v1 == 0 || v2 == 0 {
+            bail!(
+                "{}: no valid pixel in status.png, so no point to triangulate",
+                if v1 == 0 { args.decoded.display() } else { decoded2.display() }
+            );
+        }
+        bail!(
+            "none of camera 1's {v1} valid pixels triangulated ({matched} matched in camera 2): check that both folders decode one projection, the rig {} (camera order, camera2_from_camera1), --max-ray-gap-mm and --z-range-mm",
+            args.rig.display()
+        );
+    }
+    let units = rig.units.clone();
+    let mesh =
+        triangulate::grid_mesh(&points, &corr1, &rig.camera1, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
+    let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
+    write_cloud_ply(&out.join("cloud.ply"), &cloud, format)?;
+    write_mesh_ply(&out.join("mesh.ply"), &mesh, format)?;
+    if args.obj {
+        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &mesh)?;
+    }
+    let depth = depth_image(&points);
+    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let preview = PreviewOptions { unit: units.clone(), title: Some("depth z".into()), ..PreviewOptions::default() };
+    write_preview(&out.join("depth.png"), &depth, &preview)?;
+    lumetric::io::write_tiff_f32(&out.join("camera2_u.tiff"), &matches.map(|m| m[0]))?;
+    lumetric::io::write_tiff_f32(&out.join("camera2_v.tiff"), &matches.map(|m| m[1]))?;
+    if let Some(gap) = &points.ray_gap_mm {
+        lumetric::io::write_tiff_f32(&out.join("ray_gap.tiff"), gap)?;
+    }
+    let z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
+    let (zmin, zmax) = z.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let gaps: Vec<f64> = points
+        .ray_gap_mm
+        .as_ref()
+        .map(|g| g.as_slice().iter().filter(|v| v.is_finite()).map(|&v| f64::from(v)).collect())
+        .unwrap_or_default();
+    let gap_rms = (gaps.iter().map(|g| g * g).sum::<f64>() / gaps.len().max(1) as f64).sqrt();
+    let summary = json!({
+        "decoded": args.decoded.display().to_string(),
+        "decoded_camera2": decoded2.display().to_string(),
+        "rig": args.rig.display().to_string(),
+        "units": units,
+        "valid_pixels": corr1.valid_count(),
+        "valid_pixels_camera2": corr2.valid_count(),
+        "matched_pixels": matched,
+        "points": cloud.len(),
+        "triangles": mesh.faces.len(),
+        "z_min": zmin, "z_max": zmax,
+        "ray_gap_rms": gap_rms,
+        "baseline": rig.baseline(),
+        "elapsed_s": t0.elapsed().as_secs_f64(),
+    });
+    crate::util::write_json(&out.join("reconstruct.json"), &summary)?;
+    let out = out.commit("reconstruct")?;
+    println!(
+        "{} points from two cameras ({matched} pixels matched), {} triangles, depth {zmin:.1}..{zmax:.1} {units}; cloud.ply, mesh.ply, depth.png in {}",
+        cloud.len(),
+        mesh.faces.len(),
+        out.display()
+    );
+    Ok(())
+}
