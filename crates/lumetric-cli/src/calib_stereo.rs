@@ -79,7 +79,11 @@ fn images_by_stem(dir: &Path, flag: &str) -> Result<Vec<(String, PathBuf)>> {
     for n in names {
         let stem = Path::new(&n).file_stem().map_or_else(|| n.clone(), |s| s.to_string_lossy().into_owned());
         if let Some((_, other)) = out.iter().find(|(s, _)| *s == stem) {
-            bail!("{flag} {}: {n} and {} have one name, expected one image per board pose", dir.display(), other.display());
+            bail!(
+                "{flag} {}: {n} and {} have one name, expected one image per board pose",
+                dir.display(),
+                other.display()
+            );
         }
         out.push((stem, dir.join(n)));
     }
@@ -213,15 +217,17 @@ pub fn run(args: &StereoArgs) -> Result<()> {
     let projector_cal: Option<StereoCalibration> = if args.projector_captures.is_empty() {
         None
     } else {
-        let views: Vec<ProCamView> = args
-            .projector_captures
-            .par_iter()
-            .map(|d| load_projector_view(d, args, policy))
-            .collect::<Result<_>>()?;
+        let views: Vec<ProCamView> =
+            args.projector_captures.par_iter().map(|d| load_projector_view(d, args, policy)).collect::<Result<_>>()?;
         for v in &views {
             if v.white.size() != (size1.0 as usize, size1.1 as usize) {
                 let (w, h) = v.white.size();
-                bail!("--projector-captures {}: {w}x{h}, camera 1 is {}x{}; expected captures of camera 1", v.name, size1.0, size1.1);
+                bail!(
+                    "--projector-captures {}: {w}x{h}, camera 1 is {}x{}; expected captures of camera 1",
+                    v.name,
+                    size1.0,
+                    size1.1
+                );
             }
         }
         let psize = views.first().map(|v| v.corr.projector_size).unwrap_or((0, 0));
@@ -274,7 +280,8 @@ pub fn run(args: &StereoArgs) -> Result<()> {
         report["projector_from_camera1"] = pose_json(&p.projector_from_camera, &units);
         report["projector_stereo_rms_px"] = json!(p.stereo_rms_px);
         report["projector_rms_px"] = json!(p.projector_rms_px);
-        report["projector_views"] = json!(args.projector_captures.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
+        report["projector_views"] =
+            json!(args.projector_captures.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
     }
     report["total_s"] = json!(t0.elapsed().as_secs_f64());
     write_json(&out.join("report.json"), &report)?;

@@ -24,7 +24,9 @@ use crate::util::positive;
 pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     let t0 = std::time::Instant::now();
     if args.method != MethodArg::Auto {
-        bail!("--method: two cameras are triangulated camera ray with camera ray; leave --method at auto with --camera2");
+        bail!(
+            "--method: two cameras are triangulated camera ray with camera ray; leave --method at auto with --camera2"
+        );
     }
     if args.projector_size.is_some() {
         bail!("--projector-size: a two-camera rig does not need the projector; leave it out with --camera2");

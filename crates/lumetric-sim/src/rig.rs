@@ -416,10 +416,8 @@ impl VirtualRig {
         let Some(ray) = self.camera.ray(u, v) else { return PixelCast::default() };
         // Everything below is in the scene's frame; the truth goes back to the camera's.
         let s = &self.scene_from_camera;
-        let ray = lumetric::geom::camera::Ray {
-            origin: s.transform_point(&ray.origin),
-            dir: s.transform_vector(&ray.dir),
-        };
+        let ray =
+            lumetric::geom::camera::Ray { origin: s.transform_point(&ray.origin), dir: s.transform_vector(&ray.dir) };
         let Some(hit) = self.scene.intersect(&ray) else { return PixelCast::default() };
         let camera_from_scene = s.inverse();
         let mut c = PixelCast {

@@ -119,7 +119,8 @@ pub fn demo_stereo_rig(scale: f64, options: SimOptions) -> Result<StereoVirtualR
     if !(scale.is_finite() && scale > 0.0 && scale <= 1.0) {
         return Err(SimError::Option { field: "scale", value: scale, expected: "in (0, 1]" });
     }
-    let mut camera1 = CameraModel::pinhole((1280.0 * scale).round() as u32, (1024.0 * scale).round() as u32, 1800.0 * scale);
+    let mut camera1 =
+        CameraModel::pinhole((1280.0 * scale).round() as u32, (1024.0 * scale).round() as u32, 1800.0 * scale);
     camera1.distortion = Distortion { k1: -0.05, k2: 0.0, p1: 2e-4, p2: -1e-4, k3: 0.0 };
     let projector =
         CameraModel::pinhole((1024.0 * scale).round() as u32, (768.0 * scale).round() as u32, 1350.0 * scale);
@@ -235,8 +236,7 @@ pub fn evaluate_stereo(
     opts: &StereoMatchOptions,
 ) -> Result<StereoReport, stereo_match::StereoMatchError> {
     let lit = truth1.lit.as_slice();
-    let valid: Vec<bool> =
-        corr1.status.as_slice().iter().map(|&s| s == lumetric::codec::Status::Valid as u8).collect();
+    let valid: Vec<bool> = corr1.status.as_slice().iter().map(|&s| s == lumetric::codec::Status::Valid as u8).collect();
     // The reference: camera 1's true codes rounded, camera 2's true codes as they are.
     let round = |m: &Image<f32>| {
         let mut q = m.map(|&x| (x + 0.5).floor());
@@ -247,7 +247,8 @@ pub fn evaluate_stereo(
         }
         q
     };
-    let (qx, qy) = (corr1.proj_x.as_ref().map(|_| round(&truth1.proj_x)), corr1.proj_y.as_ref().map(|_| round(&truth1.proj_y)));
+    let (qx, qy) =
+        (corr1.proj_x.as_ref().map(|_| round(&truth1.proj_x)), corr1.proj_y.as_ref().map(|_| round(&truth1.proj_y)));
     let empty = || stereo_match::StereoMatchError::Axes { a1: "nothing", a2: "nothing" };
     let q1 = CodeMaps::from_maps(qx.as_ref(), qy.as_ref()).ok_or_else(empty)?;
     let t2x = corr1.proj_x.as_ref().map(|_| &truth2.proj_x);
@@ -272,7 +273,8 @@ pub fn evaluate_stereo(
     let quantization_rms_mm = rms(&qerr);
     let mut sorted = err.clone();
     sorted.sort_by(f64::total_cmp);
-    let p99_error_mm = sorted.get(((sorted.len().max(1) - 1) as f64 * 0.99).round() as usize).copied().unwrap_or(f64::NAN);
+    let p99_error_mm =
+        sorted.get(((sorted.len().max(1) - 1) as f64 * 0.99).round() as usize).copied().unwrap_or(f64::NAN);
     Ok(StereoReport {
         lit_pixels: lit.iter().filter(|&&l| l).count(),
         valid_pixels: valid.iter().filter(|&&v| v).count(),

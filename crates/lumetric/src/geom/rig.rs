@@ -603,33 +603,31 @@ pub(crate) fn check_device_toml(source: &str, name: &str, c: &CameraModel) -> Re
 }
 
 fn check_device(source: &str, spell: &Spelling<'_>, name: &str, c: &CameraModel) -> Result<(), RigError> {
-    let invalid = |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
-        let size = spell.size(name);
-        if c.width == 0 || c.height == 0 {
-            return Err(invalid(size, format!("is {}x{}, expected at least 1x1 pixels", c.width, c.height)));
+    let invalid =
+        |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
+    let size = spell.size(name);
+    if c.width == 0 || c.height == 0 {
+        return Err(invalid(size, format!("is {}x{}, expected at least 1x1 pixels", c.width, c.height)));
+    }
+    limits::check_pixels(&format!("{source}: {size}"), u64::from(c.width), u64::from(c.height))?;
+    for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
+        if !(v.is_finite() && v > 0.0) {
+            let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
+            return Err(invalid(
+                spell.device(name, field),
+                format!("must be a positive number ({unit}), got {}", num(v)),
+            ));
         }
-        limits::check_pixels(&format!("{source}: {size}"), u64::from(c.width), u64::from(c.height))?;
-        for (field, v) in [("fx", c.fx), ("fy", c.fy)] {
-            if !(v.is_finite() && v > 0.0) {
-                let unit = if c.projection == Projection::Telecentric { "px/mm" } else { "px" };
-                return Err(invalid(
-                    spell.device(name, field),
-                    format!("must be a positive number ({unit}), got {}", num(v)),
-                ));
-            }
+    }
+    for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
+        if !v.is_finite() {
+            return Err(invalid(spell.device(name, field), format!("must be a finite number (px), got {}", num(v))));
         }
-        for (field, v) in [("cx", c.cx), ("cy", c.cy)] {
-            if !v.is_finite() {
-                return Err(invalid(
-                    spell.device(name, field),
-                    format!("must be a finite number (px), got {}", num(v)),
-                ));
-            }
-        }
-        let coefs = ["k1", "k2", "p1", "p2", "k3"];
-        if let Some((coef, v)) = coefs.iter().zip(c.distortion.to_array()).find(|(_, v)| !v.is_finite()) {
-            return Err(invalid(spell.distortion(name, coef), format!("must be a finite number, got {v}")));
-        }
+    }
+    let coefs = ["k1", "k2", "p1", "p2", "k3"];
+    if let Some((coef, v)) = coefs.iter().zip(c.distortion.to_array()).find(|(_, v)| !v.is_finite()) {
+        return Err(invalid(spell.distortion(name, coef), format!("must be a finite number, got {v}")));
+    }
     Ok(())
 }
 

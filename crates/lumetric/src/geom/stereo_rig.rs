@@ -47,7 +47,9 @@ use serde::{Deserialize, Serialize};
 
 use super::camera::{CameraModel, Pose, Projection};
 use super::opencv::num;
-use super::rig::{check_device_toml, short, toml_float, Rig, RigError, RigMetadata, MIN_BASELINE_MM, ROTATION_TOLERANCE};
+use super::rig::{
+    check_device_toml, short, toml_float, Rig, RigError, RigMetadata, MIN_BASELINE_MM, ROTATION_TOLERANCE,
+};
 use crate::limits;
 
 /// The projector of a two-camera rig.
@@ -112,7 +114,8 @@ impl PoseToml {
 /// baseline between two pinhole devices, and the device's optical axis less
 /// than 90° from camera 1's.
 fn check_pose(source: &str, table: &str, device: &str, p: &Pose, pinholes: bool, units: &str) -> Result<(), RigError> {
-    let invalid = |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
+    let invalid =
+        |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
     let rot = format!("{table}.rotation");
     if let Some((i, v)) = p.rotation.transpose().iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(invalid(
@@ -138,7 +141,9 @@ fn check_pose(source: &str, table: &str, device: &str, p: &Pose, pinholes: bool,
     if pinholes && t.norm() < MIN_BASELINE_MM {
         return Err(invalid(
             format!("{table}.translation"),
-            format!("is {t_text}: the {device} centre is at camera 1's (zero baseline), so no depth can be triangulated"),
+            format!(
+                "is {t_text}: the {device} centre is at camera 1's (zero baseline), so no depth can be triangulated"
+            ),
         ));
     }
     // The device's optical axis in camera 1's frame is the third row of R.
@@ -241,7 +246,11 @@ impl StereoRig {
     /// Camera 1 and the projector as a camera–projector [`Rig`], when the projector is calibrated.
     #[must_use]
     pub fn projector_rig(&self) -> Option<Rig> {
-        self.projector.map(|p| Rig { camera: self.camera1, projector: p.model, projector_from_camera: p.projector_from_camera1 })
+        self.projector.map(|p| Rig {
+            camera: self.camera1,
+            projector: p.model,
+            projector_from_camera: p.projector_from_camera1,
+        })
     }
 
     /// Writes the TOML format with metadata.
@@ -298,7 +307,10 @@ mod tests {
             camera1,
             camera2,
             camera2_from_camera1: c21,
-            projector: Some(StereoProjector { model: CameraModel::pinhole(1024, 768, 1350.0), projector_from_camera1: p }),
+            projector: Some(StereoProjector {
+                model: CameraModel::pinhole(1024, 768, 1350.0),
+                projector_from_camera1: p,
+            }),
             units: "mm".into(),
         }
     }
@@ -336,7 +348,7 @@ mod tests {
         let e = err(&good.replacen("fx = 1000.5", "fx = -1000.5", 1));
         assert_eq!(e, "rig2.toml: camera2.fx must be a positive number (px), got -1000.5");
         let e = err(&good.replacen("fy = 900.25", "fy = nan", 1));
-        assert_eq!(e, "rig2.toml: camera1.fy must be a positive number (px), got nan");
+        assert_eq!(e, "rig2.toml: camera1.fy must be a positive number (px), got NaN");
         let e = err(&good.replacen("width = 1024", "width = 0", 1));
         assert!(e.starts_with("rig2.toml: projector.width x projector.height is 0x768"), "{e}");
         // Missing and contradictory tables.
@@ -354,7 +366,10 @@ mod tests {
         let mut rig = sample();
         rig.camera2_from_camera1.translation = Vector3::zeros();
         let e = rig.validate().unwrap_err().to_string();
-        assert!(e.starts_with("stereo rig: camera2_from_camera1.translation is [0, 0, 0] mm: the camera2 centre"), "{e}");
+        assert!(
+            e.starts_with("stereo rig: camera2_from_camera1.translation is [0, 0, 0] mm: the camera2 centre"),
+            "{e}"
+        );
         let mut rig = sample();
         rig.camera2_from_camera1.rotation[(0, 0)] = 2.0;
         let e = rig.validate().unwrap_err().to_string();
@@ -374,7 +389,10 @@ mod tests {
             p.projector_from_camera1.rotation[(1, 1)] = f64::NAN;
         }
         let e = rig.validate().unwrap_err().to_string();
-        assert!(e.contains("projector_from_camera1.rotation must hold finite numbers, got NaN in row 2, column 2"), "{e}");
+        assert!(
+            e.contains("projector_from_camera1.rotation must hold finite numbers, got NaN in row 2, column 2"),
+            "{e}"
+        );
     }
 
     #[test]
