@@ -165,7 +165,7 @@ pub fn run(args: &StereoArgs) -> Result<()> {
     let mut inputs: Vec<&Path> = vec![&args.camera1, &args.camera2];
     inputs.extend(args.projector_captures.iter().map(PathBuf::as_path));
     let mut out = OutDir::new(&args.common.out, &inputs)?;
-    out.add_inputs(&firsts.iter().chain(&seconds).map(|(_, p)| p.clone()).collect::<Vec<_>>())?;
+    out.add_inputs(firsts.iter().chain(&seconds).map(|(_, p)| p.clone()).collect::<Vec<_>>())?;
 
     let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
     let board = Board { inner: args.common.board, square_mm: square, partial: args.common.partial };

@@ -277,7 +277,7 @@ pub fn fit_line(samples: &[(f64, f64)]) -> Option<([f64; 2], f64)> {
 pub fn solve_affine_pair(px: [f64; 3], py: [f64; 3], tx: f64, ty: f64) -> Option<(f64, f64)> {
     let det = px[1] * py[2] - px[2] * py[1];
     let norm = (px[1].hypot(px[2])) * (py[1].hypot(py[2]));
-    if !(det.abs() > 1e-6 * norm) {
+    if det.is_nan() || norm.is_nan() || det.abs() <= 1e-6 * norm {
         return None;
     }
     let (rx, ry) = (tx - px[0], ty - py[0]);
@@ -444,6 +444,9 @@ fn epipolar_crossing(
     Some(([a.1 + t * (b.1 - a.1), a.2 + t * (b.2 - a.2)], a.4 + t * (b.4 - a.4)))
 }
 
+/// One sample along an epipolar curve: arc length (px), u, v, code, inverse depth.
+type EpipolarSample = (f64, f64, f64, f64, f64);
+
 /// Samples `(arc length px, u, v, code, inverse depth)` of camera 2's code along
 /// the epipolar curve of camera-1 pixel `(u1, v1)`, about half a pixel apart,
 /// inside camera 2's image and the depth range, farthest to nearest; with
@@ -455,7 +458,7 @@ fn epipolar_samples(
     axis: usize,
     z_range: (f64, f64),
     around: Option<(f64, f64)>,
-) -> Option<Vec<(f64, f64, f64, f64, f64)>> {
+) -> Option<Vec<EpipolarSample>> {
     let ray = rig.camera1.ray(u1, v1)?;
     let p = &rig.camera2_from_camera1;
     let (o, d) = (p.transform_point(&ray.origin), p.transform_vector(&ray.dir));

@@ -340,7 +340,7 @@ mod tests {
         // A syntax error: FILE:LINE:COL.
         let e = err(&good.replacen("fx = 900.25", "fx = \"wide\"", 1));
         assert!(e.starts_with("rig2.toml:") && e.contains("invalid type"), "{e}");
-        assert_eq!(e.split(':').nth(1).and_then(|l| l.parse::<usize>().ok()).is_some(), true, "{e}");
+        assert!(e.split(':').nth(1).and_then(|l| l.parse::<usize>().ok()).is_some(), "{e}");
         // An unknown key.
         let e = err(&good.replacen("[camera2]\n", "[camera2]\nfocal = 3\n", 1));
         assert!(e.contains("unknown field `focal`"), "{e}");
