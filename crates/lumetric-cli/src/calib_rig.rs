@@ -1,4 +1,4 @@
-//! `lumetric calibrate rig` and `lumetric calibrate camera`: chessboard views →
+//! `lumetric calibrate rig` and `lumetric calibrate camera`: chessboard or ChArUco views →
 //! calibrated camera (and projector through the Gray code) → rig files, report,
 //! per-view pictures.
 
@@ -8,6 +8,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use lumetric::calib::camera::{calibrate_camera, BoardView, CameraCalibOptions, CameraCalibration};
+use lumetric::calib::charuco::{ArucoDictionary, CharucoSpec};
 use lumetric::calib::chessboard::BoardCorners;
 use lumetric::calib::procam::{
     board_plane_fit, calibrate_procam_with, Board, ProCamCalibration, ProCamError, ProCamView, MIN_VIEWS,
@@ -27,26 +28,144 @@ use serde_json::json;
 
 use crate::decode::{layout_from_args, LayoutArg};
 use crate::outdir::OutDir;
-use crate::util::{parse_size, write_json};
+use crate::util::{parse_size, positive, write_json};
 
-/// Parses `COLSxROWS` inner corners (e.g. `9x7`).
-fn parse_board(s: &str) -> Result<(usize, usize), String> {
-    let (w, h) = parse_size(s).map_err(|e| format!("{e} (inner corners COLSxROWS, e.g. 9x7)"))?;
+/// What `--board` names: a chessboard's inner corners, or a ChArUco board.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoardKind {
+    /// A chessboard of `(cols, rows)` inner corners.
+    Chessboard((usize, usize)),
+    /// A ChArUco board, described by `--squares`, `--marker` and `--dictionary`.
+    Charuco,
+}
+
+/// Parses `COLSxROWS` inner corners (e.g. `9x7`) or `charuco`.
+fn parse_board(s: &str) -> Result<BoardKind, String> {
+    if s.trim().eq_ignore_ascii_case("charuco") {
+        return Ok(BoardKind::Charuco);
+    }
+    let (w, h) = parse_size(s).map_err(|e| format!("{e} (inner corners COLSxROWS, e.g. 9x7, or charuco)"))?;
     if w < 2 || h < 2 {
         return Err(format!("\"{s}\": a board needs at least 2x2 inner corners"));
     }
+    Ok(BoardKind::Chessboard((w as usize, h as usize)))
+}
+
+/// Parses ChArUco `COLSxROWS` squares (e.g. `7x5`).
+fn parse_squares(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = parse_size(s).map_err(|e| format!("{e} (ChArUco squares COLSxROWS, e.g. 7x5)"))?;
+    if w < 2 || h < 2 {
+        return Err(format!("\"{s}\": a ChArUco board needs at least 2x2 squares (squares, not inner corners)"));
+    }
     Ok((w as usize, h as usize))
+}
+
+/// The flags that describe the board, shared by every calibration that finds one.
+#[derive(Debug, Args)]
+pub struct BoardFlags {
+    /// The board: a chessboard's inner corners COLSxROWS (OpenCV's patternSize), e.g. 9x7, or
+    /// `charuco` for a ChArUco board (then --squares, --marker and --dictionary describe it).
+    #[arg(long, value_parser = parse_board)]
+    pub board: BoardKind,
+    /// Side of one chessboard square, mm (any unit works: all lengths come out in it).
+    #[arg(long)]
+    pub square: f64,
+    /// ChArUco board: squares COLSxROWS (OpenCV's squaresX x squaresY; squares, not inner corners), e.g. 7x5.
+    #[arg(long, value_parser = parse_squares)]
+    pub squares: Option<(usize, usize)>,
+    /// ChArUco board: side of one marker, black border included, in the unit of --square (smaller than it).
+    #[arg(long)]
+    pub marker: Option<f64>,
+    /// ChArUco board: the markers' dictionary, by OpenCV's name, e.g. DICT_5X5_100 (boards in OpenCV's
+    /// layout since 4.6; legacy-pattern boards are not read).
+    #[arg(long)]
+    pub dictionary: Option<String>,
+    /// Accept boards seen in part (running off the image), with at least MIN_CORNERS
+    /// corners (`--partial` alone: 12; `--partial=N`: N): put boards into the image's corners and edges,
+    /// where the distortion is largest, without keeping the whole board in view. A ChArUco board is
+    /// always accepted in part (at least 6 corners unless --partial=N says otherwise).
+    #[arg(long, value_name = "MIN_CORNERS", num_args = 0..=1, require_equals = true, default_missing_value = "12")]
+    pub partial: Option<usize>,
+}
+
+impl BoardFlags {
+    /// The library's board, every flag checked (call before creating the output folder).
+    ///
+    /// # Errors
+    /// A flag out of range or missing, named as the user typed it.
+    pub fn board(&self) -> Result<Board> {
+        let square = self.square;
+        if !(square.is_finite() && square > 0.0) {
+            bail!("--square {square}: expected the positive side of one square, mm");
+        }
+        let inner = match self.board {
+            BoardKind::Chessboard(inner) => inner,
+            BoardKind::Charuco => return self.charuco(),
+        };
+        let given: Vec<&str> = [
+            self.squares.map(|_| "--squares"),
+            self.marker.map(|_| "--marker"),
+            self.dictionary.as_ref().map(|_| "--dictionary"),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        if !given.is_empty() {
+            bail!(
+                "{} describe a ChArUco board, and --board {}x{} is a chessboard: pass --board charuco, or leave them out",
+                given.join(", "),
+                inner.0,
+                inner.1
+            );
+        }
+        Ok(Board { inner, square_mm: square, partial: self.partial, charuco: None })
+    }
+
+    fn charuco(&self) -> Result<Board> {
+        let square = self.square;
+        let squares = self.squares.context("--board charuco needs --squares COLSxROWS (squares, e.g. 7x5)")?;
+        let marker = self.marker.context("--board charuco needs --marker, the side of one marker in mm")?;
+        let name = self.dictionary.as_deref().context("--board charuco needs --dictionary, e.g. DICT_5X5_100")?;
+        let marker = positive("--marker", marker)?;
+        if marker >= square {
+            bail!("--marker {marker} must be smaller than --square {square} (the marker sits inside a light square)");
+        }
+        let dictionary = ArucoDictionary::from_name(name).map_err(|e| anyhow::anyhow!("--dictionary: {e}"))?;
+        let spec = CharucoSpec { squares, square_mm: square, marker_mm: marker, dictionary };
+        if spec.marker_count() > dictionary.len() {
+            bail!(
+                "--squares {}x{} needs {} markers, --dictionary {} has {}: pick a larger dictionary",
+                squares.0,
+                squares.1,
+                spec.marker_count(),
+                dictionary.name(),
+                dictionary.len()
+            );
+        }
+        Ok(Board::charuco(CharucoSpec::new(squares, square, marker, dictionary)?, self.partial))
+    }
+}
+
+/// The board as the reports and corners.json describe it.
+pub fn board_json(board: &Board) -> serde_json::Value {
+    let mut j = json!({"cols": board.inner.0, "rows": board.inner.1, "square_mm": board.square_mm});
+    if let Some(c) = &board.charuco {
+        j["kind"] = json!("charuco");
+        j["squares"] = json!([c.squares.0, c.squares.1]);
+        j["marker_mm"] = json!(c.marker_mm);
+        j["dictionary"] = json!(c.dictionary.name());
+    } else {
+        j["kind"] = json!("chessboard");
+    }
+    j
 }
 
 /// Options shared by both calibrations.
 #[derive(Debug, Args)]
 pub struct BoardArgs {
-    /// Inner corners of the chessboard, COLSxROWS (OpenCV's patternSize), e.g. 9x7.
-    #[arg(long, value_parser = parse_board)]
-    pub board: (usize, usize),
-    /// Side of one chessboard square, mm (any unit works: all lengths come out in it).
-    #[arg(long)]
-    pub square: f64,
+    /// The board.
+    #[command(flatten)]
+    pub flags: BoardFlags,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -57,18 +176,6 @@ pub struct BoardArgs {
     /// Convert colour images to grey instead of refusing them.
     #[arg(long)]
     pub grey: bool,
-    /// Accept boards seen in part (running off the image), with at least MIN_CORNERS
-    /// corners (`--partial` alone: 12; `--partial=N`: N): put boards into the image's corners and edges,
-    /// where the distortion is largest, without keeping the whole board in view.
-    #[arg(long, value_name = "MIN_CORNERS", num_args = 0..=1, require_equals = true, default_missing_value = "12")]
-    pub partial: Option<usize>,
-}
-
-impl BoardArgs {
-    /// The library's board description.
-    fn board(&self) -> Board {
-        Board { inner: self.board, square_mm: self.square, partial: self.partial }
-    }
 }
 
 /// Options of `lumetric calibrate rig`.
@@ -157,9 +264,7 @@ fn file_name(f: &Path) -> String {
 /// Runs `lumetric calibrate rig`.
 pub fn rig(args: &RigArgs) -> Result<()> {
     let t0 = Instant::now();
-    if !(args.common.square.is_finite() && args.common.square > 0.0) {
-        bail!("--square {}: expected the positive side of one square, mm", args.common.square);
-    }
+    let board = args.common.flags.board()?;
     let inputs: Vec<&Path> = args.captures.iter().chain(&args.camera_views).map(PathBuf::as_path).collect();
     lumetric::limits::check_count(
         "calibrate rig (captures and --camera-views)",
@@ -207,7 +312,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         projector: camera_opts(&args.common),
         ..StereoOptions::default()
     };
-    let procam = calibrate_procam_with(&views, &camera_only, &args.common.board(), projector_size, &corner_opts, &opts)
+    let procam = calibrate_procam_with(&views, &camera_only, &board, projector_size, &corner_opts, &opts)
         .map_err(|e| {
             let at = match &e {
                 ProCamError::Chessboard { index, .. } | ProCamError::Size { index, .. } => Some(*index),
@@ -228,13 +333,13 @@ pub fn rig(args: &RigArgs) -> Result<()> {
     let plane: Vec<serde_json::Value> = views
         .par_iter()
         .zip(&procam.corners)
-        .map(|(v, c)| board_plane(v, c, &rig, args.common.board, args.common.square))
+        .map(|(v, c)| board_plane(v, c, &rig, board.inner, board.square_mm))
         .collect::<Result<_>>()?;
 
     write_rig_files(out.path(), &rig, cal)?;
     // Each view's object points, from its corners' grid labels (a part of a board has its own).
     let object: Vec<Vec<[f64; 2]>> =
-        (0..procam.labels.len()).map(|i| procam.object_points(i, args.common.square)).collect();
+        (0..procam.labels.len()).map(|i| procam.object_points(i, board.square_mm)).collect();
     for (i, v) in views.iter().enumerate() {
         let reproj_cam: Vec<Option<[f64; 2]>> =
             object[i].iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
@@ -249,7 +354,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         draw_view(&path, frame, &procam.corners[i], origin_index(&procam.labels[i]), &reproj_cam)?;
     }
     let mut corners_json = json!({
-        "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square_mm": args.common.square},
+        "board": board_json(&board),
         "camera_size": [w, h],
         "projector_size": [projector_size.0, projector_size.1],
         "fix_k3": !args.common.free_k3,
@@ -278,7 +383,7 @@ pub fn rig(args: &RigArgs) -> Result<()> {
     write_json(&out.join("corners.json"), &corners_json)?;
     let total_s = t0.elapsed().as_secs_f64();
     let names: Vec<String> = camera_only.iter().map(|(n, _)| n.clone()).collect();
-    let report = rig_report(&views, &names, &procam, &rig, &plane, args, solve_s, total_s);
+    let report = rig_report(&views, &names, &procam, &rig, &plane, args, &board, solve_s, total_s);
     write_json(&out.join("report.json"), &report)?;
     let text = rig_paragraph(&report);
     lumetric::io::write_atomic(&out.join("report.txt"), |f| {
@@ -353,6 +458,7 @@ fn rig_report(
     rig: &Rig,
     plane: &[serde_json::Value],
     args: &RigArgs,
+    board: &Board,
     solve_s: f64,
     total_s: f64,
 ) -> serde_json::Value {
@@ -376,7 +482,7 @@ fn rig_report(
         "baseline_mm": rig.baseline_mm(),
         "rotation_deg": p.rotation_angle().to_degrees(),
         "projector_from_camera": {"rotation": p.rotation.transpose().as_slice(), "translation_mm": p.translation.as_slice()},
-        "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square_mm": args.common.square},
+        "board": board_json(board),
         "fix_k3": !args.common.free_k3,
         "board_plane_rms": plane,
         "solve_s": solve_s,
@@ -476,9 +582,7 @@ fn draw_view(
 /// Runs `lumetric calibrate camera`.
 pub fn camera(args: &CameraArgs) -> Result<()> {
     let t0 = Instant::now();
-    if !(args.common.square.is_finite() && args.common.square > 0.0) {
-        bail!("--square {}: expected the positive side of one square, mm", args.common.square);
-    }
+    let board = args.common.flags.board()?;
     let mut files = Vec::new();
     for p in &args.images {
         if p.is_dir() {
@@ -497,7 +601,6 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     let mut out = OutDir::new(&args.common.out, &inputs)?;
     out.add_inputs(&files)?;
     let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
-    let board = args.common.board();
     let found: Vec<(Frame, BoardCorners)> = files
         .par_iter()
         .map(|f| {
@@ -516,7 +619,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     }
     let views: Vec<BoardView> = found
         .iter()
-        .map(|(_, c)| BoardView { object: c.object_points(args.common.square), image: c.corners.clone() })
+        .map(|(_, c)| BoardView { object: c.object_points(board.square_mm), image: c.corners.clone() })
         .collect();
     let cal: CameraCalibration = calibrate_camera(&views, w as u32, h as u32, &camera_opts(&args.common))?;
     for (i, (f, (frame, c))) in files.iter().zip(&found).enumerate() {
@@ -550,6 +653,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
         "camera": intrinsics_json(&cal.camera),
         "std_errors": {"fx": s.fx, "fy": s.fy, "cx": s.cx, "cy": s.cy, "k1": s.k1, "k2": s.k2, "p1": s.p1, "p2": s.p2, "k3": s.k3},
         "fix_k3": !args.common.free_k3,
+        "board": board_json(&board),
         "total_s": t0.elapsed().as_secs_f64(),
     });
     write_json(&out.join("report.json"), &report)?;

@@ -24,9 +24,9 @@ pub enum CalibrateCommand {
     Response(ResponseArgs),
     /// Fit the height sensitivity dz/dφ from phase captures of the reference at known z-stage heights.
     Sensitivity(crate::inspect::SensitivityArgs),
-    /// Calibrate camera and projector from chessboard poses scanned with Gray code (one capture folder per pose).
+    /// Calibrate camera and projector from chessboard or ChArUco poses scanned with Gray code (one capture folder per pose).
     Rig(crate::calib_rig::RigArgs),
-    /// Calibrate a camera alone from chessboard images.
+    /// Calibrate a camera alone from chessboard or ChArUco images.
     Camera(crate::calib_rig::CameraArgs),
 }
 

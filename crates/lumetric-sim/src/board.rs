@@ -21,6 +21,16 @@
 //! white margin of `margin_squares · s`. Beyond the margin the plane carries
 //! on as a grey wall (albedo [`WALL_ALBEDO`]).
 //!
+//! # ChArUco boards
+//!
+//! With [`BoardSpec::markers`] set the light squares carry ArUco markers, as
+//! OpenCV (≥ 4.6) and [`lumetric::calib::charuco`] lay them out: the board
+//! has `cols + 1` × `rows + 1` squares, the light ones get markers `0, 1, …`
+//! in row-major order, each centred in its square, upright (bit row 0 towards
+//! board row 0), a one-bit black border round the dictionary's bits (taken
+//! from the same dictionary the detector matches against). ChArUco corner
+//! `id` is inner corner `id` of [`BoardSpec::object_points`].
+//!
 //! # Rendering
 //!
 //! The virtual rig casts one ray per camera pixel, so the checker is
@@ -33,6 +43,7 @@
 
 use std::sync::Arc;
 
+use lumetric::calib::charuco::{ArucoDictionary, CharucoSpec};
 use lumetric::codec::gray::GrayCode;
 use lumetric::codec::{Codec, FrameKind};
 use lumetric::frames::{Frame, FrameStack};
@@ -53,7 +64,7 @@ pub const LIGHT_ALBEDO: f64 = 0.85;
 /// Albedo of the plane beyond the board's margin.
 pub const WALL_ALBEDO: f64 = 0.35;
 
-/// A printed chessboard.
+/// A printed chessboard, or a ChArUco board with [`BoardSpec::markers`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoardSpec {
     /// Inner corners `(cols, rows)`, as OpenCV's `patternSize`, e.g. `(9, 7)`.
@@ -62,16 +73,52 @@ pub struct BoardSpec {
     pub square_mm: f64,
     /// Width of the white frame around the squares, in squares.
     pub margin_squares: f64,
+    /// `Some`: ArUco markers in the light squares (a ChArUco board).
+    pub markers: Option<Markers>,
+}
+
+/// The markers of a ChArUco board ([module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Markers {
+    /// Marker side, black border included, mm.
+    pub marker_mm: f64,
+    /// Their dictionary.
+    pub dictionary: ArucoDictionary,
 }
 
 impl Default for BoardSpec {
     /// 9 × 7 inner corners, 12 mm squares, a one-square margin (a 144 × 120 mm print).
     fn default() -> Self {
-        Self { inner: (9, 7), square_mm: 12.0, margin_squares: 1.0 }
+        Self { inner: (9, 7), square_mm: 12.0, margin_squares: 1.0, markers: None }
     }
 }
 
 impl BoardSpec {
+    /// A ChArUco board of `squares = (cols, rows)` squares (OpenCV's
+    /// `(squaresX, squaresY)`) of `square_mm`, `marker_mm` markers of
+    /// `dictionary`, a one-square margin.
+    #[must_use]
+    pub fn charuco(squares: (usize, usize), square_mm: f64, marker_mm: f64, dictionary: ArucoDictionary) -> Self {
+        Self {
+            inner: (squares.0.saturating_sub(1), squares.1.saturating_sub(1)),
+            square_mm,
+            margin_squares: 1.0,
+            markers: Some(Markers { marker_mm, dictionary }),
+        }
+    }
+
+    /// The detector's description of this board, for a ChArUco board.
+    #[must_use]
+    pub fn charuco_spec(&self) -> Option<CharucoSpec> {
+        let m = self.markers?;
+        Some(CharucoSpec {
+            squares: (self.inner.0 + 1, self.inner.1 + 1),
+            square_mm: self.square_mm,
+            marker_mm: m.marker_mm,
+            dictionary: m.dictionary,
+        })
+    }
+
     /// The inner corners in the board frame (mm), row-major: index `r·cols + c`
     /// is `[c·square_mm, r·square_mm]` (see the [module docs](self)).
     #[must_use]
@@ -109,7 +156,41 @@ impl BoardSpec {
         if !(self.margin_squares >= 0.0 && self.margin_squares.is_finite()) {
             return bad(format!("margin is {} squares, expected >= 0", self.margin_squares));
         }
+        if let Some(c) = self.charuco_spec() {
+            c.validate().map_err(|e| SimError::Surface { kind: "board", reason: e.to_string() })?;
+        }
         Ok(())
+    }
+
+    /// The region holding board point `(x, y)` for anti-aliasing: its
+    /// [`BoardSpec::cell`] and, inside a marker, the marker cell
+    /// (`row·(bits + 2) + col`, border included; `-1` outside markers). Every
+    /// region is an axis-aligned rectangle of one albedo, or the margin.
+    fn region(&self, x: f64, y: f64) -> (i64, i64, i64) {
+        let (i, j) = self.cell(x, y);
+        (i, j, self.marker_cell(i, j, x, y).map_or(-1, |(_, r, c, n)| (r * (n + 2) + c) as i64))
+    }
+
+    /// Inside the marker of square `(i, j)`: `(id, row, col, bits)` of the
+    /// marker cell holding `(x, y)` (rows and columns `0..bits + 2`, the
+    /// border included).
+    fn marker_cell(&self, i: i64, j: i64, x: f64, y: f64) -> Option<(usize, usize, usize, usize)> {
+        let m = self.markers?;
+        let spec = self.charuco_spec()?;
+        let id = spec.marker_at(usize::try_from(i).ok()?, usize::try_from(j).ok()?)?;
+        let s = self.square_mm;
+        let gap = 0.5 * (s - m.marker_mm);
+        // Square (i, j) spans [(i − 1)·s, i·s] × [(j − 1)·s, j·s].
+        let lx = x - ((i - 1) as f64 * s + gap);
+        let ly = y - ((j - 1) as f64 * s + gap);
+        let n = m.dictionary.marker_bits();
+        let cell = m.marker_mm / (n + 2) as f64;
+        if !(lx >= 0.0 && ly >= 0.0 && lx < m.marker_mm && ly < m.marker_mm) {
+            return None;
+        }
+        let c = ((lx / cell).floor() as usize).min(n + 1);
+        let r = ((ly / cell).floor() as usize).min(n + 1);
+        Some((id, r, c, n))
     }
 
     /// Which constant region holds board point `(x, y)`: the square `(i, j)`
@@ -137,7 +218,19 @@ impl BoardSpec {
             (-2, _) => WALL_ALBEDO,
             (-1, _) => LIGHT_ALBEDO,
             (i, j) if (i + j) % 2 == 0 => DARK_ALBEDO,
-            _ => LIGHT_ALBEDO,
+            (i, j) => match self.marker_cell(i, j, x, y) {
+                Some((id, r, c, n)) => {
+                    let border = r == 0 || c == 0 || r == n + 1 || c == n + 1;
+                    let black = border
+                        || self.markers.and_then(|m| m.dictionary.is_black(id, r - 1, c - 1)).unwrap_or(false);
+                    if black {
+                        DARK_ALBEDO
+                    } else {
+                        LIGHT_ALBEDO
+                    }
+                }
+                None => LIGHT_ALBEDO,
+            },
         }
     }
 }
@@ -482,9 +575,10 @@ fn board_albedo(spec: BoardSpec, camera: CameraModel, camera_from_board: Pose) -
         let (x, y) = (q.x, q.y);
         // A conservative footprint: a pixel covers at most ~1.5·z/f mm at the tilts used.
         let rho = 2.5 * p.z.abs() / camera.fx.min(camera.fy);
-        let c = spec.cell(x, y);
-        let uniform =
-            [(-rho, -rho), (rho, -rho), (-rho, rho), (rho, rho)].iter().all(|&(dx, dy)| spec.cell(x + dx, y + dy) == c);
+        let c = spec.region(x, y);
+        let uniform = [(-rho, -rho), (rho, -rho), (-rho, rho), (rho, rho)]
+            .iter()
+            .all(|&(dx, dy)| spec.region(x + dx, y + dy) == c);
         if uniform {
             return spec.albedo(x, y);
         }
@@ -682,7 +776,7 @@ mod tests {
 
     #[test]
     fn object_points_are_row_major_from_the_origin() {
-        let spec = BoardSpec { inner: (4, 3), square_mm: 10.0, margin_squares: 0.5 };
+        let spec = BoardSpec { inner: (4, 3), square_mm: 10.0, margin_squares: 0.5, markers: None };
         let p = spec.object_points();
         assert_eq!(p.len(), 12);
         assert_eq!(p[0], [0.0, 0.0]);

@@ -213,7 +213,7 @@ fn ten_virtual_poses_calibrate_to_the_truth() {
         ..StereoOptions::default()
     };
     let t1 = std::time::Instant::now();
-    let board = Board { inner: spec.inner, square_mm: spec.square_mm, partial: Some(12) };
+    let board = Board { inner: spec.inner, square_mm: spec.square_mm, partial: Some(12), charuco: None };
     let pc = calibrate_procam_with(
         &views,
         &[],

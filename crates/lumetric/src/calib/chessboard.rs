@@ -114,6 +114,24 @@ pub enum ChessboardError {
         /// Inner corners per column of the board.
         rows: usize,
     },
+    /// The board is a ChArUco board ([`super::charuco`]), and it was not found.
+    #[error(transparent)]
+    Charuco(#[from] super::charuco::CharucoError),
+}
+
+impl ChessboardError {
+    /// True when the board is simply not usable in this image (not found, or
+    /// too little or the wrong part of it), rather than the board description
+    /// or the image being wrong: a view to skip, e.g. in a stereo pair.
+    #[must_use]
+    pub fn is_miss(&self) -> bool {
+        use super::charuco::CharucoError as C;
+        match self {
+            Self::NotFound { .. } | Self::WrongCount { .. } | Self::TooFewCorners { .. } => true,
+            Self::Charuco(e) => matches!(e, C::NotFound { .. } | C::TooFewCorners { .. }),
+            Self::Pattern { .. } | Self::Image { .. } => false,
+        }
+    }
 }
 
 /// The corners of a board seen whole or in part, with their grid labels.
@@ -257,7 +275,7 @@ pub fn row_major_labels((cols, rows): (usize, usize)) -> Vec<[usize; 2]> {
 }
 
 /// 16-bit samples scaled to 8 bits by their largest value.
-fn to_u8(img: &Image<u16>) -> Image<u8> {
+pub(crate) fn to_u8(img: &Image<u16>) -> Image<u8> {
     let max = img.as_slice().iter().copied().max().unwrap_or(0).max(1);
     let scale = 255.0 / f32::from(max);
     img.map(|&v| (f32::from(v) * scale).round().clamp(0.0, 255.0) as u8)

@@ -26,6 +26,7 @@
 //! The response must be measured again for every kind of surface.
 
 pub mod camera;
+pub mod charuco;
 pub mod chessboard;
 mod lm;
 pub mod lut;

@@ -31,6 +31,7 @@
 use rayon::prelude::*;
 
 use super::camera::{BoardView, CalibrationError};
+use super::charuco::{self, CharucoSpec};
 use super::chessboard::{
     detect_chessboard, detect_chessboard_partial, label_object_points, BoardCorners, ChessboardError,
 };
@@ -44,7 +45,8 @@ use crate::geom::triangulate::{triangulate, TriangulateError, TriangulateOptions
 /// One view's camera corners and their projector coordinates.
 type ViewCorners = (BoardCorners, Vec<Option<[f64; 2]>>);
 
-/// The chessboard of a calibration.
+/// The board of a calibration: a chessboard, or a ChArUco board
+/// ([`Board::charuco`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Board {
     /// Inner corners `(cols, rows)`, as OpenCV's `patternSize`.
@@ -53,22 +55,38 @@ pub struct Board {
     pub square_mm: f64,
     /// `Some(n)`: accept a board seen in part, with at least `n` corners
     /// ([`detect_chessboard_partial`]); `None`: every view must show the
-    /// complete board.
+    /// complete board. A ChArUco board is always accepted in part, with at
+    /// least `n` corners ([`charuco::DEFAULT_MIN_CORNERS`] for `None`).
     pub partial: Option<usize>,
+    /// `Some`: the board is this ChArUco board (`inner` and `square_mm` are
+    /// its own, as [`Board::charuco`] sets them).
+    pub charuco: Option<CharucoSpec>,
 }
 
 impl Board {
-    /// A board that every view shows complete.
+    /// A chessboard that every view shows complete.
     #[must_use]
     pub fn complete(inner: (usize, usize), square_mm: f64) -> Self {
-        Self { inner, square_mm, partial: None }
+        Self { inner, square_mm, partial: None, charuco: None }
     }
 
-    /// Finds the board in `frame`: complete, or in part when [`Board::partial`] allows it.
+    /// A ChArUco board, seen whole or in part with at least `min_corners`
+    /// corners ([`charuco::DEFAULT_MIN_CORNERS`] for `None`).
+    #[must_use]
+    pub fn charuco(spec: CharucoSpec, min_corners: Option<usize>) -> Self {
+        Self { inner: spec.inner(), square_mm: spec.square_mm, partial: min_corners, charuco: Some(spec) }
+    }
+
+    /// Finds the board in `frame`: complete, or in part when [`Board::partial`]
+    /// allows it (a ChArUco board: always).
     ///
     /// # Errors
     /// The detector's.
     pub fn detect(&self, frame: &Frame) -> Result<BoardCorners, ChessboardError> {
+        if let Some(spec) = &self.charuco {
+            let min = self.partial.unwrap_or(charuco::DEFAULT_MIN_CORNERS);
+            return Ok(charuco::detect_charuco(frame, spec, min)?);
+        }
         match self.partial {
             Some(min) => detect_chessboard_partial(frame, self.inner, min),
             None => Ok(BoardCorners::complete(detect_chessboard(frame, self.inner)?, self.inner)),
