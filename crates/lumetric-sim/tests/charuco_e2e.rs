@@ -83,11 +83,11 @@ fn charuco_views_in_part_and_covered_calibrate_the_camera() {
     let mut views = Vec::new();
     for (i, ((_, truth, cover), det)) in rendered.iter().zip(&found).enumerate() {
         let det = det.as_ref().unwrap_or_else(|e| panic!("view {i}: {e}"));
-        // The truth corners a detector can see: 12 px inside the image, not under the occluder (+ 12 px).
+        // The truth corners in view: inside the image, not under the occluder.
         let seen = |t: &[f64; 2]| {
-            let inside = t[0] >= 12.0 && t[1] >= 12.0 && t[0] <= w as f64 - 13.0 && t[1] <= h as f64 - 13.0;
+            let inside = t[0] >= 0.0 && t[1] >= 0.0 && t[0] <= w as f64 - 1.0 && t[1] <= h as f64 - 1.0;
             let covered = cover.is_some_and(|[x0, y0, x1, y1]| {
-                t[0] > x0 as f64 - 12.0 && t[0] < x1 as f64 + 12.0 && t[1] > y0 as f64 - 12.0 && t[1] < y1 as f64 + 12.0
+                t[0] > x0 as f64 - 0.5 && t[0] < x1 as f64 - 0.5 && t[1] > y0 as f64 - 0.5 && t[1] < y1 as f64 - 0.5
             });
             inside && !covered
         };
@@ -109,13 +109,13 @@ fn charuco_views_in_part_and_covered_calibrate_the_camera() {
     }
     let rms = (ss / n as f64).sqrt();
     println!(
-        "ChArUco: {n} corners found of {visible} visible ({:.1} %), {partial_views} of {} views in part; \
+        "ChArUco: {n} corners found of {visible} in view ({:.1} %), {partial_views} of {} views in part; \
          corner error vs truth {rms:.4} px RMS",
         100.0 * n as f64 / visible as f64,
         rendered.len()
     );
     assert!(partial_views >= 5, "only {partial_views} views show the board in part");
-    assert!(n as f64 >= 0.95 * visible as f64, "found {n} of {visible} visible corners");
+    assert!(n as f64 >= 0.9 * visible as f64, "found {n} of {visible} corners in view");
     assert!(rms < 0.05, "corner error {rms} px RMS");
 
     let opts = CameraCalibOptions { fix_k3: true, ..CameraCalibOptions::default() };

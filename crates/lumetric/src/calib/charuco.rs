@@ -58,7 +58,8 @@ use crate::image::Image;
 pub const DICTIONARIES: &[&str] = BUILTIN_DICTIONARY_NAMES;
 
 /// The fewest corners a view of a ChArUco board must show by default (over at
-/// least two rows and two columns).
+/// least two rows and two columns; the detector also needs two of its markers
+/// read, which takes about 3 × 3 corners).
 pub const DEFAULT_MIN_CORNERS: usize = 6;
 
 /// Why a ChArUco board could not be described or found.
@@ -314,6 +315,29 @@ impl CharucoSpec {
     }
 }
 
+/// The smallest marker bit, px, of a board that is reported.
+const MIN_BIT_PX: f64 = 1.5;
+
+/// Cells across a marker: its bits and the two border cells.
+fn bits_across(spec: &CharucoSpec) -> f64 {
+    (spec.dictionary.marker_bits() + 2) as f64
+}
+
+/// The median distance, px, between corners labelled one column or one row apart.
+fn median_square_px(corners: &[[f64; 2]], labels: &[[usize; 2]]) -> Option<f64> {
+    let at: std::collections::HashMap<[usize; 2], usize> = labels.iter().enumerate().map(|(i, l)| (*l, i)).collect();
+    let mut d: Vec<f64> = Vec::new();
+    for (i, &[c, r]) in labels.iter().enumerate() {
+        for n in [[c + 1, r], [c, r + 1]] {
+            if let Some(&j) = at.get(&n) {
+                d.push((corners[i][0] - corners[j][0]).hypot(corners[i][1] - corners[j][1]));
+            }
+        }
+    }
+    d.sort_by(f64::total_cmp);
+    d.get(d.len() / 2).copied()
+}
+
 /// The window of the sub-pixel fit for a board: up to 90 % of the gap between
 /// a corner and the nearest marker, and never more than a chessboard's half
 /// square, so that the fit sees the two edges and no marker bit.
@@ -369,6 +393,11 @@ pub fn detect_charuco_u8(img: &Image<u8>, spec: &CharucoSpec, min_corners: usize
         .into_iter()
         .map(|mut p| {
             p.chess = chess;
+            // One decoded marker can be a chance match inside another board's
+            // markers (a DICT_4X4_50 code read in the bits of a DICT_5X5_100
+            // marker, on the virtual rig); two that agree on the board's
+            // placement are not.
+            p.min_marker_inliers = 2;
             p
         })
         .collect();
@@ -404,6 +433,11 @@ pub fn detect_charuco_u8(img: &Image<u8>, spec: &CharucoSpec, min_corners: usize
             cols_seen,
             min,
         });
+    }
+    // Marker bits under MIN_BIT_PX cannot be read: such a "board" is a chance
+    // grid, e.g. in the bits of another dictionary's markers.
+    if median_square_px(&corners, &labels).is_some_and(|sq| sq * spec.marker_mm / spec.square_mm / bits_across(spec) < MIN_BIT_PX) {
+        return Err(not_found());
     }
     let corners = refine_labelled(img, &corners, &labels, &edge_fit_config(spec));
     Ok(BoardCorners { corners, labels })
