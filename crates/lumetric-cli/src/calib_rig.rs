@@ -312,8 +312,8 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         projector: camera_opts(&args.common),
         ..StereoOptions::default()
     };
-    let procam = calibrate_procam_with(&views, &camera_only, &board, projector_size, &corner_opts, &opts)
-        .map_err(|e| {
+    let procam =
+        calibrate_procam_with(&views, &camera_only, &board, projector_size, &corner_opts, &opts).map_err(|e| {
             let at = match &e {
                 ProCamError::Chessboard { index, .. } | ProCamError::Size { index, .. } => Some(*index),
                 _ => None,
@@ -657,6 +657,17 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
         "total_s": t0.elapsed().as_secs_f64(),
     });
     write_json(&out.join("report.json"), &report)?;
+    let corners_json = json!({
+        "board": board_json(&board),
+        "camera_size": [w, h],
+        "views": files.iter().zip(&found).zip(&views).map(|((f, (_, c)), v)| json!({
+            "image": f.canonicalize().unwrap_or_else(|_| f.clone()),
+            "labels": c.labels,
+            "object_mm": v.object,
+            "camera_px": c.corners,
+        })).collect::<Vec<_>>(),
+    });
+    write_json(&out.join("corners.json"), &corners_json)?;
     let out = out.commit("calibrate camera")?;
     for &i in &cal.outlier_views {
         eprintln!(
@@ -667,7 +678,7 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
     }
     println!(
         "Calibrated the camera from {} views: RMS {:.3} px; fx {:.1} ± {:.1}, fy {:.1} ± {:.1}, cx {:.1} ± {:.1}, cy {:.1} ± {:.1} px; \
-         camera.yml, camera.xml, camera.toml, report.json and a PNG per view in {}",
+         camera.yml, camera.xml, camera.toml, report.json, corners.json and a PNG per view in {}",
         files.len(),
         cal.rms_px,
         cal.camera.fx,

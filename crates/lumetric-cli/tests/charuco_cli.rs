@@ -97,6 +97,14 @@ fn calibrate_camera_reads_charuco_views_in_part() {
     println!("fx {fx:.2} (truth {}), RMS {rms:.4} px", camera.fx);
     assert!((fx / camera.fx - 1.0).abs() < 0.005, "fx {fx}");
     assert!(rms < 0.2, "RMS {rms}");
+    let c: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("corners.json")).unwrap()).unwrap();
+    let v0 = &c["views"][0];
+    assert_eq!(v0["labels"].as_array().unwrap().len(), counts[0] as usize);
+    assert_eq!(v0["camera_px"].as_array().unwrap().len(), counts[0] as usize);
+    // Object points are the labels times the square: [c·s, r·s].
+    let (l, o) = (&v0["labels"][0], &v0["object_mm"][0]);
+    assert_eq!(o[0].as_f64().unwrap(), 24.0 * l[0].as_f64().unwrap());
+    assert_eq!(o[1].as_f64().unwrap(), 24.0 * l[1].as_f64().unwrap());
     for name in ["camera.yml", "camera.xml", "camera.toml", "view_00_view_0.png"] {
         assert!(out.join(name).is_file(), "{name}");
     }
@@ -133,7 +141,8 @@ fn bad_charuco_flags_are_refused_in_the_users_spelling() {
         }
         lumetric(&a)
     };
-    let base = ["--board", "charuco", "--squares", "7x5", "--square", "30", "--marker", "22", "--dictionary", "DICT_5X5_100"];
+    let base =
+        ["--board", "charuco", "--squares", "7x5", "--square", "30", "--marker", "22", "--dictionary", "DICT_5X5_100"];
     let with = |k: &str, v: &str| -> Vec<String> {
         let mut f: Vec<String> = base.iter().map(|x| x.to_string()).collect();
         let i = f.iter().position(|x| x == k).unwrap();
@@ -153,7 +162,10 @@ fn bad_charuco_flags_are_refused_in_the_users_spelling() {
         (with("--marker", "inf"), vec!["--marker: must be a positive number, got inf"]),
         (with("--square", "0"), vec!["--square 0"]),
         (with("--square", "NaN"), vec!["--square NaN"]),
-        (with("--dictionary", "DICT_9X9_5"), vec!["--dictionary: unknown ArUco dictionary \"DICT_9X9_5\"", "DICT_APRILTAG"]),
+        (
+            with("--dictionary", "DICT_9X9_5"),
+            vec!["--dictionary: unknown ArUco dictionary \"DICT_9X9_5\"", "DICT_APRILTAG"],
+        ),
         (with("--squares", "20x20"), vec!["--squares 20x20 needs 200 markers, --dictionary DICT_5X5_100 has 100"]),
         (
             with("--squares", "4000000000x4000000000"),
@@ -162,7 +174,10 @@ fn bad_charuco_flags_are_refused_in_the_users_spelling() {
         (without("--squares"), vec!["--board charuco needs --squares COLSxROWS"]),
         (without("--marker"), vec!["--board charuco needs --marker"]),
         (without("--dictionary"), vec!["--board charuco needs --dictionary"]),
-        (with("--board", "9x7"), vec!["--squares, --marker, --dictionary describe a ChArUco board, and --board 9x7 is a chessboard"]),
+        (
+            with("--board", "9x7"),
+            vec!["--squares, --marker, --dictionary describe a ChArUco board, and --board 9x7 is a chessboard"],
+        ),
     ];
     for cmd in ["camera", "rig"] {
         for (flags, needles) in &cases {
@@ -170,10 +185,25 @@ fn bad_charuco_flags_are_refused_in_the_users_spelling() {
             refused(&run(cmd, &f), 1, needles, &out);
         }
         // Parse errors are clap's: exit 2, one line.
-        refused(&run(cmd, &with("--squares", "1x5").iter().map(String::as_str).collect::<Vec<_>>()), 2, &["at least 2x2 squares"], &out);
-        refused(&run(cmd, &with("--board", "charuko").iter().map(String::as_str).collect::<Vec<_>>()), 2, &["or charuco"], &out);
+        refused(
+            &run(cmd, &with("--squares", "1x5").iter().map(String::as_str).collect::<Vec<_>>()),
+            2,
+            &["at least 2x2 squares"],
+            &out,
+        );
+        refused(
+            &run(cmd, &with("--board", "charuko").iter().map(String::as_str).collect::<Vec<_>>()),
+            2,
+            &["or charuco"],
+            &out,
+        );
     }
     // A board that is not in the images: the image named, nothing written.
     let o = run("camera", &base);
-    refused(&o, 1, &["v0.png", "image cannot be searched"], &out);
+    refused(
+        &o,
+        1,
+        &["v0.png", "no ChArUco board 7x5 squares of 30 mm, 22 mm DICT_5X5_100 markers found in the 64x64 image"],
+        &out,
+    );
 }

@@ -221,8 +221,8 @@ impl BoardSpec {
             (i, j) => match self.marker_cell(i, j, x, y) {
                 Some((id, r, c, n)) => {
                     let border = r == 0 || c == 0 || r == n + 1 || c == n + 1;
-                    let black = border
-                        || self.markers.and_then(|m| m.dictionary.is_black(id, r - 1, c - 1)).unwrap_or(false);
+                    let black =
+                        border || self.markers.and_then(|m| m.dictionary.is_black(id, r - 1, c - 1)).unwrap_or(false);
                     if black {
                         DARK_ALBEDO
                     } else {

@@ -30,7 +30,13 @@ fn occlude(frame: &Frame, [x0, y0, x1, y1]: [usize; 4]) -> Frame {
     match frame {
         Frame::U8(img) => {
             let (w, h) = img.size();
-            Frame::U8(Image::from_fn(w, h, |x, y| if (x0..x1).contains(&x) && (y0..y1).contains(&y) { 120 } else { img[(x, y)] }))
+            Frame::U8(Image::from_fn(w, h, |x, y| {
+                if (x0..x1).contains(&x) && (y0..y1).contains(&y) {
+                    120
+                } else {
+                    img[(x, y)]
+                }
+            }))
         }
         Frame::U16(img) => {
             let (w, h) = img.size();
@@ -103,7 +109,11 @@ fn charuco_views_in_part_and_covered_calibrate_the_camera() {
             n += 1;
         }
         if cover.is_some() {
-            assert!(det.corners.len() < 63 && det.corners.len() >= 24, "covered view {i}: {} corners", det.corners.len());
+            assert!(
+                det.corners.len() < 63 && det.corners.len() >= 24,
+                "covered view {i}: {} corners",
+                det.corners.len()
+            );
         }
         views.push(BoardView { object: det.object_points(spec.square_mm), image: det.corners.clone() });
     }
@@ -177,4 +187,81 @@ fn a_charuco_board_is_found_by_its_own_spec_only() {
     let plain = BoardSpec { markers: None, ..spec };
     let frame = render_camera_view(&plain, &camera, &pose, &opts).unwrap();
     assert!(detect_board(&frame, &Board::charuco(charuco, None)).unwrap().is_none());
+}
+
+/// `calibrate rig`'s library path with a ChArUco board: four Gray-code views
+/// (two of them in part) through `calibrate_procam_with`; each corner's
+/// projector position comes from the decoded code as for a chessboard.
+#[test]
+fn a_charuco_board_calibrates_camera_and_projector() {
+    use lumetric::calib::procam::{calibrate_procam_with, ProCamView};
+    use lumetric::calib::projector::ProjectorCornerOptions;
+    use lumetric::calib::stereo::StereoOptions;
+    use lumetric::codec::gray::GrayCode;
+    use lumetric::codec::Codec;
+    use lumetric_sim::board::render_board_view;
+
+    let (camera, projector, pfc) = calib_rig_models();
+    let spec = charuco_board();
+    let codec = GrayCode::new(projector.width, projector.height).unwrap();
+    let poses = coverage_poses(&spec, &camera, &projector, &pfc, 6, 99);
+    let picked = [poses[0], poses[1], poses[2], poses[5]];
+    let t0 = std::time::Instant::now();
+    let rendered: Vec<_> = picked
+        .par_iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            let opts = SimOptions { seed: 0xAB + i as u64, ..SimOptions::default() };
+            let cap = render_board_view(&spec, &camera, &projector, &pfc, pose, &codec, &opts).unwrap();
+            let corr = codec.decode(&cap.frames, &cap.kinds).unwrap();
+            (ProCamView { name: format!("pose_{i}"), white: cap.white.clone(), corr }, cap)
+        })
+        .collect();
+    println!("rendered and decoded {} Gray-code ChArUco views in {:.1} s", rendered.len(), t0.elapsed().as_secs_f64());
+    let views: Vec<ProCamView> = rendered.iter().map(|(v, _)| v.clone()).collect();
+    let opts = StereoOptions {
+        camera: CameraCalibOptions { fix_k3: true, ..CameraCalibOptions::default() },
+        projector: CameraCalibOptions { fix_k3: true, ..CameraCalibOptions::default() },
+        ..StereoOptions::default()
+    };
+    let board = Board::charuco(spec.charuco_spec().unwrap(), None);
+    let pc = calibrate_procam_with(
+        &views,
+        &[],
+        &board,
+        (projector.width, projector.height),
+        &ProjectorCornerOptions::default(),
+        &opts,
+    )
+    .unwrap();
+    let (mut pss, mut pn) = (0.0, 0usize);
+    for (i, (_, cap)) in rendered.iter().enumerate() {
+        for (k, l) in pc.labels[i].iter().enumerate() {
+            let t = cap.truth_corners_camera[l[1] * 9 + l[0]];
+            let d = pc.corners[i][k];
+            assert!((d[0] - t[0]).hypot(d[1] - t[1]) < 0.5, "view {i} corner {l:?}");
+            if let Some(p) = pc.projector_corners[i][k] {
+                let t = cap.truth_corners_projector[l[1] * 9 + l[0]];
+                pss += (p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2);
+                pn += 1;
+            }
+        }
+    }
+    let counts: Vec<usize> = pc.corners.iter().map(Vec::len).collect();
+    let cal = &pc.calibration;
+    println!(
+        "corners per view {counts:?}; projector corners vs truth {:.4} px RMS; camera fx {:.2} (truth {}), \
+         projector fx {:.2} (truth {}); RMS camera {:.4}, projector {:.4}, stereo {:.4} px",
+        (pss / pn as f64).sqrt(),
+        cal.camera.fx,
+        camera.fx,
+        cal.projector.fx,
+        projector.fx,
+        cal.camera_rms_px,
+        cal.projector_rms_px,
+        cal.stereo_rms_px
+    );
+    assert!(counts.iter().any(|&n| n < 63), "a view in part: {counts:?}");
+    assert!(rel(cal.camera.fx, camera.fx) < 0.005 && rel(cal.projector.fx, projector.fx) < 0.01);
+    assert!(cal.stereo_rms_px < 0.2, "stereo RMS {}", cal.stereo_rms_px);
 }

@@ -57,6 +57,10 @@ use crate::image::Image;
 /// The ArUco dictionaries a board can use, by OpenCV's names.
 pub const DICTIONARIES: &[&str] = BUILTIN_DICTIONARY_NAMES;
 
+/// [`DICTIONARIES`] in a few words, for messages.
+pub const DICTIONARY_CHOICES: &str = "DICT_4X4_50 .. DICT_7X7_1000 (4X4, 5X5, 6X6 or 7X7 with 50, 100, 250 or 1000 \
+     markers), DICT_ARUCO_ORIGINAL, DICT_ARUCO_MIP_36h12 or DICT_APRILTAG_16h5, 25h9, 36h10 or 36h11";
+
 /// The fewest corners a view of a ChArUco board must show by default (over at
 /// least two rows and two columns; the detector also needs two of its markers
 /// read, which takes about 3 × 3 corners).
@@ -66,7 +70,7 @@ pub const DEFAULT_MIN_CORNERS: usize = 6;
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum CharucoError {
     /// The dictionary name is not known.
-    #[error("unknown ArUco dictionary \"{name}\", expected one of {}", DICTIONARIES.join(", "))]
+    #[error("unknown ArUco dictionary \"{name}\", expected {DICTIONARY_CHOICES}")]
     Dictionary {
         /// The name given.
         name: String,
@@ -373,7 +377,11 @@ pub fn detect_charuco(frame: &Frame, spec: &CharucoSpec, min_corners: usize) -> 
 ///
 /// # Errors
 /// As [`detect_charuco`].
-pub fn detect_charuco_u8(img: &Image<u8>, spec: &CharucoSpec, min_corners: usize) -> Result<BoardCorners, CharucoError> {
+pub fn detect_charuco_u8(
+    img: &Image<u8>,
+    spec: &CharucoSpec,
+    min_corners: usize,
+) -> Result<BoardCorners, CharucoError> {
     let target = spec.target()?;
     let (width, height) = img.size();
     let image_err = |why: String| CharucoError::Image { width, height, why };
@@ -436,7 +444,9 @@ pub fn detect_charuco_u8(img: &Image<u8>, spec: &CharucoSpec, min_corners: usize
     }
     // Marker bits under MIN_BIT_PX cannot be read: such a "board" is a chance
     // grid, e.g. in the bits of another dictionary's markers.
-    if median_square_px(&corners, &labels).is_some_and(|sq| sq * spec.marker_mm / spec.square_mm / bits_across(spec) < MIN_BIT_PX) {
+    if median_square_px(&corners, &labels)
+        .is_some_and(|sq| sq * spec.marker_mm / spec.square_mm / bits_across(spec) < MIN_BIT_PX)
+    {
         return Err(not_found());
     }
     let corners = refine_labelled(img, &corners, &labels, &edge_fit_config(spec));
@@ -476,7 +486,20 @@ mod tests {
         assert_eq!(ArucoDictionary::from_name("5x5_100").unwrap(), d);
         assert_eq!(ArucoDictionary::from_name("dict_apriltag_36H11").unwrap().name(), "DICT_APRILTAG_36h11");
         let e = ArucoDictionary::from_name("DICT_9X9_5").unwrap_err();
-        assert!(e.to_string().starts_with("unknown ArUco dictionary \"DICT_9X9_5\", expected one of DICT_4X4_100"), "{e}");
+        assert!(e.to_string().starts_with("unknown ArUco dictionary \"DICT_9X9_5\", expected DICT_4X4_50 .."), "{e}");
+        // The short list names every dictionary there is.
+        for name in DICTIONARIES {
+            let d = ArucoDictionary::from_name(name).unwrap();
+            assert_eq!(d.name(), *name);
+            let fits = match name.split('_').collect::<Vec<_>>()[..] {
+                ["DICT", size, n] if ["4X4", "5X5", "6X6", "7X7"].contains(&size) => {
+                    ["50", "100", "250", "1000"].contains(&n)
+                }
+                ["DICT", "APRILTAG", fam] => DICTIONARY_CHOICES.contains(fam),
+                _ => DICTIONARY_CHOICES.contains(name),
+            };
+            assert!(fits, "{name} is not in the message's list");
+        }
         // OpenCV's DICT_4X4_50 marker 0 inside its border, as cv2.aruco.generateImageMarker(0, 6) draws it.
         let d = ArucoDictionary::from_name("DICT_4X4_50").unwrap();
         let rows: Vec<String> =
@@ -492,7 +515,10 @@ mod tests {
         let msg = |r: Result<CharucoSpec, CharucoError>| r.unwrap_err().to_string();
         assert!(msg(spec(1, 5, "DICT_5X5_100")).contains("1x5 squares, expected at least 2"));
         // 20x20 squares need 200 markers.
-        assert_eq!(msg(spec(20, 20, "DICT_4X4_100")), "ChArUco board: 20x20 squares need 200 markers, DICT_4X4_100 has 100");
+        assert_eq!(
+            msg(spec(20, 20, "DICT_4X4_100")),
+            "ChArUco board: 20x20 squares need 200 markers, DICT_4X4_100 has 100"
+        );
         // Huge boards are refused by the same rule, without overflow.
         assert!(msg(spec(usize::MAX, usize::MAX, "DICT_4X4_50")).contains("need 18446744073709551615 markers"));
         let d = ArucoDictionary::from_name("DICT_4X4_50").unwrap();
@@ -533,7 +559,10 @@ mod tests {
     fn blank_and_tiny_images_are_errors_not_panics() {
         let s = spec(7, 5, "DICT_5X5_100").unwrap();
         let e = detect_charuco_u8(&Image::new(200, 100, 128u8), &s, 6).unwrap_err();
-        assert_eq!(e.to_string(), "no ChArUco board 7x5 squares of 30 mm, 22 mm DICT_5X5_100 markers found in the 200x100 image");
+        assert_eq!(
+            e.to_string(),
+            "no ChArUco board 7x5 squares of 30 mm, 22 mm DICT_5X5_100 markers found in the 200x100 image"
+        );
         for (w, h) in [(0, 0), (5, 300), (300, 31)] {
             let e = detect_charuco_u8(&Image::new(w, h, 0u8), &s, 6).unwrap_err();
             assert!(matches!(e, CharucoError::Image { .. }), "{w}x{h}: {e}");
