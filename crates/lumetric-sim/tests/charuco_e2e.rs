@@ -51,6 +51,9 @@ fn occlude(frame: &Frame, [x0, y0, x1, y1]: [usize; 4]) -> Frame {
     }
 }
 
+/// A rendered view: the frame, its true corners, its occluder.
+type Rendered = (Frame, Vec<[f64; 2]>, Option<[usize; 4]>);
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
@@ -70,7 +73,7 @@ fn charuco_views_in_part_and_covered_calibrate_the_camera() {
     jobs.push((poses[0], Some([0, h / 2 - 60, w, h / 2 + 40])));
     jobs.push((poses[1], Some([w / 2 - 90, 0, w / 2 + 60, h])));
     let t0 = std::time::Instant::now();
-    let rendered: Vec<(Frame, Vec<[f64; 2]>, Option<[usize; 4]>)> = jobs
+    let rendered: Vec<Rendered> = jobs
         .par_iter()
         .enumerate()
         .map(|(i, (pose, cover))| {

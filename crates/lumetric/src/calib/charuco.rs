@@ -280,7 +280,7 @@ impl CharucoSpec {
         }
         // Light squares before row j: ⌊j·cols / 2⌋ (rows alternate starting dark), then those before i in row j.
         let before_row = j.checked_mul(cols)? / 2;
-        let in_row = if j % 2 == 0 { i / 2 } else { (i + 1) / 2 };
+        let in_row = if j % 2 == 0 { i / 2 } else { i.div_ceil(2) };
         before_row.checked_add(in_row)
     }
 
