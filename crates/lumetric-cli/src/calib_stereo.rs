@@ -134,10 +134,9 @@ fn pose_json(p: &Pose, units: &str) -> serde_json::Value {
 /// Runs `lumetric calibrate stereo`.
 pub fn run(args: &StereoArgs) -> Result<()> {
     let t0 = Instant::now();
-    let square = args.common.square;
-    if !(square.is_finite() && square > 0.0) {
-        bail!("--square: must be a positive number, got {square}");
-    }
+    // Every board flag checked (chessboard or ChArUco) before anything is read or created.
+    let board = args.common.flags.board()?;
+    let square = board.square_mm;
     if args.window == 0 {
         bail!("--window: must be a positive number of pixels, got 0");
     }
@@ -168,7 +167,6 @@ pub fn run(args: &StereoArgs) -> Result<()> {
     out.add_inputs(firsts.iter().chain(&seconds).map(|(_, p)| p.clone()).collect::<Vec<_>>())?;
 
     let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
-    let board = Board { inner: args.common.board, square_mm: square, partial: args.common.partial };
     let detect = |path: &Path| -> Result<(Frame, BoardCorners)> {
         let frame = lumetric::io::read_frame_with(path, policy)?;
         let c = detect_board(&board, &frame).with_context(|| path.display().to_string())?;
@@ -256,6 +254,8 @@ pub fn run(args: &StereoArgs) -> Result<()> {
 
     let names: Vec<&str> = firsts.iter().map(|(s, _)| s.as_str()).collect();
     let paired: Vec<bool> = found2.iter().map(Option::is_some).collect();
+    let mut board_report = crate::calib_rig::board_json(&board);
+    board_report["units"] = json!(units);
     let mut report = json!({
         "views": names,
         "paired": paired,
@@ -272,7 +272,7 @@ pub fn run(args: &StereoArgs) -> Result<()> {
         "camera1": intrinsics_json(&rig.camera1),
         "camera2": intrinsics_json(&rig.camera2),
         "camera2_from_camera1": pose_json(&rig.camera2_from_camera1, &units),
-        "board": {"cols": args.common.board.0, "rows": args.common.board.1, "square": square, "units": units},
+        "board": board_report,
         "fix_k3": !args.common.free_k3,
     });
     if let Some(p) = &projector_cal {
