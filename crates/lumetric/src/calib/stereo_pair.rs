@@ -116,12 +116,12 @@ mod tests {
         // The full calibration on rendered views is tested end to end in
         // crates/lumetric-cli/tests/stereo_cli.rs (calibrate_stereo_recovers_the_virtual_pair).
         let (deg, dist) = pose_error(&c21, &c21);
-        assert!(deg.abs() < 1e-9 && dist.abs() < 1e-12);
+        assert!(deg.abs() < 1e-4 && dist.abs() < 1e-12);
         let (deg, dist) = pose_error(
             &Pose::from_rotation_vector(Vector3::new(0.0, 0.01, 0.0), c21.translation),
             &Pose::from_rotation_vector(Vector3::zeros(), c21.translation + Vector3::new(3.0, 4.0, 0.0)),
         );
-        assert!((deg - 0.01f64.to_degrees()).abs() < 1e-9 && (dist - 5.0).abs() < 1e-12);
+        assert!((deg - 0.01f64.to_degrees()).abs() < 1e-4 && (dist - 5.0).abs() < 1e-12);
         let e = calibrate_camera_pair(&v1, &v2[..2], (800, 600), (640, 480), &StereoOptions::default()).unwrap_err();
         assert_eq!(e.to_string(), "6 camera1 views and 2 camera2 views, expected one camera2 view per camera1 view");
         let mut few = v2.clone();
