@@ -6,6 +6,7 @@
 pub mod gray;
 pub mod phase;
 pub mod sinus_cgc;
+pub mod unwrap;
 
 use serde::{Deserialize, Serialize};
 

@@ -36,6 +36,8 @@ use std::f64::consts::{PI, TAU};
 
 use rayon::prelude::*;
 
+pub use super::unwrap::unwrap_ladder;
+use super::unwrap::{UnwrapMethod, Unwrapper};
 use super::{Axis, Codec, Correspondence, DecodeError, FrameKind, Status};
 use crate::frames::FrameStack;
 use crate::image::Image;
@@ -94,6 +96,141 @@ impl PhaseStepper {
     }
 }
 
+/// Least-squares phase from samples at any known shifts: for
+/// `I_k = A + B·cos(φ + δ_k)`, the fit of `(A, B·cos φ, B·sin φ)` to the samples.
+///
+/// With shifts equally spaced over 2π this is the classic N-step formula of
+/// [`PhaseStepper`]; any other set of at least 3 distinct shifts (e.g. 0°, 90°,
+/// 180° or a set with a shift missing) works too. This is the per-pixel
+/// "wrapped phase from N samples" of every phase codec.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseFit {
+    /// Rows of the pseudo-inverse: weights giving A, B·cos φ and B·sin φ.
+    wa: Vec<f32>,
+    wc: Vec<f32>,
+    ws: Vec<f32>,
+}
+
+impl PhaseFit {
+    /// For shifts `δ_k` (rad) of step `k`; at least 3, and spread enough to
+    /// determine a phase (no two equal modulo 2π, not all on one line).
+    pub fn new(shifts_rad: &[f64]) -> Result<Self, DecodeError> {
+        let bad = |why: String| DecodeError::Parameter { name: "shifts_deg", why };
+        if shifts_rad.len() < 3 {
+            return Err(bad(format!("{} shifts: phase shifting needs at least 3", shifts_rad.len())));
+        }
+        crate::limits::check_count("phase shifts", shifts_rad.len(), crate::limits::Limit::Steps)?;
+        if let Some(d) = shifts_rad.iter().find(|d| !d.is_finite()) {
+            return Err(bad(format!("{d} is not a number, expected finite shifts")));
+        }
+        // Normal matrix of rows r_k = (1, cos δ, −sin δ).
+        let rows: Vec<[f64; 3]> = shifts_rad.iter().map(|d| [1.0, d.cos(), -d.sin()]).collect();
+        let mut m = [[0f64; 3]; 3];
+        for r in &rows {
+            for i in 0..3 {
+                for j in 0..3 {
+                    m[i][j] += r[i] * r[j];
+                }
+            }
+        }
+        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        let n = shifts_rad.len() as f64;
+        // Equally spaced shifts give det = N³/4; a near-singular set cannot separate φ from A.
+        if !(det.abs() > 1e-6 * n * n * n) {
+            return Err(bad(
+                "the shifts do not determine the phase (repeated or too close), expected at least 3 distinct shifts"
+                    .into(),
+            ));
+        }
+        let c = |i: usize, j: usize| m[(i + 1) % 3][(j + 1) % 3] * m[(i + 2) % 3][(j + 2) % 3]
+            - m[(i + 1) % 3][(j + 2) % 3] * m[(i + 2) % 3][(j + 1) % 3];
+        // Inverse by cofactors (symmetric matrix).
+        let inv: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| c(j, i) / det));
+        let weight = |i: usize| -> Vec<f32> {
+            rows.iter().map(|r| (inv[i][0] * r[0] + inv[i][1] * r[1] + inv[i][2] * r[2]) as f32).collect()
+        };
+        Ok(Self { wa: weight(0), wc: weight(1), ws: weight(2) })
+    }
+
+    /// For `steps` shifts `sign·2πk/N` (`sign` = 1 or −1).
+    pub fn equal(steps: u32, sign: f64) -> Result<Self, DecodeError> {
+        crate::limits::check("phase steps", u64::from(steps), crate::limits::Limit::Steps)?;
+        let n = f64::from(steps);
+        Self::new(&(0..steps).map(|k| sign * TAU * f64::from(k) / n).collect::<Vec<_>>())
+    }
+
+    /// Number of steps.
+    #[must_use]
+    pub fn steps(&self) -> usize {
+        self.wa.len()
+    }
+
+    /// `(φ, B, A)` of one pixel's samples `I_0 … I_{N−1}` (in step order): the
+    /// wrapped phase in (−π, π], the modulation and the offset, in the samples' units.
+    #[must_use]
+    #[inline]
+    pub fn eval(&self, samples: &[f32]) -> (f32, f32, f32) {
+        let (mut a, mut c, mut s) = (0f32, 0f32, 0f32);
+        for (((&v, &wa), &wc), &ws) in samples.iter().zip(&self.wa).zip(&self.wc).zip(&self.ws) {
+            a += v * wa;
+            c += v * wc;
+            s += v * ws;
+        }
+        (s.atan2(c), (s * s + c * c).sqrt(), a)
+    }
+}
+
+/// Which function the projected fringes follow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Wave {
+    /// `I = ½ + ½·cos(φ + δ)`: brightest where φ = 0 (the default).
+    #[default]
+    Cos,
+    /// `I = ½ + ½·sin(φ + δ)`: mid-grey and rising where φ = 0.
+    Sin,
+}
+
+impl Wave {
+    /// `cos` or `sin`, as manifests spell it.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Wave::Cos => "cos",
+            Wave::Sin => "sin",
+        }
+    }
+}
+
+/// How a phase capture's fringes are written: with the defaults, lumetric's
+/// own patterns, `I = ½ + ½·cos(φ_t(x) + 2π·step/N)` with
+/// `φ_t(x) = 2π·t·(x − x₀)/S`, `x₀ = (size − 1)/2` (φ = 0 at the axis centre)
+/// and `S = size`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PhaseConvention {
+    /// The shifts run the other way: `δ_k = −2π·k/N` (or minus `shifts_deg`).
+    pub negative_shift: bool,
+    /// Cos or sin fringes.
+    pub wave: Wave,
+    /// Projector coordinate (pixel centres at integers) where φ = 0 for every
+    /// count; `None`: the axis centre `(size − 1)/2`.
+    pub origin_px: Option<f64>,
+    /// Projector pixels over which the fringe counts are counted (period =
+    /// span / count); `None`: the projector's size along the axis. At least the
+    /// axis size: it is the range that unwrapping makes unambiguous.
+    pub span_px: Option<f64>,
+    /// The shift of each step in degrees (`None`: `360·k/N`); any known shifts.
+    pub shifts_deg: Option<Vec<f64>>,
+}
+
+impl PhaseConvention {
+    /// Whether this is the default convention (lumetric's own patterns).
+    #[must_use]
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
 /// One unwrapping step: the unwrapped phase of fringe count `t_k` from the
 /// unwrapped phase `prev` of `t_{k−1}` and the wrapped phase `wrapped` of `t_k`,
 /// with `ratio = t_k / t_{k−1}`. Returns `(Φ_k, residual)`, where the residual
@@ -143,7 +280,8 @@ impl Default for PhaseThresholds {
     }
 }
 
-/// The N-step phase codec over a ladder of fringe counts.
+/// The N-step phase codec over a set of fringe counts, unwrapped by one of the
+/// rules of [`super::unwrap`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhaseCode {
     width: u32,
@@ -151,6 +289,9 @@ pub struct PhaseCode {
     axis: Axis,
     steps: u32,
     ladder: Vec<u32>,
+    unwrapper: Unwrapper,
+    convention: PhaseConvention,
+    fit: PhaseFit,
     /// Decoding thresholds.
     pub thresholds: PhaseThresholds,
     /// Keep the wrapped phase and modulation of every fringe count in
@@ -182,6 +323,20 @@ impl PhaseCode {
     /// A codec for a `width` × `height` projector, coding `axis` with `steps`
     /// shifts per fringe count over `ladder` (increasing, starting at 1).
     pub fn new(width: u32, height: u32, axis: Axis, steps: u32, ladder: Vec<u32>) -> Result<Self, DecodeError> {
+        Self::with_method(width, height, axis, steps, UnwrapMethod::Ladder, ladder, PhaseConvention::default())
+    }
+
+    /// A codec whose `counts` (increasing) are unwrapped by `method`, with the
+    /// fringes written as `convention` says.
+    pub fn with_method(
+        width: u32,
+        height: u32,
+        axis: Axis,
+        steps: u32,
+        method: UnwrapMethod,
+        counts: Vec<u32>,
+        convention: PhaseConvention,
+    ) -> Result<Self, DecodeError> {
         if width == 0 || height == 0 {
             return Err(DecodeError::Parameter {
                 name: "projector size",
@@ -195,40 +350,88 @@ impl PhaseCode {
             });
         }
         crate::limits::check("phase steps", u64::from(steps), crate::limits::Limit::Steps)?;
-        crate::limits::check_count("phase ladder fringe counts", ladder.len(), crate::limits::Limit::Steps)?;
-        if ladder.first() != Some(&1) {
-            return Err(DecodeError::Parameter {
-                name: "ladder",
-                why: format!(
-                    "{}: expected it to start at 1 period (the phase that needs no unwrapping)",
-                    list(&ladder)
-                ),
-            });
-        }
-        if ladder.windows(2).any(|w| w[1] <= w[0]) {
-            return Err(DecodeError::Parameter {
-                name: "ladder",
-                why: format!("{}: expected increasing fringe counts", list(&ladder)),
-            });
-        }
+        let unwrapper = Unwrapper::new(method, counts)?;
+        let ladder = unwrapper.counts().to_vec();
         let size = if axis == Axis::X { width } else { height };
+        let span = check_convention(&convention, size, steps)?;
         if let Some(&top) = ladder.last() {
-            if 2 * u64::from(top) > u64::from(size) {
+            if 2.0 * f64::from(top) > span {
                 return Err(DecodeError::Parameter {
                     name: "ladder",
-                    why: format!("{top} periods over {size} px is under 2 px per period, expected at least 2"),
+                    why: format!("{top} periods over {span} px is under 2 px per period, expected at least 2"),
                 });
             }
         }
+        let sign = if convention.negative_shift { -1.0 } else { 1.0 };
+        let fit = match &convention.shifts_deg {
+            Some(d) => PhaseFit::new(&d.iter().map(|v| sign * v.to_radians()).collect::<Vec<_>>())?,
+            None => PhaseFit::equal(steps, sign)?,
+        };
         Ok(Self {
             width,
             height,
             axis,
             steps,
             ladder,
+            unwrapper,
+            convention,
+            fit,
             thresholds: PhaseThresholds::default(),
             keep_all_frequencies: false,
         })
+    }
+
+    /// The unwrapping rule.
+    #[must_use]
+    pub fn method(&self) -> UnwrapMethod {
+        self.unwrapper.method()
+    }
+
+    /// How the fringes are written.
+    #[must_use]
+    pub fn convention(&self) -> &PhaseConvention {
+        &self.convention
+    }
+
+    /// The projector coordinate where φ = 0.
+    #[must_use]
+    pub fn origin_px(&self) -> f64 {
+        self.convention.origin_px.unwrap_or((f64::from(self.axis_size()) - 1.0) / 2.0)
+    }
+
+    /// The span over which the counts are counted, projector px.
+    #[must_use]
+    pub fn span_px(&self) -> f64 {
+        self.convention.span_px.unwrap_or(f64::from(self.axis_size()))
+    }
+
+    /// The shift of each step, rad, as the decoder fits it (sign included).
+    #[must_use]
+    pub fn shifts_rad(&self) -> Vec<f64> {
+        let sign = if self.convention.negative_shift { -1.0 } else { 1.0 };
+        match &self.convention.shifts_deg {
+            Some(d) => d.iter().map(|v| sign * v.to_radians()).collect(),
+            None => (0..self.steps).map(|k| sign * TAU * f64::from(k) / f64::from(self.steps)).collect(),
+        }
+    }
+
+    /// The projected phase φ of `count` at projector coordinate `x` in this
+    /// codec's convention: `2π·count·(x − origin)/span`.
+    #[must_use]
+    pub fn phase_at(&self, x: f64, count: u32) -> f64 {
+        TAU * f64::from(count) * (x - self.origin_px()) / self.span_px()
+    }
+
+    /// What φ of `count` adds to give the window phase of [`super::unwrap`]:
+    /// `ψ = φ + window_offset(count)` (the phase of the left edge of pixel 0 is subtracted).
+    fn window_offset(&self, count: u32) -> f64 {
+        -self.phase_at(-0.5, count)
+    }
+
+    /// Whether decoding can take the vectorised ladder kernel (the default
+    /// convention and a ladder).
+    fn fast(&self) -> bool {
+        self.method() == UnwrapMethod::Ladder && self.convention.is_default()
     }
 
     /// The coded axis.
@@ -256,6 +459,24 @@ impl PhaseCode {
             self.width
         } else {
             self.height
+        }
+    }
+
+    /// `round(127.5 + 127.5·wave(φ_count(x) + δ_step))` along the coded axis.
+    fn render_phase(&self, count: u32, step: u32) -> Image<u8> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let delta = self.shifts_rad().get(step as usize).copied().unwrap_or(0.0);
+        let wave = self.convention.wave;
+        let line: Vec<u8> = (0..self.axis_size())
+            .map(|v| {
+                let a = self.phase_at(f64::from(v), count) + delta;
+                let f = if wave == Wave::Sin { a.sin() } else { a.cos() };
+                (127.5 + 127.5 * f).round().clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        match self.axis {
+            Axis::X => Image::from_fn(w, h, |x, _| line[x]),
+            Axis::Y => Image::from_fn(w, h, |_, y| line[y]),
         }
     }
 
@@ -336,6 +557,10 @@ impl PhaseCode {
         if maps.status.size() != (w, h) {
             maps.status = Image::new(w, h, 0);
         }
+        if !self.fast() {
+            self.decode_general(plan, frames, max, maps);
+            return;
+        }
         let band = PHASE_BAND_PX;
         let job = PhaseJob {
             frames,
@@ -384,6 +609,92 @@ impl PhaseCode {
             );
     }
 
+    /// The per-pixel decoder of any convention and unwrapping rule: the fit of
+    /// [`PhaseFit`], the window phases, and [`Unwrapper::unwrap`]. `maps` is sized.
+    fn decode_general<T: PhaseSample>(&self, plan: &[Vec<usize>], frames: &[Image<T>], max: T, maps: &mut PhaseMaps) {
+        let (w, _) = frames[0].size();
+        if w == 0 {
+            return;
+        }
+        let sin_shift = if self.convention.wave == Wave::Sin { std::f64::consts::FRAC_PI_2 } else { 0.0 };
+        let offsets: Vec<f64> = self.ladder.iter().map(|&t| self.window_offset(t) + sin_shift).collect();
+        let top = f64::from(*self.ladder.last().unwrap_or(&1));
+        let top_offset = offsets.last().copied().unwrap_or(0.0) - sin_shift;
+        // Inside the projector: x in [−½, size − ½), i.e. Ψ in [0, 2π·t·size/span).
+        let inside = TAU * top * f64::from(self.axis_size()) / self.span_px();
+        let t = self.thresholds;
+        let fit = &self.fit;
+        let unwrapper = &self.unwrapper;
+        let steps = fit.steps();
+        let Some(top_mod) = maps.modulation.last_mut() else { return };
+        maps.unwrapped
+            .as_mut_slice()
+            .par_chunks_mut(w)
+            .zip(maps.offset.as_mut_slice().par_chunks_mut(w))
+            .zip(maps.status.as_mut_slice().par_chunks_mut(w))
+            .zip(maps.unwrap_residual.as_mut_slice().par_chunks_mut(w))
+            .zip(top_mod.as_mut_slice().par_chunks_mut(w))
+            .enumerate()
+            .for_each_init(
+                || (vec![0f32; steps], vec![0f64; plan.len()]),
+                |(samples, psi), (y, ((((un, off), st), res), tm))| {
+                    for x in 0..un.len() {
+                        let i = y * w + x;
+                        let (mut sat, mut low) = (false, false);
+                        let (mut b_top, mut a_top) = (0f32, 0f32);
+                        for (k, idx) in plan.iter().enumerate() {
+                            for (s, &fi) in samples.iter_mut().zip(idx) {
+                                let v = frames[fi].as_slice()[i];
+                                sat |= v >= max;
+                                *s = v.to_f32();
+                            }
+                            let (phi, b, a) = fit.eval(samples);
+                            low |= !(b >= t.min_modulation);
+                            psi[k] = f64::from(phi) + offsets[k];
+                            (b_top, a_top) = (b, a);
+                        }
+                        let u = unwrapper.unwrap(psi);
+                        let code = if sat {
+                            Status::Saturated
+                        } else if low {
+                            Status::LowContrast
+                        } else if !u.phase.is_finite() || u.residual > f64::from(t.max_unwrap_residual_rad) {
+                            Status::Unwrap
+                        } else if !(u.phase >= 0.0 && u.phase < inside) {
+                            Status::OutOfRange
+                        } else {
+                            Status::Valid
+                        };
+                        st[x] = code as u8;
+                        res[x] = u.residual as f32;
+                        un[x] = if code == Status::Valid { (u.phase - top_offset) as f32 } else { f32::NAN };
+                        off[x] = a_top;
+                        tm[x] = b_top;
+                    }
+                },
+            );
+        if self.keep_all_frequencies {
+            for (k, idx) in plan.iter().enumerate() {
+                let (Some(wk), Some(mk)) = (maps.wrapped.get_mut(k), maps.modulation.get_mut(k)) else { continue };
+                wk.as_mut_slice().par_chunks_mut(w).zip(mk.as_mut_slice().par_chunks_mut(w)).enumerate().for_each_init(
+                    || vec![0f32; steps],
+                    |samples, (y, (wr, mo))| {
+                        for x in 0..wr.len() {
+                            let i = y * w + x;
+                            for (s, &fi) in samples.iter_mut().zip(idx) {
+                                *s = frames[fi].as_slice()[i].to_f32();
+                            }
+                            let (phi, b, _) = fit.eval(samples);
+                            let p = f64::from(phi) + sin_shift;
+                            wr[x] = p.sin().atan2(p.cos()) as f32;
+                            mo[x] = b;
+                        }
+                    },
+                );
+            }
+        }
+    }
+
     /// The correspondence of decoded phase maps: the sub-pixel projector coordinate
     /// along the coded axis. Quality is the top fringe count's modulation B, texture
     /// its offset A.
@@ -391,9 +702,12 @@ impl PhaseCode {
     pub fn correspondence(&self, maps: &PhaseMaps) -> Correspondence {
         let size = self.axis_size();
         let top = *self.ladder.last().unwrap_or(&1);
+        let (fast, offset, scale) = (self.fast(), self.window_offset(top), self.span_px() / (TAU * f64::from(top)));
         let coord = maps.unwrapped.map(|&u| {
-            if u.is_finite() {
+            if u.is_finite() && fast {
                 phase_to_coordinate(f64::from(u), size, top) as f32
+            } else if u.is_finite() {
+                ((f64::from(u) + offset) * scale - 0.5) as f32
             } else {
                 f32::NAN
             }
@@ -408,6 +722,43 @@ impl PhaseCode {
             projector_size: (self.width, self.height),
         }
     }
+}
+
+/// Checks a convention for an axis of `size` px and `steps` steps; returns the span.
+fn check_convention(c: &PhaseConvention, size: u32, steps: u32) -> Result<f64, DecodeError> {
+    const MAX_PX: f64 = 16_777_216.0;
+    let span = c.span_px.unwrap_or(f64::from(size));
+    if !span.is_finite() || span < f64::from(size) || span > MAX_PX {
+        return Err(DecodeError::Parameter {
+            name: "span_px",
+            why: format!(
+                "{span}, expected the span over which the fringe counts are counted, from the axis's {size} px to {MAX_PX} px"
+            ),
+        });
+    }
+    if let Some(o) = c.origin_px {
+        if !o.is_finite() || o.abs() > MAX_PX {
+            return Err(DecodeError::Parameter {
+                name: "phase_origin_px",
+                why: format!("{o}, expected a finite projector coordinate (at most {MAX_PX} px from 0)"),
+            });
+        }
+    }
+    if let Some(d) = &c.shifts_deg {
+        if d.len() != usize::try_from(steps).unwrap_or(usize::MAX) {
+            return Err(DecodeError::Parameter {
+                name: "shifts_deg",
+                why: format!("{} shifts for {steps} steps, expected one shift per step", d.len()),
+            });
+        }
+        if let Some(v) = d.iter().find(|v| !v.is_finite() || v.abs() > 1e6) {
+            return Err(DecodeError::Parameter {
+                name: "shifts_deg",
+                why: format!("{v} is not a usable shift, expected finite degrees"),
+            });
+        }
+    }
+    Ok(span)
 }
 
 /// Checks that a stack built by hand (not by [`FrameStack::from_frames`]) has one frame size.
@@ -692,21 +1043,6 @@ fn phase_band<T: PhaseSample>(
     }
 }
 
-/// Unwraps one pixel's wrapped phases over the ladder: `(Φ_top, worst |residual|)`.
-#[must_use]
-#[inline]
-pub fn unwrap_ladder(ladder: &[u32], wrapped: &[f32]) -> (f64, f64) {
-    let mut u = f64::from(wrapped[0]);
-    let mut worst = 0f64;
-    for k in 1..ladder.len().min(wrapped.len()) {
-        let ratio = f64::from(ladder[k]) / f64::from(ladder[k - 1]);
-        let (next, r) = unwrap_step(u, ratio, f64::from(wrapped[k]));
-        u = next;
-        worst = worst.max(r.abs());
-    }
-    (u, worst)
-}
-
 impl Codec for PhaseCode {
     fn name(&self) -> &'static str {
         "phase"
@@ -726,8 +1062,17 @@ impl Codec for PhaseCode {
             .collect()
     }
 
+    /// The pattern of `kind` in this codec's convention (for the default one,
+    /// [`super::render_pattern`]).
     fn pattern(&self, kind: &FrameKind) -> Image<u8> {
-        super::render_pattern(kind, self.width, self.height)
+        match *kind {
+            FrameKind::Phase { axis, periods, step, steps }
+                if !self.convention.is_default() && axis == self.axis && steps == self.steps =>
+            {
+                self.render_phase(periods, step)
+            }
+            _ => super::render_pattern(kind, self.width, self.height),
+        }
     }
 
     fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError> {
