@@ -37,7 +37,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::codec::gray::{GrayCode, GrayThresholds};
-use crate::codec::phase::PhaseCode;
+use crate::codec::phase::{PhaseCode, PhaseConvention, Wave};
+use crate::codec::unwrap::UnwrapMethod;
+use crate::codec::DecodeError;
 use crate::codec::sinus_cgc::SinusCgc;
 use crate::codec::{AnyCodec, Axis, FrameKind};
 
@@ -89,6 +91,27 @@ pub struct CodecSection {
     /// Sinus-cgc: Gray bits over the periods (the complementary bit comes on top).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gray_bits: Option<u32>,
+    /// Phase: the unwrapping rule, `"ladder"` (default), `"heterodyne"` or `"number-theoretic"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unwrap: Option<String>,
+    /// Phase: the fringe counts across the span, increasing (the same as `ladder`; give one of the two).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub counts: Option<Vec<u32>>,
+    /// Phase: `1` (default) for shifts `+2π·step/steps`, `-1` for `−2π·step/steps`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shift_sign: Option<i64>,
+    /// Phase: `"cos"` (default) or `"sin"` fringes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wave: Option<String>,
+    /// Phase: projector coordinate (pixel centres at integers) where φ = 0; default the axis centre.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase_origin_px: Option<f64>,
+    /// Phase: projector px over which the counts are counted (period = span / count); default the axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub span_px: Option<f64>,
+    /// Phase: the shift of each step in degrees, when not `360·step/steps`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shifts_deg: Option<Vec<f64>>,
 }
 
 fn yes() -> bool {
@@ -478,13 +501,28 @@ impl Manifest {
         let axis =
             self.codec.axis.ok_or_else(|| field("axis", "missing, expected \"x\" or \"y\" for a phase capture"))?;
         let steps = self.codec.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps"))?;
-        let ladder = self
-            .codec
-            .ladder
-            .clone()
-            .ok_or_else(|| field("ladder", "missing, expected the fringe counts, e.g. [1, 2, 4, 8]"))?;
-        let mut codec = PhaseCode::new(w, h, axis, steps, ladder)
-            .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
+        let (method, convention) = phase_keys(&self.codec)
+            .map_err(|(f, why)| ManifestError::Field { field: format!("codec.{f}"), why })?;
+        let (key, counts) = match (&self.codec.ladder, &self.codec.counts) {
+            (Some(l), None) => ("ladder", l.clone()),
+            (None, Some(c)) => ("counts", c.clone()),
+            (Some(_), Some(_)) => return Err(field("counts", "give either ladder or counts, not both")),
+            (None, None) if method == UnwrapMethod::Ladder => {
+                return Err(field("ladder", "missing, expected the fringe counts, e.g. [1, 2, 4, 8]"))
+            }
+            (None, None) => return Err(field("counts", "missing, expected the fringe counts, e.g. [59, 64, 70]")),
+        };
+        let mut codec = PhaseCode::with_method(w, h, axis, steps, method, counts, convention).map_err(|e| match e {
+            DecodeError::Parameter { name, why } => {
+                let name = match name {
+                    "ladder" | "counts" => key,
+                    "projector size" => "projector",
+                    other => other,
+                };
+                ManifestError::Field { field: format!("codec.{name}"), why }
+            }
+            other => ManifestError::Field { field: "codec".into(), why: other.to_string() },
+        })?;
         if let Some(d) = self.decode {
             codec.thresholds.min_modulation = d.min_modulation.unwrap_or(codec.thresholds.min_modulation);
             codec.thresholds.max_unwrap_residual_rad =
@@ -502,7 +540,7 @@ impl Manifest {
         m.codec.rows = codec.axis() == Axis::Y;
         m.codec.axis = Some(codec.axis());
         m.codec.steps = Some(codec.steps());
-        m.codec.ladder = Some(codec.ladder().to_vec());
+        write_phase_keys(codec, &mut m.codec);
         m
     }
 
@@ -521,6 +559,13 @@ impl Manifest {
                 ladder: None,
                 period_px: None,
                 gray_bits: None,
+                unwrap: None,
+                counts: None,
+                shift_sign: None,
+                wave: None,
+                phase_origin_px: None,
+                span_px: None,
+                shifts_deg: None,
             },
             camera: None,
             decode: None,
@@ -618,6 +663,56 @@ pub fn check_threshold(v: f32, positive: bool) -> Result<(), String> {
         return Err(format!("{v}, expected 0 or more"));
     }
     Ok(())
+}
+
+// ---- Phase keys of [codec] (unwrapping rule and convention) ----
+
+/// The phase keys of a manifest's `[codec]`: the unwrapping rule and the
+/// convention, or `(key, reason)` naming the bad key.
+fn phase_keys(
+    c: &CodecSection,
+) -> Result<(UnwrapMethod, PhaseConvention), (&'static str, String)> {
+    let method = match c.unwrap.as_deref() {
+        None => UnwrapMethod::Ladder,
+        Some(s) => UnwrapMethod::from_name(s).ok_or_else(|| {
+            ("unwrap", format!("\"{s}\" is not an unwrapping rule, expected \"ladder\", \"heterodyne\" or \"number-theoretic\""))
+        })?,
+    };
+    let negative_shift = match c.shift_sign {
+        None | Some(1) => false,
+        Some(-1) => true,
+        Some(v) => return Err(("shift_sign", format!("{v}, expected 1 or -1"))),
+    };
+    let wave = match c.wave.as_deref() {
+        None | Some("cos") => Wave::Cos,
+        Some("sin") => Wave::Sin,
+        Some(s) => return Err(("wave", format!("\"{s}\", expected \"cos\" or \"sin\""))),
+    };
+    let convention = PhaseConvention {
+        negative_shift,
+        wave,
+        origin_px: c.phase_origin_px,
+        span_px: c.span_px,
+        shifts_deg: c.shifts_deg.clone(),
+    };
+    Ok((method, convention))
+}
+
+/// Writes a codec's rule, counts and convention into a manifest's `[codec]`
+/// (`ladder = [...]` for a ladder, `unwrap` and `counts` otherwise; defaults left out).
+fn write_phase_keys(codec: &PhaseCode, c: &mut CodecSection) {
+    if codec.method() == UnwrapMethod::Ladder {
+        c.ladder = Some(codec.ladder().to_vec());
+    } else {
+        c.unwrap = Some(codec.method().name().into());
+        c.counts = Some(codec.ladder().to_vec());
+    }
+    let conv = codec.convention();
+    c.shift_sign = conv.negative_shift.then_some(-1);
+    c.wave = (conv.wave != Wave::Cos).then(|| conv.wave.name().into());
+    c.phase_origin_px = conv.origin_px;
+    c.span_px = conv.span_px;
+    c.shifts_deg = conv.shifts_deg.clone();
 }
 
 #[cfg(test)]

@@ -732,7 +732,8 @@ fn check_convention(c: &PhaseConvention, size: u32, steps: u32) -> Result<f64, D
         return Err(DecodeError::Parameter {
             name: "span_px",
             why: format!(
-                "{span}, expected the span over which the fringe counts are counted, from the axis's {size} px to {MAX_PX} px"
+                "{span} px does not cover the projector's {size} px along the coded axis, expected {size} to {MAX_PX} px \
+                 (the range over which the fringe counts are counted and unwrapping is unambiguous)"
             ),
         });
     }

@@ -442,7 +442,7 @@ mod tests {
                 (UnwrapMethod::Ladder, vec![1, 3, 10, 64]),
                 (UnwrapMethod::Heterodyne, vec![63, 64]),
                 (UnwrapMethod::Heterodyne, vec![59, 64, 70]),
-                (UnwrapMethod::Heterodyne, vec![15, 20, 24, 27]),
+                (UnwrapMethod::Heterodyne, vec![20, 21, 24, 28]),
                 (UnwrapMethod::NumberTheoretic, vec![59, 64]),
                 (UnwrapMethod::NumberTheoretic, vec![59, 64, 70]),
                 (UnwrapMethod::NumberTheoretic, vec![7, 8, 64]),
@@ -531,14 +531,20 @@ mod tests {
         assert!(e.contains("--limit steps="), "{e}");
     }
 
+    /// A standard normal sample (Box–Muller).
+    pub(crate) fn gauss(rng: &mut impl rand::Rng) -> f64 {
+        let (a, b): (f64, f64) = (rng.gen_range(f64::MIN_POSITIVE..1.0), rng.gen_range(0.0..1.0));
+        (-2.0 * a.ln()).sqrt() * (TAU * b).cos()
+    }
+
     #[test]
     fn noisy_phases_are_flagged_by_the_residual_before_they_go_wrong() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        for (m, counts) in [
-            (UnwrapMethod::Heterodyne, vec![59u32, 64, 70]),
-            (UnwrapMethod::NumberTheoretic, vec![59, 64]),
-            (UnwrapMethod::Ladder, vec![1, 8, 64]),
+        for (m, counts, amp) in [
+            (UnwrapMethod::Heterodyne, vec![59u32, 64, 70], 0.1),
+            (UnwrapMethod::NumberTheoretic, vec![59, 64], 0.015),
+            (UnwrapMethod::Ladder, vec![1, 8, 64], 0.15),
         ] {
             let un = Unwrapper::new(m, counts.clone()).unwrap();
             let top = f64::from(*counts.last().unwrap());
@@ -546,7 +552,7 @@ mod tests {
             for _ in 0..20_000 {
                 let u: f64 = rng.gen_range(0.0..1.0);
                 let noisy: Vec<f64> =
-                    ideal(&counts, u).iter().map(|p| p + rng.gen_range(-0.6f64..0.6)).collect();
+                    ideal(&counts, u).iter().map(|p| p + amp * gauss(&mut rng)).collect();
                 let got = un.unwrap(&noisy);
                 let bad = !got.phase.is_finite() || {
                     let d = (got.phase - TAU * top * u).rem_euclid(TAU * top);
@@ -557,6 +563,7 @@ mod tests {
             }
             // At this noise every rule goes wrong somewhere, and the residual check
             // catches nearly all of it.
+            eprintln!("{m:?} σ {amp} rad: {wrong} wrong, {wrong_passed} passed the check");
             assert!(wrong > 100, "{m:?}: {wrong}");
             assert!(wrong_passed * 20 < wrong, "{m:?}: {wrong_passed} of {wrong} wrong orders passed the check");
         }
