@@ -458,6 +458,11 @@ impl Manifest {
                 return bad(&format!("frame[{i}].file"), format!("\"{}\" is also frame[{j}]", f.file));
             }
         }
+        // Phase: the rule, counts and convention are checked here, so that a bad
+        // key is reported with the file's name.
+        if self.codec.name == "phase" {
+            self.phase_codec()?;
+        }
         Ok(())
     }
 
@@ -795,5 +800,59 @@ mod tests {
         assert_eq!(m.kinds().unwrap()[0], FrameKind::Gray { axis: Axis::X, bit: 9, inverse: false });
         assert_eq!(m.kinds().unwrap()[41], FrameKind::Black);
         assert!(l.manifest(&files[..41]).unwrap_err().to_string().contains("needs 42 frames, the folder has 41"));
+    }
+    /// A phase manifest head with `keys` in `[codec]` and the frames of `codec`.
+    fn phase_manifest(codec: &PhaseCode, keys: &str) -> String {
+        let mut m = Manifest::for_phase(codec, false);
+        m.codec.ladder = None;
+        m.codec.counts = None;
+        m.codec.unwrap = None;
+        let text = m.to_toml_string();
+        text.replacen("[codec]\n", &format!("[codec]\n{keys}\n"), 1)
+    }
+
+    #[test]
+    fn phase_rules_and_conventions_round_trip_and_bad_keys_are_named() {
+        use crate::codec::phase::PhaseConvention;
+        let conv = PhaseConvention {
+            negative_shift: true,
+            wave: Wave::Sin,
+            origin_px: Some(0.0),
+            span_px: Some(1056.0),
+            shifts_deg: Some(vec![0.0, -90.5, -180.0, -270.0]),
+        };
+        for (method, counts) in [
+            (UnwrapMethod::Heterodyne, vec![59, 64, 70]),
+            (UnwrapMethod::NumberTheoretic, vec![32, 33]),
+            (UnwrapMethod::Ladder, vec![1, 8, 64]),
+        ] {
+            let codec = PhaseCode::with_method(1024, 768, Axis::X, 4, method, counts, conv.clone()).unwrap();
+            let m = Manifest::for_phase(&codec, true);
+            let text = m.to_toml_string();
+            let back = Manifest::parse(&text, "capture.toml").unwrap();
+            assert_eq!(back, m);
+            assert_eq!(back.phase_codec().unwrap(), codec);
+            assert_eq!(text.contains("ladder = "), method == UnwrapMethod::Ladder, "{text}");
+        }
+        let codec = PhaseCode::new(1024, 768, Axis::X, 3, vec![1, 8]).unwrap();
+        for (keys, want) in [
+            ("unwrap = \"heterodyne\"\ncounts = [59, 64, 71]", "c.toml: codec.counts: heterodyne 59, 64, 71 → 5, 7 → 2: the chain of beats ends at 2 periods"),
+            ("unwrap = \"number-theoretic\"\ncounts = [60, 64, 70]", "c.toml: codec.counts: number-theoretic 60, 64, 70: no two counts are coprime"),
+            ("unwrap = \"hetero\"\ncounts = [59, 64]", "c.toml: codec.unwrap: \"hetero\" is not an unwrapping rule"),
+            ("ladder = [20, 30]", "c.toml: codec.ladder: 20, 30: expected it to start at 1 period"),
+            ("ladder = [1, 8]\ncounts = [1, 8]", "c.toml: codec.counts: give either ladder or counts, not both"),
+            ("unwrap = \"heterodyne\"", "c.toml: codec.counts: missing, expected the fringe counts"),
+            ("ladder = [1, 8]\nshift_sign = 2", "c.toml: codec.shift_sign: 2, expected 1 or -1"),
+            ("ladder = [1, 8]\nwave = \"square\"", "c.toml: codec.wave: \"square\", expected \"cos\" or \"sin\""),
+            ("ladder = [1, 8]\nspan_px = 500.0", "c.toml: codec.span_px: 500 px does not cover the projector's 1024 px"),
+            ("ladder = [1, 8]\nphase_origin_px = nan", "c.toml: codec.phase_origin_px: NaN, expected a finite"),
+            ("ladder = [1, 8]\nshifts_deg = [0.0, 90.0]", "c.toml: codec.shifts_deg: 2 shifts for 3 steps"),
+            ("ladder = [1, 8]\nshifts_deg = [0.0, 0.0, 360.0]", "c.toml: codec.shifts_deg: the shifts do not determine the phase"),
+        ] {
+            let text = phase_manifest(&codec, keys);
+            let e = Manifest::parse(&text, "c.toml").unwrap_err().to_string();
+            assert!(e.starts_with(want), "{e}\n  lacks {want}");
+            assert!(!e.contains('\n') && e.len() < 300, "{e}");
+        }
     }
 }

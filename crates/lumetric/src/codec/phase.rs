@@ -1273,6 +1273,151 @@ mod tests {
         assert!(e.len() < 200 && e.contains("in all"), "{e}");
     }
 
+    /// Decodes a codec's own patterns seen at 80 % plus 20 grey levels; returns the
+    /// worst column error over valid pixels and the valid count of row 3.
+    fn decode_own_patterns(codec: &PhaseCode, kinds: &[FrameKind], frames: Vec<Image<u8>>) -> (f32, usize) {
+        let frames = FrameStack::U8(frames.iter().map(|p| p.map(|&v| (f32::from(v) * 0.8 + 20.0) as u8)).collect());
+        let corr = codec.decode(&frames, kinds).unwrap();
+        let px = corr.proj_x.or(corr.proj_y).unwrap();
+        let (w, h) = px.size();
+        let len = if codec.axis() == Axis::X { w } else { h };
+        let (mut worst, mut valid) = (0f32, 0);
+        for x in 0..len {
+            let (cx, cy) = if codec.axis() == Axis::X { (x, 3) } else { (3, x) };
+            if corr.status[(cx, cy)] == Status::Valid as u8 {
+                valid += 1;
+                worst = worst.max((px[(cx, cy)] - x as f32).abs());
+            }
+        }
+        (worst, valid)
+    }
+
+    #[test]
+    fn every_rule_and_convention_decodes_its_own_patterns() {
+        let conventions = [
+            PhaseConvention::default(),
+            PhaseConvention { negative_shift: true, ..PhaseConvention::default() },
+            PhaseConvention { wave: Wave::Sin, origin_px: Some(0.0), ..PhaseConvention::default() },
+            PhaseConvention { origin_px: Some(-0.5), span_px: Some(1100.0), ..PhaseConvention::default() },
+            PhaseConvention { shifts_deg: Some(vec![0.0, 60.0, 150.0, 260.0]), ..PhaseConvention::default() },
+        ];
+        for (method, counts) in [
+            (UnwrapMethod::Ladder, vec![1, 4, 16, 64]),
+            (UnwrapMethod::Heterodyne, vec![59, 64, 70]),
+            (UnwrapMethod::Heterodyne, vec![63, 64]),
+            (UnwrapMethod::NumberTheoretic, vec![59, 64]),
+            (UnwrapMethod::NumberTheoretic, vec![7, 8, 64]),
+        ] {
+            for conv in &conventions {
+                let codec =
+                    PhaseCode::with_method(1024, 8, Axis::X, 4, method, counts.clone(), conv.clone()).unwrap();
+                let kinds = codec.frames();
+                let (worst, valid) = decode_own_patterns(&codec, &kinds, codec.patterns());
+                assert!(valid >= 1020, "{method:?} {counts:?} {conv:?}: {valid} valid");
+                assert!(worst < 0.1, "{method:?} {counts:?} {conv:?}: column error {worst}");
+            }
+        }
+        // Rows too, 5 steps.
+        let codec = PhaseCode::with_method(
+            8,
+            768,
+            Axis::Y,
+            5,
+            UnwrapMethod::Heterodyne,
+            vec![59, 64, 70],
+            PhaseConvention::default(),
+        )
+        .unwrap();
+        let (worst, valid) = decode_own_patterns(&codec, &codec.frames(), codec.patterns());
+        assert!(valid >= 760 && worst < 0.1, "rows: {valid} valid, error {worst}");
+    }
+
+    #[test]
+    fn a_wrong_convention_does_not_decode() {
+        // Frames written with the shift the other way decode nowhere near the truth
+        // with the default sign: the sign is not a detail.
+        let neg = PhaseConvention { negative_shift: true, ..PhaseConvention::default() };
+        let writer = PhaseCode::with_method(1024, 8, Axis::X, 4, UnwrapMethod::Ladder, vec![1, 8, 64], neg).unwrap();
+        let reader = PhaseCode::new(1024, 8, Axis::X, 4, vec![1, 8, 64]).unwrap();
+        let (worst, _) = decode_own_patterns(&reader, &writer.frames(), writer.patterns());
+        assert!(worst > 100.0, "worst {worst}");
+    }
+
+    #[test]
+    fn any_frame_order_decodes_the_same() {
+        use rand::seq::SliceRandom;
+        use rand::SeedableRng;
+        let codec = PhaseCode::with_method(
+            1024,
+            8,
+            Axis::X,
+            4,
+            UnwrapMethod::Heterodyne,
+            vec![59, 64, 70],
+            PhaseConvention::default(),
+        )
+        .unwrap();
+        let mut order: Vec<usize> = (0..codec.frames().len()).collect();
+        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        assert_ne!(order, (0..order.len()).collect::<Vec<_>>());
+        let kinds: Vec<FrameKind> = order.iter().map(|&i| codec.frames()[i]).collect();
+        let pats: Vec<Image<u8>> = order.iter().map(|&i| codec.patterns()[i].clone()).collect();
+        let (worst, valid) = decode_own_patterns(&codec, &kinds, pats);
+        assert!(valid >= 1020 && worst < 0.1, "{valid} valid, error {worst}");
+    }
+
+    #[test]
+    fn the_general_path_agrees_with_the_fast_ladder_kernel() {
+        // Same ladder, same default convention written out explicitly through
+        // shifts_deg (which takes the general path): the same maps.
+        let fast = PhaseCode::new(512, 8, Axis::X, 4, vec![1, 2, 4, 16]).unwrap();
+        let conv = PhaseConvention { shifts_deg: Some(vec![0.0, 90.0, 180.0, 270.0]), ..PhaseConvention::default() };
+        let general = PhaseCode::with_method(512, 8, Axis::X, 4, UnwrapMethod::Ladder, vec![1, 2, 4, 16], conv).unwrap();
+        assert!(fast.fast() && !general.fast());
+        let frames = FrameStack::U8(fast.patterns().iter().map(|p| p.map(|&v| (f32::from(v) * 0.7 + 30.0) as u8)).collect());
+        let a = fast.decode_phase(&frames, &fast.frames()).unwrap();
+        let b = general.decode_phase(&frames, &fast.frames()).unwrap();
+        assert_eq!(a.status, b.status);
+        for (x, y) in a.unwrapped.as_slice().iter().zip(b.unwrapped.as_slice()) {
+            assert!((x - y).abs() < 1e-3 || (x.is_nan() && y.is_nan()), "{x} vs {y}");
+        }
+        for (x, y) in a.modulation[0].as_slice().iter().zip(b.modulation[0].as_slice()) {
+            assert!((x - y).abs() < 1e-2, "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn phase_fit_handles_any_known_shifts() {
+        let shifts = [0.0f64, 0.4, 1.9, 3.3, 5.0];
+        let fit = PhaseFit::new(&shifts).unwrap();
+        for phi in [-3.0f32, -1.0, 0.3, 2.9] {
+            let s: Vec<f32> = shifts.iter().map(|&d| 50.0 + 30.0 * (phi + d as f32).cos()).collect();
+            let (p, b, a) = fit.eval(&s);
+            assert!((p - phi).abs() < 1e-4 && (b - 30.0).abs() < 1e-3 && (a - 50.0).abs() < 1e-3, "{p} {b} {a}");
+        }
+        let e = PhaseFit::new(&[0.0, 1.0, 1.0 + TAU]).unwrap_err().to_string();
+        assert!(e.contains("shifts_deg: the shifts do not determine the phase"), "{e}");
+        assert!(PhaseFit::new(&[0.0, 1.0]).unwrap_err().to_string().contains("at least 3"));
+        assert!(PhaseFit::new(&[0.0, 1.0, f64::NAN]).unwrap_err().to_string().contains("NaN is not a number"));
+    }
+
+    #[test]
+    fn bad_conventions_are_refused_by_name() {
+        let mk = |c: PhaseConvention| {
+            PhaseCode::with_method(1024, 8, Axis::X, 4, UnwrapMethod::Ladder, vec![1, 8], c).unwrap_err().to_string()
+        };
+        let e = mk(PhaseConvention { span_px: Some(1000.0), ..PhaseConvention::default() });
+        assert!(e.contains("span_px: 1000 px does not cover the projector's 1024 px"), "{e}");
+        let e = mk(PhaseConvention { span_px: Some(f64::NAN), ..PhaseConvention::default() });
+        assert!(e.contains("span_px: NaN px"), "{e}");
+        let e = mk(PhaseConvention { origin_px: Some(f64::INFINITY), ..PhaseConvention::default() });
+        assert!(e.contains("phase_origin_px: inf, expected a finite"), "{e}");
+        let e = mk(PhaseConvention { shifts_deg: Some(vec![0.0, 90.0, 180.0]), ..PhaseConvention::default() });
+        assert!(e.contains("shifts_deg: 3 shifts for 4 steps"), "{e}");
+        let e = mk(PhaseConvention { shifts_deg: Some(vec![0.0, 90.0, 180.0, f64::NAN]), ..PhaseConvention::default() });
+        assert!(e.contains("shifts_deg: NaN is not a usable shift"), "{e}");
+    }
+
     #[test]
     fn a_hand_built_stack_of_mixed_sizes_is_an_error() {
         let codec = PhaseCode::new(64, 8, Axis::X, 3, vec![1, 2, 4]).unwrap();
