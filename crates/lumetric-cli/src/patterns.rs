@@ -34,6 +34,39 @@ pub enum CodecArg {
     Phase,
 }
 
+/// Temporal phase unwrapping rules (see `codec::unwrap`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum UnwrapArg {
+    /// Fringe counts from one period up (1, 2, 4, …).
+    Ladder,
+    /// Multi-wavelength heterodyne: beats of neighbouring counts down to one period.
+    Heterodyne,
+    /// Number-theoretic: a coprime pair of counts fixes the fringe orders.
+    NumberTheoretic,
+}
+
+impl UnwrapArg {
+    /// The library's method.
+    #[must_use]
+    pub fn method(self) -> lumetric::codec::unwrap::UnwrapMethod {
+        use lumetric::codec::unwrap::UnwrapMethod;
+        match self {
+            UnwrapArg::Ladder => UnwrapMethod::Ladder,
+            UnwrapArg::Heterodyne => UnwrapMethod::Heterodyne,
+            UnwrapArg::NumberTheoretic => UnwrapMethod::NumberTheoretic,
+        }
+    }
+
+    /// The default fringe counts of the rule.
+    pub fn default_counts(self) -> Result<Vec<u32>> {
+        Ok(match self {
+            UnwrapArg::Ladder => exponential_ladder(64)?,
+            UnwrapArg::Heterodyne => vec![59, 64, 70],
+            UnwrapArg::NumberTheoretic => vec![7, 8, 64],
+        })
+    }
+}
+
 /// Options of `lumetric patterns`.
 #[derive(Debug, Args)]
 pub struct PatternsArgs {
@@ -43,9 +76,13 @@ pub struct PatternsArgs {
     /// Phase: steps per fringe count (at least 3).
     #[arg(long, default_value_t = 3)]
     pub steps: u32,
-    /// Phase: fringe counts across the axis, starting at 1 (default 1, 2, 4, …, 64).
-    #[arg(long, value_delimiter = ',')]
+    /// Phase: fringe counts across the axis, increasing (alias --counts). Default
+    /// per --unwrap: ladder 1, 2, 4, …, 64; heterodyne 59, 64, 70; number-theoretic 7, 8, 64.
+    #[arg(long, value_delimiter = ',', alias = "counts")]
     pub ladder: Option<Vec<u32>>,
+    /// Phase: the unwrapping rule the counts are made for.
+    #[arg(long, value_enum, default_value = "ladder")]
+    pub unwrap: UnwrapArg,
     /// Projector size WxH.
     #[arg(long, value_parser = parse_size, default_value = "1024x768")]
     pub projector: (u32, u32),
@@ -106,7 +143,7 @@ fn check_phase_args(args: &PatternsArgs, axis: Axis) -> Result<Vec<u32>> {
     let size = if axis == Axis::X { w } else { h };
     let ladder = match &args.ladder {
         Some(l) => l.clone(),
-        None => exponential_ladder(64)?,
+        None => args.unwrap.default_counts()?,
     };
     limits::check_count("--ladder", ladder.len(), Limit::Steps)?;
     let text = || {
@@ -116,7 +153,7 @@ fn check_phase_args(args: &PatternsArgs, axis: Axis) -> Result<Vec<u32>> {
         }
         t.join(",")
     };
-    if ladder.first() != Some(&1) {
+    if ladder.first() != Some(&1) && args.unwrap == UnwrapArg::Ladder {
         bail!("--ladder {}: must start at 1 period (the phase that needs no unwrapping)", text());
     }
     if let Some(p) = ladder.windows(2).find(|p| p[1] <= p[0]) {
@@ -134,6 +171,16 @@ fn check_phase_args(args: &PatternsArgs, axis: Axis) -> Result<Vec<u32>> {
             );
         }
     }
+    if args.unwrap != UnwrapArg::Ladder {
+        // The rule's own check (beat chain, coprime pair), in the flag's spelling.
+        if let Err(e) = lumetric::codec::unwrap::Unwrapper::new(args.unwrap.method(), ladder.clone()) {
+            let why = match e {
+                lumetric::codec::DecodeError::Parameter { why, .. } => why,
+                other => other.to_string(),
+            };
+            bail!("--counts {}: {why}", text());
+        }
+    }
     Ok(ladder)
 }
 
@@ -147,17 +194,18 @@ fn run_phase(args: &PatternsArgs) -> Result<()> {
     let ladder = check_phase_args(args, axis)?;
     let frames = ladder.len().saturating_mul(usize::try_from(args.steps).unwrap_or(usize::MAX));
     let (lut, guard) = prepare(args, frames)?;
-    let codec = PhaseCode::new(w, h, axis, args.steps, ladder)?;
+    let codec = PhaseCode::with_method(w, h, axis, args.steps, args.unwrap.method(), ladder, Default::default())?;
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
     let manifest = Manifest::for_phase(&codec, true);
     let kinds = codec.frames();
     write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref())?;
     let out = out.commit("patterns")?;
     println!(
-        "wrote {} phase patterns ({} steps × fringe counts {}) for a {w}x{h} projector and capture.toml to {}",
+        "wrote {} phase patterns ({} steps × fringe counts {}, {} unwrapping) for a {w}x{h} projector and capture.toml to {}",
         kinds.len(),
         codec.steps(),
         codec.ladder().iter().map(u32::to_string).collect::<Vec<_>>().join(", "),
+        codec.method().name(),
         out.display()
     );
     Ok(())

@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::Args;
 use lumetric::capture::manifest::{CameraSection, Manifest};
 use lumetric::codec::gray::GrayCode;
-use lumetric::codec::phase::{exponential_ladder, PhaseCode};
+use lumetric::codec::phase::PhaseCode;
 use lumetric::codec::{AnyCodec, Axis, Codec};
 use lumetric::frames::FrameStack;
 
@@ -42,9 +42,18 @@ pub struct SimulateArgs {
     /// Render without noise.
     #[arg(long)]
     pub noiseless: bool,
-    /// Code: Gray (columns and rows) or phase (3 steps, fringe counts 1, 2, 4, …, 64, columns).
+    /// Code: Gray (columns and rows) or phase (columns; --steps, --unwrap, --counts; default 3 steps, 1, 2, 4, …, 64).
     #[arg(long, value_enum, default_value = "gray")]
     pub codec: crate::patterns::CodecArg,
+    /// Phase: the unwrapping rule (with its default counts unless --counts).
+    #[arg(long, value_enum, default_value = "ladder")]
+    pub unwrap: crate::patterns::UnwrapArg,
+    /// Phase: fringe counts, increasing (default per --unwrap, as `lumetric patterns`).
+    #[arg(long, value_delimiter = ',')]
+    pub counts: Option<Vec<u32>>,
+    /// Phase: steps per fringe count.
+    #[arg(long, default_value_t = 3)]
+    pub steps: u32,
     /// For --scene qc-reference: the z-stage height, mm.
     #[arg(long, default_value_t = 0.0)]
     pub stage_mm: f64,
@@ -55,6 +64,25 @@ pub struct SimulateArgs {
 
 /// Runs `lumetric simulate`.
 pub fn run(args: &SimulateArgs) -> Result<()> {
+    // Phase flags are checked before anything is made.
+    let phase_counts = match &args.counts {
+        Some(c) => c.clone(),
+        None => args.unwrap.default_counts()?,
+    };
+    if args.steps < 3 {
+        anyhow::bail!("--steps {}: phase shifting needs at least 3 steps", args.steps);
+    }
+    lumetric::limits::check("--steps", u64::from(args.steps), lumetric::limits::Limit::Steps)?;
+    lumetric::limits::check_count("--counts", phase_counts.len(), lumetric::limits::Limit::Steps)?;
+    if args.codec == crate::patterns::CodecArg::Phase {
+        if let Err(e) = lumetric::codec::unwrap::Unwrapper::new(args.unwrap.method(), phase_counts.clone()) {
+            let why = match e {
+                lumetric::codec::DecodeError::Parameter { why, .. } => why,
+                other => other.to_string(),
+            };
+            anyhow::bail!("--counts: {why}");
+        }
+    }
     let inputs: Vec<&std::path::Path> = args.lut.as_deref().into_iter().collect();
     let out = OutDir::new(&args.out, &inputs)?;
     let pb = step("simulating a capture");
@@ -75,7 +103,15 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             (AnyCodec::Gray(c), m)
         }
         crate::patterns::CodecArg::Phase => {
-            let c = PhaseCode::new(pw, ph, Axis::X, 3, exponential_ladder(64)?)?;
+            let c = PhaseCode::with_method(
+                pw,
+                ph,
+                Axis::X,
+                args.steps,
+                args.unwrap.method(),
+                phase_counts,
+                Default::default(),
+            )?;
             let m = Manifest::for_phase(&c, false);
             (AnyCodec::Phase(c), m)
         }
