@@ -72,7 +72,17 @@ fn inconsistent_counts_are_refused_in_the_flags_terms() {
         ("heterodyne", "64", "--counts 64: heterodyne 64: needs at least 2 fringe counts"),
     ] {
         let res = lumetric(&[
-            "patterns", "--codec", "phase", "--axes", "x", "--unwrap", rule, "--counts", counts, "--out", s(&out),
+            "patterns",
+            "--codec",
+            "phase",
+            "--axes",
+            "x",
+            "--unwrap",
+            rule,
+            "--counts",
+            counts,
+            "--out",
+            s(&out),
         ]);
         let err = String::from_utf8_lossy(&res.stderr);
         assert_eq!(res.status.code(), Some(1), "{err}");
@@ -80,7 +90,17 @@ fn inconsistent_counts_are_refused_in_the_flags_terms() {
         assert!(err.contains(want), "{err} lacks {want}");
         assert!(!out.exists());
         let res = lumetric(&[
-            "simulate", "--codec", "phase", "--scene", "small", "--unwrap", rule, "--counts", counts, "--out", s(&out),
+            "simulate",
+            "--codec",
+            "phase",
+            "--scene",
+            "small",
+            "--unwrap",
+            rule,
+            "--counts",
+            counts,
+            "--out",
+            s(&out),
         ]);
         let err = String::from_utf8_lossy(&res.stderr);
         assert_eq!(res.status.code(), Some(1), "{err}");
@@ -95,8 +115,19 @@ fn simulated_heterodyne_and_number_theoretic_captures_decode_to_the_true_columns
         let tmp = tempfile::tempdir().expect("temp");
         let cap = tmp.path().join("cap");
         ok(&lumetric(&[
-            "simulate", "--scene", "small", "--codec", "phase", "--steps", "6", "--unwrap", rule, "--counts", counts,
-            "--out", s(&cap),
+            "simulate",
+            "--scene",
+            "small",
+            "--codec",
+            "phase",
+            "--steps",
+            "6",
+            "--unwrap",
+            rule,
+            "--counts",
+            counts,
+            "--out",
+            s(&cap),
         ]));
         let dec = tmp.path().join("dec");
         ok(&lumetric(&["decode", s(&cap), "--out", s(&dec)]));

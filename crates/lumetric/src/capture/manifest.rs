@@ -38,9 +38,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::codec::gray::{GrayCode, GrayThresholds};
 use crate::codec::phase::{PhaseCode, PhaseConvention, Wave};
+use crate::codec::sinus_cgc::SinusCgc;
 use crate::codec::unwrap::UnwrapMethod;
 use crate::codec::DecodeError;
-use crate::codec::sinus_cgc::SinusCgc;
 use crate::codec::{AnyCodec, Axis, FrameKind};
 
 /// The manifest format version this library reads and writes.
@@ -506,8 +506,8 @@ impl Manifest {
         let axis =
             self.codec.axis.ok_or_else(|| field("axis", "missing, expected \"x\" or \"y\" for a phase capture"))?;
         let steps = self.codec.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps"))?;
-        let (method, convention) = phase_keys(&self.codec)
-            .map_err(|(f, why)| ManifestError::Field { field: format!("codec.{f}"), why })?;
+        let (method, convention) =
+            phase_keys(&self.codec).map_err(|(f, why)| ManifestError::Field { field: format!("codec.{f}"), why })?;
         let (key, counts) = match (&self.codec.ladder, &self.codec.counts) {
             (Some(l), None) => ("ladder", l.clone()),
             (None, Some(c)) => ("counts", c.clone()),
@@ -674,13 +674,16 @@ pub fn check_threshold(v: f32, positive: bool) -> Result<(), String> {
 
 /// The phase keys of a manifest's `[codec]`: the unwrapping rule and the
 /// convention, or `(key, reason)` naming the bad key.
-fn phase_keys(
-    c: &CodecSection,
-) -> Result<(UnwrapMethod, PhaseConvention), (&'static str, String)> {
+fn phase_keys(c: &CodecSection) -> Result<(UnwrapMethod, PhaseConvention), (&'static str, String)> {
     let method = match c.unwrap.as_deref() {
         None => UnwrapMethod::Ladder,
         Some(s) => UnwrapMethod::from_name(s).ok_or_else(|| {
-            ("unwrap", format!("\"{s}\" is not an unwrapping rule, expected \"ladder\", \"heterodyne\" or \"number-theoretic\""))
+            (
+                "unwrap",
+                format!(
+                    "\"{s}\" is not an unwrapping rule, expected \"ladder\", \"heterodyne\" or \"number-theoretic\""
+                ),
+            )
         })?,
     };
     let negative_shift = match c.shift_sign {
@@ -836,18 +839,30 @@ mod tests {
         }
         let codec = PhaseCode::new(1024, 768, Axis::X, 3, vec![1, 8]).unwrap();
         for (keys, want) in [
-            ("unwrap = \"heterodyne\"\ncounts = [59, 64, 71]", "c.toml: codec.counts: heterodyne 59, 64, 71 → 5, 7 → 2: the chain of beats ends at 2 periods"),
-            ("unwrap = \"number-theoretic\"\ncounts = [60, 64, 70]", "c.toml: codec.counts: number-theoretic 60, 64, 70: no two counts are coprime"),
+            (
+                "unwrap = \"heterodyne\"\ncounts = [59, 64, 71]",
+                "c.toml: codec.counts: heterodyne 59, 64, 71 → 5, 7 → 2: the chain of beats ends at 2 periods",
+            ),
+            (
+                "unwrap = \"number-theoretic\"\ncounts = [60, 64, 70]",
+                "c.toml: codec.counts: number-theoretic 60, 64, 70: no two counts are coprime",
+            ),
             ("unwrap = \"hetero\"\ncounts = [59, 64]", "c.toml: codec.unwrap: \"hetero\" is not an unwrapping rule"),
             ("ladder = [20, 30]", "c.toml: codec.ladder: 20, 30: expected it to start at 1 period"),
             ("ladder = [1, 8]\ncounts = [1, 8]", "c.toml: codec.counts: give either ladder or counts, not both"),
             ("unwrap = \"heterodyne\"", "c.toml: codec.counts: missing, expected the fringe counts"),
             ("ladder = [1, 8]\nshift_sign = 2", "c.toml: codec.shift_sign: 2, expected 1 or -1"),
             ("ladder = [1, 8]\nwave = \"square\"", "c.toml: codec.wave: \"square\", expected \"cos\" or \"sin\""),
-            ("ladder = [1, 8]\nspan_px = 500.0", "c.toml: codec.span_px: 500 px does not cover the projector's 1024 px"),
+            (
+                "ladder = [1, 8]\nspan_px = 500.0",
+                "c.toml: codec.span_px: 500 px does not cover the projector's 1024 px",
+            ),
             ("ladder = [1, 8]\nphase_origin_px = nan", "c.toml: codec.phase_origin_px: NaN, expected a finite"),
             ("ladder = [1, 8]\nshifts_deg = [0.0, 90.0]", "c.toml: codec.shifts_deg: 2 shifts for 3 steps"),
-            ("ladder = [1, 8]\nshifts_deg = [0.0, 0.0, 360.0]", "c.toml: codec.shifts_deg: the shifts do not determine the phase"),
+            (
+                "ladder = [1, 8]\nshifts_deg = [0.0, 0.0, 360.0]",
+                "c.toml: codec.shifts_deg: the shifts do not determine the phase",
+            ),
         ] {
             let text = phase_manifest(&codec, keys);
             let e = Manifest::parse(&text, "c.toml").unwrap_err().to_string();

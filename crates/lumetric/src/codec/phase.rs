@@ -143,8 +143,10 @@ impl PhaseFit {
                     .into(),
             ));
         }
-        let c = |i: usize, j: usize| m[(i + 1) % 3][(j + 1) % 3] * m[(i + 2) % 3][(j + 2) % 3]
-            - m[(i + 1) % 3][(j + 2) % 3] * m[(i + 2) % 3][(j + 1) % 3];
+        let c = |i: usize, j: usize| {
+            m[(i + 1) % 3][(j + 1) % 3] * m[(i + 2) % 3][(j + 2) % 3]
+                - m[(i + 1) % 3][(j + 2) % 3] * m[(i + 2) % 3][(j + 1) % 3]
+        };
         // Inverse by cofactors (symmetric matrix).
         let inv: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| c(j, i) / det));
         let weight = |i: usize| -> Vec<f32> {
@@ -1309,8 +1311,7 @@ mod tests {
             (UnwrapMethod::NumberTheoretic, vec![7, 8, 64]),
         ] {
             for conv in &conventions {
-                let codec =
-                    PhaseCode::with_method(1024, 8, Axis::X, 4, method, counts.clone(), conv.clone()).unwrap();
+                let codec = PhaseCode::with_method(1024, 8, Axis::X, 4, method, counts.clone(), conv.clone()).unwrap();
                 let kinds = codec.frames();
                 let (worst, valid) = decode_own_patterns(&codec, &kinds, codec.patterns());
                 assert!(valid >= 1020, "{method:?} {counts:?} {conv:?}: {valid} valid");
@@ -1372,9 +1373,11 @@ mod tests {
         // shifts_deg (which takes the general path): the same maps.
         let fast = PhaseCode::new(512, 8, Axis::X, 4, vec![1, 2, 4, 16]).unwrap();
         let conv = PhaseConvention { shifts_deg: Some(vec![0.0, 90.0, 180.0, 270.0]), ..PhaseConvention::default() };
-        let general = PhaseCode::with_method(512, 8, Axis::X, 4, UnwrapMethod::Ladder, vec![1, 2, 4, 16], conv).unwrap();
+        let general =
+            PhaseCode::with_method(512, 8, Axis::X, 4, UnwrapMethod::Ladder, vec![1, 2, 4, 16], conv).unwrap();
         assert!(fast.fast() && !general.fast());
-        let frames = FrameStack::U8(fast.patterns().iter().map(|p| p.map(|&v| (f32::from(v) * 0.7 + 30.0) as u8)).collect());
+        let frames =
+            FrameStack::U8(fast.patterns().iter().map(|p| p.map(|&v| (f32::from(v) * 0.7 + 30.0) as u8)).collect());
         let a = fast.decode_phase(&frames, &fast.frames()).unwrap();
         let b = general.decode_phase(&frames, &fast.frames()).unwrap();
         assert_eq!(a.status, b.status);
@@ -1414,7 +1417,8 @@ mod tests {
         assert!(e.contains("phase_origin_px: inf, expected a finite"), "{e}");
         let e = mk(PhaseConvention { shifts_deg: Some(vec![0.0, 90.0, 180.0]), ..PhaseConvention::default() });
         assert!(e.contains("shifts_deg: 3 shifts for 4 steps"), "{e}");
-        let e = mk(PhaseConvention { shifts_deg: Some(vec![0.0, 90.0, 180.0, f64::NAN]), ..PhaseConvention::default() });
+        let e =
+            mk(PhaseConvention { shifts_deg: Some(vec![0.0, 90.0, 180.0, f64::NAN]), ..PhaseConvention::default() });
         assert!(e.contains("shifts_deg: NaN is not a usable shift"), "{e}");
     }
 

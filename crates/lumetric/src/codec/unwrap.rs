@@ -551,8 +551,7 @@ mod tests {
             let (mut wrong, mut wrong_passed) = (0, 0);
             for _ in 0..20_000 {
                 let u: f64 = rng.gen_range(0.0..1.0);
-                let noisy: Vec<f64> =
-                    ideal(&counts, u).iter().map(|p| p + amp * gauss(&mut rng)).collect();
+                let noisy: Vec<f64> = ideal(&counts, u).iter().map(|p| p + amp * gauss(&mut rng)).collect();
                 let got = un.unwrap(&noisy);
                 let bad = !got.phase.is_finite() || {
                     let d = (got.phase - TAU * top * u).rem_euclid(TAU * top);
