@@ -137,7 +137,7 @@ impl PhaseFit {
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
         let n = shifts_rad.len() as f64;
         // Equally spaced shifts give det = N³/4; a near-singular set cannot separate φ from A.
-        if !(det.abs() > 1e-6 * n * n * n) {
+        if det.is_nan() || det.abs() <= 1e-6 * n * n * n {
             return Err(bad(
                 "the shifts do not determine the phase (repeated or too close), expected at least 3 distinct shifts"
                     .into(),
@@ -651,7 +651,7 @@ impl PhaseCode {
                                 *s = v.to_f32();
                             }
                             let (phi, b, a) = fit.eval(samples);
-                            low |= !(b >= t.min_modulation);
+                            low |= b.is_nan() || b < t.min_modulation;
                             psi[k] = f64::from(phi) + offsets[k];
                             (b_top, a_top) = (b, a);
                         }
