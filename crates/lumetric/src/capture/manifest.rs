@@ -37,8 +37,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::codec::gray::{GrayCode, GrayThresholds};
-use crate::codec::phase::PhaseCode;
+use crate::codec::phase::{PhaseCode, PhaseConvention, Wave};
 use crate::codec::sinus_cgc::SinusCgc;
+use crate::codec::unwrap::UnwrapMethod;
+use crate::codec::DecodeError;
 use crate::codec::{AnyCodec, Axis, FrameKind};
 
 /// The manifest format version this library reads and writes.
@@ -89,6 +91,27 @@ pub struct CodecSection {
     /// Sinus-cgc: Gray bits over the periods (the complementary bit comes on top).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gray_bits: Option<u32>,
+    /// Phase: the unwrapping rule, `"ladder"` (default), `"heterodyne"` or `"number-theoretic"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unwrap: Option<String>,
+    /// Phase: the fringe counts across the span, increasing (the same as `ladder`; give one of the two).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub counts: Option<Vec<u32>>,
+    /// Phase: `1` (default) for shifts `+2π·step/steps`, `-1` for `−2π·step/steps`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shift_sign: Option<i64>,
+    /// Phase: `"cos"` (default) or `"sin"` fringes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wave: Option<String>,
+    /// Phase: projector coordinate (pixel centres at integers) where φ = 0; default the axis centre.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase_origin_px: Option<f64>,
+    /// Phase: projector px over which the counts are counted (period = span / count); default the axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub span_px: Option<f64>,
+    /// Phase: the shift of each step in degrees, when not `360·step/steps`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shifts_deg: Option<Vec<f64>>,
 }
 
 fn yes() -> bool {
@@ -435,6 +458,11 @@ impl Manifest {
                 return bad(&format!("frame[{i}].file"), format!("\"{}\" is also frame[{j}]", f.file));
             }
         }
+        // Phase: the rule, counts and convention are checked here, so that a bad
+        // key is reported with the file's name.
+        if self.codec.name == "phase" {
+            self.phase_codec()?;
+        }
         Ok(())
     }
 
@@ -478,13 +506,28 @@ impl Manifest {
         let axis =
             self.codec.axis.ok_or_else(|| field("axis", "missing, expected \"x\" or \"y\" for a phase capture"))?;
         let steps = self.codec.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps"))?;
-        let ladder = self
-            .codec
-            .ladder
-            .clone()
-            .ok_or_else(|| field("ladder", "missing, expected the fringe counts, e.g. [1, 2, 4, 8]"))?;
-        let mut codec = PhaseCode::new(w, h, axis, steps, ladder)
-            .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
+        let (method, convention) =
+            phase_keys(&self.codec).map_err(|(f, why)| ManifestError::Field { field: format!("codec.{f}"), why })?;
+        let (key, counts) = match (&self.codec.ladder, &self.codec.counts) {
+            (Some(l), None) => ("ladder", l.clone()),
+            (None, Some(c)) => ("counts", c.clone()),
+            (Some(_), Some(_)) => return Err(field("counts", "give either ladder or counts, not both")),
+            (None, None) if method == UnwrapMethod::Ladder => {
+                return Err(field("ladder", "missing, expected the fringe counts, e.g. [1, 2, 4, 8]"))
+            }
+            (None, None) => return Err(field("counts", "missing, expected the fringe counts, e.g. [59, 64, 70]")),
+        };
+        let mut codec = PhaseCode::with_method(w, h, axis, steps, method, counts, convention).map_err(|e| match e {
+            DecodeError::Parameter { name, why } => {
+                let name = match name {
+                    "ladder" | "counts" => key,
+                    "projector size" => "projector",
+                    other => other,
+                };
+                ManifestError::Field { field: format!("codec.{name}"), why }
+            }
+            other => ManifestError::Field { field: "codec".into(), why: other.to_string() },
+        })?;
         if let Some(d) = self.decode {
             codec.thresholds.min_modulation = d.min_modulation.unwrap_or(codec.thresholds.min_modulation);
             codec.thresholds.max_unwrap_residual_rad =
@@ -502,7 +545,7 @@ impl Manifest {
         m.codec.rows = codec.axis() == Axis::Y;
         m.codec.axis = Some(codec.axis());
         m.codec.steps = Some(codec.steps());
-        m.codec.ladder = Some(codec.ladder().to_vec());
+        write_phase_keys(codec, &mut m.codec);
         m
     }
 
@@ -521,6 +564,13 @@ impl Manifest {
                 ladder: None,
                 period_px: None,
                 gray_bits: None,
+                unwrap: None,
+                counts: None,
+                shift_sign: None,
+                wave: None,
+                phase_origin_px: None,
+                span_px: None,
+                shifts_deg: None,
             },
             camera: None,
             decode: None,
@@ -620,6 +670,59 @@ pub fn check_threshold(v: f32, positive: bool) -> Result<(), String> {
     Ok(())
 }
 
+// ---- Phase keys of [codec] (unwrapping rule and convention) ----
+
+/// The phase keys of a manifest's `[codec]`: the unwrapping rule and the
+/// convention, or `(key, reason)` naming the bad key.
+fn phase_keys(c: &CodecSection) -> Result<(UnwrapMethod, PhaseConvention), (&'static str, String)> {
+    let method = match c.unwrap.as_deref() {
+        None => UnwrapMethod::Ladder,
+        Some(s) => UnwrapMethod::from_name(s).ok_or_else(|| {
+            (
+                "unwrap",
+                format!(
+                    "\"{s}\" is not an unwrapping rule, expected \"ladder\", \"heterodyne\" or \"number-theoretic\""
+                ),
+            )
+        })?,
+    };
+    let negative_shift = match c.shift_sign {
+        None | Some(1) => false,
+        Some(-1) => true,
+        Some(v) => return Err(("shift_sign", format!("{v}, expected 1 or -1"))),
+    };
+    let wave = match c.wave.as_deref() {
+        None | Some("cos") => Wave::Cos,
+        Some("sin") => Wave::Sin,
+        Some(s) => return Err(("wave", format!("\"{s}\", expected \"cos\" or \"sin\""))),
+    };
+    let convention = PhaseConvention {
+        negative_shift,
+        wave,
+        origin_px: c.phase_origin_px,
+        span_px: c.span_px,
+        shifts_deg: c.shifts_deg.clone(),
+    };
+    Ok((method, convention))
+}
+
+/// Writes a codec's rule, counts and convention into a manifest's `[codec]`
+/// (`ladder = [...]` for a ladder, `unwrap` and `counts` otherwise; defaults left out).
+fn write_phase_keys(codec: &PhaseCode, c: &mut CodecSection) {
+    if codec.method() == UnwrapMethod::Ladder {
+        c.ladder = Some(codec.ladder().to_vec());
+    } else {
+        c.unwrap = Some(codec.method().name().into());
+        c.counts = Some(codec.ladder().to_vec());
+    }
+    let conv = codec.convention();
+    c.shift_sign = conv.negative_shift.then_some(-1);
+    c.wave = (conv.wave != Wave::Cos).then(|| conv.wave.name().into());
+    c.phase_origin_px = conv.origin_px;
+    c.span_px = conv.span_px;
+    c.shifts_deg = conv.shifts_deg.clone();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -700,5 +803,71 @@ mod tests {
         assert_eq!(m.kinds().unwrap()[0], FrameKind::Gray { axis: Axis::X, bit: 9, inverse: false });
         assert_eq!(m.kinds().unwrap()[41], FrameKind::Black);
         assert!(l.manifest(&files[..41]).unwrap_err().to_string().contains("needs 42 frames, the folder has 41"));
+    }
+    /// A phase manifest head with `keys` in `[codec]` and the frames of `codec`.
+    fn phase_manifest(codec: &PhaseCode, keys: &str) -> String {
+        let mut m = Manifest::for_phase(codec, false);
+        m.codec.ladder = None;
+        m.codec.counts = None;
+        m.codec.unwrap = None;
+        let text = m.to_toml_string();
+        text.replacen("[codec]\n", &format!("[codec]\n{keys}\n"), 1)
+    }
+
+    #[test]
+    fn phase_rules_and_conventions_round_trip_and_bad_keys_are_named() {
+        use crate::codec::phase::PhaseConvention;
+        let conv = PhaseConvention {
+            negative_shift: true,
+            wave: Wave::Sin,
+            origin_px: Some(0.0),
+            span_px: Some(1056.0),
+            shifts_deg: Some(vec![0.0, -90.5, -180.0, -270.0]),
+        };
+        for (method, counts) in [
+            (UnwrapMethod::Heterodyne, vec![59, 64, 70]),
+            (UnwrapMethod::NumberTheoretic, vec![32, 33]),
+            (UnwrapMethod::Ladder, vec![1, 8, 64]),
+        ] {
+            let codec = PhaseCode::with_method(1024, 768, Axis::X, 4, method, counts, conv.clone()).unwrap();
+            let m = Manifest::for_phase(&codec, true);
+            let text = m.to_toml_string();
+            let back = Manifest::parse(&text, "capture.toml").unwrap();
+            assert_eq!(back, m);
+            assert_eq!(back.phase_codec().unwrap(), codec);
+            assert_eq!(text.contains("ladder = "), method == UnwrapMethod::Ladder, "{text}");
+        }
+        let codec = PhaseCode::new(1024, 768, Axis::X, 3, vec![1, 8]).unwrap();
+        for (keys, want) in [
+            (
+                "unwrap = \"heterodyne\"\ncounts = [59, 64, 71]",
+                "c.toml: codec.counts: heterodyne 59, 64, 71 → 5, 7 → 2: the chain of beats ends at 2 periods",
+            ),
+            (
+                "unwrap = \"number-theoretic\"\ncounts = [60, 64, 70]",
+                "c.toml: codec.counts: number-theoretic 60, 64, 70: no two counts are coprime",
+            ),
+            ("unwrap = \"hetero\"\ncounts = [59, 64]", "c.toml: codec.unwrap: \"hetero\" is not an unwrapping rule"),
+            ("ladder = [20, 30]", "c.toml: codec.ladder: 20, 30: expected it to start at 1 period"),
+            ("ladder = [1, 8]\ncounts = [1, 8]", "c.toml: codec.counts: give either ladder or counts, not both"),
+            ("unwrap = \"heterodyne\"", "c.toml: codec.counts: missing, expected the fringe counts"),
+            ("ladder = [1, 8]\nshift_sign = 2", "c.toml: codec.shift_sign: 2, expected 1 or -1"),
+            ("ladder = [1, 8]\nwave = \"square\"", "c.toml: codec.wave: \"square\", expected \"cos\" or \"sin\""),
+            (
+                "ladder = [1, 8]\nspan_px = 500.0",
+                "c.toml: codec.span_px: 500 px does not cover the projector's 1024 px",
+            ),
+            ("ladder = [1, 8]\nphase_origin_px = nan", "c.toml: codec.phase_origin_px: NaN, expected a finite"),
+            ("ladder = [1, 8]\nshifts_deg = [0.0, 90.0]", "c.toml: codec.shifts_deg: 2 shifts for 3 steps"),
+            (
+                "ladder = [1, 8]\nshifts_deg = [0.0, 0.0, 360.0]",
+                "c.toml: codec.shifts_deg: the shifts do not determine the phase",
+            ),
+        ] {
+            let text = phase_manifest(&codec, keys);
+            let e = Manifest::parse(&text, "c.toml").unwrap_err().to_string();
+            assert!(e.starts_with(want), "{e}\n  lacks {want}");
+            assert!(!e.contains('\n') && e.len() < 300, "{e}");
+        }
     }
 }
