@@ -98,9 +98,9 @@ fn configured_codec(capture: &Capture, flags: Flags) -> Result<AnyCodec> {
             c.thresholds.min_modulation = modulation.unwrap_or(c.thresholds.min_modulation);
             AnyCodec::Phase(c)
         }
-        AnyCodec::SinusCgc(mut c) => {
+        AnyCodec::Hybrid(mut c) => {
             c.thresholds.min_modulation = modulation.unwrap_or(c.thresholds.min_modulation);
-            AnyCodec::SinusCgc(c)
+            AnyCodec::Hybrid(c)
         }
     })
 }

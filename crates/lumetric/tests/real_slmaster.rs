@@ -105,18 +105,18 @@ fn real_slmaster_hybrid_decode_triangulates_the_relief() {
         }
     }
     let (x0, x1) = (best.0, best.1 - 1);
-    let (a, b) = (maps.proj_x[(x0, row)], maps.proj_x[(x1, row)]);
+    let (a, b) = (maps.coord[(x0, row)], maps.coord[(x1, row)]);
     let slope = (b - a) / (x1 - x0) as f32;
     println!(
         "row {row}: longest valid run x {x0}..={x1}, x_p from {a:.1} to {b:.1} ({slope:.3} projector px per camera px)"
     );
     assert!(x1 - x0 > 200 && (1.2..1.8).contains(&slope), "run {x0}..{x1}, slope {slope}");
-    let rising = (x0..x1).filter(|&x| maps.proj_x[(x + 1, row)] > maps.proj_x[(x, row)]).count();
+    let rising = (x0..x1).filter(|&x| maps.coord[(x + 1, row)] > maps.coord[(x, row)]).count();
     assert!(rising as f64 > 0.95 * (x1 - x0) as f64, "x_p rises at {rising} of {} steps", x1 - x0);
 
     // Fringe-order jumps: a valid pixel whose x_p differs from a valid right or
     // lower neighbour by more than half a period.
-    let px = maps.proj_x.as_slice();
+    let px = maps.coord.as_slice();
     let half = codec.period_px() as f32 / 2.0;
     let mut jumps = 0usize;
     for y in 0..h {

@@ -37,8 +37,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::codec::gray::{GrayCode, GrayThresholds};
+use crate::codec::hybrid::{HybridCode, HybridParams};
 use crate::codec::phase::PhaseCode;
-use crate::codec::sinus_cgc::SinusCgc;
 use crate::codec::{AnyCodec, Axis, FrameKind};
 
 /// The manifest format version this library reads and writes.
@@ -87,8 +87,20 @@ pub struct CodecSection {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub period_px: Option<u32>,
     /// Sinus-cgc: Gray bits over the periods (the complementary bit comes on top).
+    /// Hybrid: Gray bits over the blocks, per coded axis (default: just enough).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gray_bits: Option<u32>,
+    // -- Gray blocks and the hybrid's phase conventions (docs/capture-manifest.md).
+    /// Gray: width of a code block in projector px (default 1). Hybrid: width of
+    /// a Gray block, dividing `period_px` (default `period_px`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub block_px: Option<u32>,
+    /// Hybrid: the sign of the phase shift, 1 or -1 (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shift_sign: Option<i32>,
+    /// Hybrid: the projector coordinate where the phase is −π (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase_origin_px: Option<f64>,
 }
 
 fn yes() -> bool {
@@ -304,7 +316,7 @@ impl Layout {
     pub fn kinds(&self) -> Vec<FrameKind> {
         match *self {
             Layout::OpenCvGrayCode { width, height } => GrayCode::opencv_layout(width, height),
-            Layout::SlmasterSinusCgc => SinusCgc::slmaster().layout_kinds(),
+            Layout::SlmasterSinusCgc => HybridCode::slmaster().layout_kinds(),
         }
     }
 
@@ -323,16 +335,7 @@ impl Layout {
         }
         let mut m = match *self {
             Layout::OpenCvGrayCode { width, height } => Manifest::for_kinds((width, height), "gray", &kinds, false),
-            Layout::SlmasterSinusCgc => {
-                let c = SinusCgc::slmaster();
-                let mut m = Manifest::for_kinds(crate::codec::Codec::projector_size(&c), "sinus-cgc", &kinds, false);
-                m.codec.rows = false;
-                m.codec.axis = Some(Axis::X);
-                m.codec.steps = Some(c.steps());
-                m.codec.period_px = Some(c.period_px());
-                m.codec.gray_bits = Some(c.gray_bits());
-                m
-            }
+            Layout::SlmasterSinusCgc => Manifest::for_hybrid(&HybridCode::slmaster(), false),
         };
         for (entry, f) in m.frames.iter_mut().zip(files) {
             entry.file = f.clone();
@@ -349,6 +352,7 @@ impl Manifest {
         let mut m = Self::for_kinds(crate::codec::Codec::projector_size(codec), "gray", kinds, with_patterns);
         m.codec.columns = has_axis(Axis::X);
         m.codec.rows = has_axis(Axis::Y);
+        m.codec.block_px = (codec.block_px() != 1).then_some(codec.block_px());
         m
     }
 
@@ -380,12 +384,16 @@ impl Manifest {
         if self.version != MANIFEST_VERSION {
             return bad("version", format!("{} is not supported, expected {MANIFEST_VERSION}", self.version));
         }
-        if !["gray", "phase", "sinus-cgc"].contains(&self.codec.name.as_str()) {
+        if !["gray", "phase", "hybrid", "sinus-cgc"].contains(&self.codec.name.as_str()) {
             return bad(
                 "codec.name",
-                format!("\"{}\" is not a known codec, expected \"gray\", \"phase\" or \"sinus-cgc\"", self.codec.name),
+                format!(
+                    "\"{}\" is not a known codec, expected \"gray\", \"phase\", \"hybrid\" or \"sinus-cgc\"",
+                    self.codec.name
+                ),
             );
         }
+        self.validate_hybrid_keys()?;
         let [w, h] = self.codec.projector;
         if w == 0 || h == 0 || w > 65536 || h > 65536 {
             return bad("codec.projector", format!("{w}x{h}, expected 1..=65536 in each direction"));
@@ -401,10 +409,10 @@ impl Manifest {
         let mut seen = std::collections::HashMap::new();
         for (i, f) in self.frames.iter().enumerate() {
             let kind = f.frame_kind(i)?;
-            let mixed = self.codec.name == "sinus-cgc";
+            let mixed = self.codec.name == "sinus-cgc" || self.codec.name == "hybrid";
             if let (FrameKind::Gray { axis, bit, .. }, false) = (kind, mixed) {
                 let size = if axis == Axis::X { w } else { h };
-                let n = crate::codec::gray::bits_for(size);
+                let n = crate::codec::gray::bits_for(size.div_ceil(self.codec.block_px.unwrap_or(1).max(1)));
                 if bit >= n {
                     return bad(
                         &format!("frame[{i}].bit"),
@@ -447,26 +455,7 @@ impl Manifest {
     pub fn codec(&self) -> Result<AnyCodec, ManifestError> {
         match self.codec.name.as_str() {
             "phase" => Ok(AnyCodec::Phase(self.phase_codec()?)),
-            "sinus-cgc" => {
-                let [w, h] = self.codec.projector;
-                let field = |f: &str, why: &str| ManifestError::Field { field: format!("codec.{f}"), why: why.into() };
-                let period = self
-                    .codec
-                    .period_px
-                    .ok_or_else(|| field("period_px", "missing, expected the fringe period in projector px"))?;
-                let steps =
-                    self.codec.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps"))?;
-                let bits = self
-                    .codec
-                    .gray_bits
-                    .ok_or_else(|| field("gray_bits", "missing, expected the Gray bits over the periods"))?;
-                let mut c = SinusCgc::new(w, h, period, steps, bits)
-                    .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
-                if let Some(m) = self.decode.and_then(|d| d.min_modulation) {
-                    c.thresholds.min_modulation = m;
-                }
-                Ok(AnyCodec::SinusCgc(c))
-            }
+            "hybrid" | "sinus-cgc" => Ok(AnyCodec::Hybrid(self.hybrid_codec()?)),
             _ => Ok(AnyCodec::Gray(self.gray_codec()?)),
         }
     }
@@ -521,6 +510,9 @@ impl Manifest {
                 ladder: None,
                 period_px: None,
                 gray_bits: None,
+                block_px: None,
+                shift_sign: None,
+                phase_origin_px: None,
             },
             camera: None,
             decode: None,
@@ -542,7 +534,9 @@ impl Manifest {
     pub fn gray_codec(&self) -> Result<GrayCode, ManifestError> {
         let [w, h] = self.codec.projector;
         let mut codec = GrayCode::with_axes(w, h, self.codec.columns, self.codec.rows)
+            .and_then(|c| c.with_block_px(self.codec.block_px.unwrap_or(1)))
             .map_err(|e| ManifestError::Field { field: "codec".into(), why: e.to_string() })?;
+        self.refuse_unused(|k| codec.unused_reason(k))?;
         let mut t = GrayThresholds::default();
         if let Some(d) = self.decode {
             t.shadow = d.shadow.unwrap_or(t.shadow);
@@ -557,6 +551,146 @@ impl Manifest {
     #[must_use]
     pub fn to_toml_string(&self) -> String {
         toml::to_string(self).unwrap_or_default()
+    }
+}
+
+// -- The hybrid codec and Gray blocks in capture.toml (docs/capture-manifest.md).
+impl Manifest {
+    /// Keys that only some codecs take, and the hybrid's numbers, checked in
+    /// the manifest's own terms.
+    fn validate_hybrid_keys(&self) -> Result<(), ManifestError> {
+        let c = &self.codec;
+        let bad = |field: &str, why: String| Err(ManifestError::Field { field: format!("codec.{field}"), why });
+        let name = c.name.as_str();
+        let hybrid = name == "hybrid" || name == "sinus-cgc";
+        let only = |field: &str, present: bool, codecs: &str| {
+            if present {
+                bad(field, format!("not allowed for name = \"{name}\" (only for {codecs})"))
+            } else {
+                Ok(())
+            }
+        };
+        if !hybrid {
+            only("shift_sign", c.shift_sign.is_some(), "\"hybrid\"")?;
+            only("phase_origin_px", c.phase_origin_px.is_some(), "\"hybrid\"")?;
+            if name != "phase" {
+                only("period_px", c.period_px.is_some(), "\"hybrid\"")?;
+            }
+            if name == "phase" {
+                only("block_px", c.block_px.is_some(), "\"gray\" and \"hybrid\"")?;
+            }
+        }
+        if hybrid {
+            only("ladder", c.ladder.is_some(), "\"phase\"")?;
+        }
+        if name == "sinus-cgc" {
+            only("block_px", c.block_px.is_some(), "\"gray\" and \"hybrid\"; sinus-cgc blocks are period_px / 2")?;
+        }
+        if let Some(s) = c.shift_sign.filter(|s| *s != 1 && *s != -1) {
+            return bad("shift_sign", format!("{s}, expected 1 or -1"));
+        }
+        if let Some(o) = c.phase_origin_px.filter(|o| !o.is_finite()) {
+            return bad("phase_origin_px", format!("{o} is not a number, expected a projector coordinate in px"));
+        }
+        if c.block_px == Some(0) {
+            return bad("block_px", "0, expected a block width of at least 1 projector px".into());
+        }
+        if c.period_px == Some(0) {
+            return bad("period_px", "0, expected a fringe period of at least 2 projector px".into());
+        }
+        Ok(())
+    }
+
+    /// Refuses a frame that the manifest's codec does not use, naming it.
+    fn refuse_unused(&self, why: impl Fn(&FrameKind) -> Option<String>) -> Result<(), ManifestError> {
+        for (i, k) in self.kinds()?.iter().enumerate() {
+            if let Some(why) = why(k) {
+                return Err(ManifestError::Field {
+                    field: format!("frame[{i}]"),
+                    why: format!("a {} frame, which this codec does not use: {why}", k.describe()),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The hybrid codec this manifest describes (`name = "hybrid"`, or its alias
+    /// `"sinus-cgc"`: columns, blocks of half a period, `gray_bits` over the
+    /// periods), with its thresholds.
+    pub fn hybrid_codec(&self) -> Result<HybridCode, ManifestError> {
+        let c = &self.codec;
+        let [w, h] = c.projector;
+        let field = |f: &str, why: String| ManifestError::Field { field: format!("codec.{f}"), why };
+        let period = c
+            .period_px
+            .ok_or_else(|| field("period_px", "missing, expected the fringe period in projector px".into()))?;
+        let steps =
+            c.steps.ok_or_else(|| field("steps", "missing, expected the number of phase steps (at least 3)".into()))?;
+        let legacy = c.name == "sinus-cgc";
+        let (columns, rows) = match c.axis {
+            Some(a) => (a == Axis::X, a == Axis::Y),
+            None if legacy => (true, false),
+            None => (c.columns, c.rows),
+        };
+        let gray_bits = if legacy {
+            let bits = c
+                .gray_bits
+                .ok_or_else(|| field("gray_bits", "missing, expected the Gray bits over the periods".into()))?;
+            Some(bits.saturating_add(1))
+        } else {
+            c.gray_bits
+        };
+        let block_px = if legacy {
+            if period % 2 != 0 {
+                return Err(field(
+                    "period_px",
+                    format!("{period}, expected an even period (sinus-cgc blocks are half a period)"),
+                ));
+            }
+            period / 2
+        } else {
+            c.block_px.unwrap_or(period)
+        };
+        let kinds = self.kinds()?;
+        let params = HybridParams {
+            width: w,
+            height: h,
+            columns,
+            rows,
+            period_px: period,
+            steps,
+            block_px,
+            gray_bits,
+            inverse: kinds.iter().any(|k| matches!(k, FrameKind::Gray { inverse: true, .. })),
+            shift_sign: c.shift_sign.unwrap_or(1),
+            phase_origin_px: c.phase_origin_px.unwrap_or(0.0),
+        };
+        let mut codec = HybridCode::new(params).map_err(|e| match e {
+            crate::codec::DecodeError::Parameter { name, why } => field(name, why),
+            other => ManifestError::Field { field: "codec".into(), why: other.to_string() },
+        })?;
+        if let Some(m) = self.decode.and_then(|d| d.min_modulation) {
+            codec.thresholds.min_modulation = m;
+        }
+        self.refuse_unused(|k| codec.unused_reason(k))?;
+        Ok(codec)
+    }
+
+    /// A manifest for a hybrid codec's frames named `frame_NN.png`, with patterns `pattern_NN.png`.
+    #[must_use]
+    pub fn for_hybrid(codec: &HybridCode, with_patterns: bool) -> Self {
+        let kinds = crate::codec::Codec::frames(codec);
+        let p = codec.params();
+        let mut m = Self::for_kinds((p.width, p.height), "hybrid", &kinds, with_patterns);
+        m.codec.columns = p.columns;
+        m.codec.rows = p.rows;
+        m.codec.steps = Some(p.steps);
+        m.codec.period_px = Some(p.period_px);
+        m.codec.block_px = Some(p.block_px);
+        m.codec.gray_bits = p.gray_bits;
+        m.codec.shift_sign = (p.shift_sign != 1).then_some(p.shift_sign);
+        m.codec.phase_origin_px = (p.phase_origin_px != 0.0).then_some(p.phase_origin_px);
+        m
     }
 }
 

@@ -27,6 +27,21 @@
 //!
 //! The thresholds are in grey levels of the frames as stored (for 16-bit
 //! frames, set them to the sensor's scale).
+//!
+//! # Blocks of k projector pixels
+//!
+//! With [`GrayCode::with_block_px`] `k > 1` (OpenCV's `graycode_step`, used
+//! against moiré), the code counts blocks of `k` pixels: block `v = ⌊x/k⌋`,
+//! `⌈⌈W/k⌉⌉` blocks, `⌈log2 ⌈W/k⌉⌉` bits. A decoded block is reported as its
+//! centre in lumetric's pixel-centre convention, `x = k·v + (k − 1)/2` (for
+//! a partial last block, the centre of its pixels inside the projector), so
+//! `k = 1` gives the column itself.
+//!
+//! # Frames a capture lists
+//!
+//! Every frame must be one the codec uses (white, black, its bits and their
+//! inverses, once each); any other is refused ([`DecodeError::Unused`],
+//! [`DecodeError::Duplicate`]) rather than skipped.
 
 use rayon::prelude::*;
 
@@ -88,6 +103,8 @@ pub struct GrayCode {
     height: u32,
     columns: bool,
     rows: bool,
+    /// Width (and height) of a code block, projector pixels (1: every pixel).
+    block_px: u32,
     /// Decoding thresholds.
     pub thresholds: GrayThresholds,
 }
@@ -112,16 +129,73 @@ impl GrayCode {
                 why: "neither columns nor rows, expected at least one".into(),
             });
         }
-        Ok(Self { width, height, columns, rows, thresholds: GrayThresholds::default() })
+        Ok(Self { width, height, columns, rows, block_px: 1, thresholds: GrayThresholds::default() })
+    }
+
+    /// Codes blocks of `block_px` × `block_px` projector pixels (see the module
+    /// docs); 1 is every pixel, at most the larger projector side.
+    pub fn with_block_px(mut self, block_px: u32) -> Result<Self, DecodeError> {
+        let side = self.width.max(self.height);
+        if block_px == 0 || block_px > side {
+            return Err(DecodeError::Parameter {
+                name: "block_px",
+                why: format!("{block_px}, expected 1..={side} projector px per Gray block"),
+            });
+        }
+        self.block_px = block_px;
+        Ok(self)
+    }
+
+    /// Width of a code block, projector pixels.
+    #[must_use]
+    pub fn block_px(&self) -> u32 {
+        self.block_px
+    }
+
+    /// Blocks along an axis, `⌈size/block_px⌉`.
+    #[must_use]
+    pub fn blocks(&self, axis: Axis) -> u32 {
+        match axis {
+            Axis::X => self.width,
+            Axis::Y => self.height,
+        }
+        .div_ceil(self.block_px)
     }
 
     /// Number of bits for an axis.
     #[must_use]
     pub fn bits(&self, axis: Axis) -> u32 {
-        bits_for(match axis {
-            Axis::X => self.width,
-            Axis::Y => self.height,
-        })
+        bits_for(self.blocks(axis))
+    }
+
+    /// Whether the codec codes an axis.
+    #[must_use]
+    pub fn codes(&self, axis: Axis) -> bool {
+        match axis {
+            Axis::X => self.columns,
+            Axis::Y => self.rows,
+        }
+    }
+
+    /// Why a frame kind is not one of this codec's frames (`None` when it is).
+    #[must_use]
+    pub fn unused_reason(&self, kind: &FrameKind) -> Option<String> {
+        match *kind {
+            FrameKind::White | FrameKind::Black => None,
+            FrameKind::Phase { .. } => Some("a Gray-code capture has no phase frames".into()),
+            FrameKind::Gray { axis, .. } if !self.codes(axis) => {
+                Some(format!("the codec does not code {}", if axis == Axis::X { "columns (x)" } else { "rows (y)" }))
+            }
+            FrameKind::Gray { axis, bit, .. } => (bit >= self.bits(axis)).then(|| {
+                format!(
+                    "the Gray code along {} has bits 0..{} ({} blocks of {} px)",
+                    axis.name(),
+                    self.bits(axis),
+                    self.blocks(axis),
+                    self.block_px
+                )
+            }),
+        }
     }
 
     fn axes(&self) -> impl Iterator<Item = Axis> {
@@ -138,8 +212,14 @@ impl GrayCode {
     ) -> Result<(), DecodeError> {
         let plan = Plan::new(self, kinds, frames.len())?;
         match frames {
-            FrameStack::U8(f) => decode_stack(self, &plan, f, 255, out),
-            FrameStack::U16(f) => decode_stack(self, &plan, f, 65535, out),
+            FrameStack::U8(f) => {
+                super::phase::one_size(f)?;
+                decode_stack(self, &plan, f, 255, out);
+            }
+            FrameStack::U16(f) => {
+                super::phase::one_size(f)?;
+                decode_stack(self, &plan, f, 65535, out);
+            }
         }
         Ok(())
     }
@@ -184,8 +264,28 @@ impl Codec for GrayCode {
         kinds
     }
 
+    /// White, black and Gray frames; a Gray bit of blocks of `k` pixels is
+    /// white where bit `bit` of `gray(⌊x/k⌋)` is 1.
     fn pattern(&self, kind: &FrameKind) -> Image<u8> {
-        super::render_pattern(kind, self.width, self.height)
+        match *kind {
+            FrameKind::Gray { axis, bit, inverse } if self.block_px > 1 => {
+                let k = self.block_px;
+                let level = |v: usize| {
+                    let v = u32::try_from(v).unwrap_or(u32::MAX);
+                    if ((gray_encode(v / k) >> bit) & 1 == 1) != inverse {
+                        255
+                    } else {
+                        0
+                    }
+                };
+                let (w, h) = (self.width as usize, self.height as usize);
+                match axis {
+                    Axis::X => Image::from_fn(w, h, |x, _| level(x)),
+                    Axis::Y => Image::from_fn(w, h, |_, y| level(y)),
+                }
+            }
+            _ => super::render_pattern(kind, self.width, self.height),
+        }
     }
 
     fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError> {
@@ -209,6 +309,12 @@ impl Plan {
     fn new(codec: &GrayCode, kinds: &[FrameKind], n_frames: usize) -> Result<Plan, DecodeError> {
         if kinds.len() != n_frames {
             return Err(DecodeError::FrameCount { got: n_frames, want: kinds.len() });
+        }
+        super::refuse_duplicates(kinds)?;
+        for (index, k) in kinds.iter().enumerate() {
+            if let Some(why) = codec.unused_reason(k) {
+                return Err(DecodeError::Unused { index, what: k.describe(), why });
+            }
         }
         let find = |k: FrameKind| kinds.iter().position(|&q| q == k);
         let white = find(FrameKind::White).ok_or(DecodeError::MissingFrame { what: "white".into() })?;
@@ -395,7 +501,7 @@ fn decode_stack<T: Sample>(
         .zip(out.quality.as_mut_slice().par_chunks_mut(band).zip(out.texture.as_mut_slice().par_chunks_mut(band)))
         .enumerate()
         .for_each(|(bi, (((ox, oy), os), (oq, ot)))| {
-            let job = Band { frames, plan, t: &t, max_value, size, start: bi * band };
+            let job = Band { frames, plan, t: &t, max_value, size, block: codec.block_px, start: bi * band };
             let out = RowOut { proj_x: ox, proj_y: oy, status: os, quality: oq, texture: ot };
             decode_band_dispatch(&job, out);
         });
@@ -408,6 +514,8 @@ struct Band<'a, T> {
     t: &'a GrayThresholds,
     max_value: i32,
     size: (u32, u32),
+    /// Gray block width, projector pixels.
+    block: u32,
     /// First pixel of the band in row-major order.
     start: usize,
 }
@@ -458,6 +566,7 @@ fn decode_band<T: Sample>(job: &Band<'_, T>, out: RowOut<'_>) {
         job.t,
         job.max_value,
         job.size,
+        job.block,
         out,
     );
 }
@@ -503,7 +612,14 @@ fn gray_decode16(g: u16) -> u16 {
 /// Each pass is a branch-free loop over the band so that it vectorises; the
 /// per-pixel rules are those of [`decode_pixel_oracle`], which a test checks.
 #[inline(always)]
-fn finish_row<T: Sample>(inp: FinishRow<'_, T>, t: &GrayThresholds, max_value: i32, size: (u32, u32), out: RowOut<'_>) {
+fn finish_row<T: Sample>(
+    inp: FinishRow<'_, T>,
+    t: &GrayThresholds,
+    max_value: i32,
+    size: (u32, u32),
+    block: u32,
+    out: RowOut<'_>,
+) {
     let RowOut { proj_x, proj_y, status, quality, texture } = out;
     let n = status.len();
     let (white, black, margin) = (&inp.white[..n], &inp.black[..n], &inp.margin[..n]);
@@ -531,7 +647,7 @@ fn finish_row<T: Sample>(inp: FinishRow<'_, T>, t: &GrayThresholds, max_value: i
             }
         }
     }
-    for (code, limit) in [(inp.code_x, size.0), (inp.code_y, size.1)] {
+    for (code, limit) in [(inp.code_x, size.0.div_ceil(block)), (inp.code_y, size.1.div_ceil(block))] {
         if let Some(code) = code {
             let code = &code[..n];
             // A 65536-wide axis uses every 16-bit code: nothing is out of range.
@@ -543,11 +659,17 @@ fn finish_row<T: Sample>(inp: FinishRow<'_, T>, t: &GrayThresholds, max_value: i
             }
         }
     }
-    for (code, o) in [(inp.code_x, proj_x), (inp.code_y, proj_y)] {
+    // Block v is reported at its centre k·v + (k − 1)/2, a partial last block
+    // at the centre of its pixels inside the projector (k = 1: v itself).
+    let k = block as f32;
+    let centre = (k - 1.0) / 2.0;
+    for ((code, o), axis_size) in [(inp.code_x, proj_x), (inp.code_y, proj_y)].into_iter().zip([size.0, size.1]) {
         if let (Some(code), Some(o)) = (code, o) {
             let (code, o) = (&code[..n], &mut o[..n]);
+            let last = axis_size.div_ceil(block).saturating_sub(1);
+            let max_centre = (f64::from(block) * f64::from(last) + f64::from(axis_size) - 1.0) as f32 / 2.0;
             for i in 0..n {
-                let v = f32::from(gray_decode16(code[i]));
+                let v = (f32::from(gray_decode16(code[i])) * k + centre).min(max_centre);
                 o[i] = if status[i] == Status::Valid as u8 { v } else { f32::NAN };
             }
         }
@@ -729,7 +851,12 @@ mod tests {
         assert_eq!(e, DecodeError::FrameCount { got: 3, want: kinds.len() });
         let no_black: Vec<FrameKind> =
             kinds.iter().map(|k| if *k == FrameKind::Black { FrameKind::White } else { *k }).collect();
-        let e = codec.decode(&FrameStack::U8(frames), &no_black).unwrap_err();
-        assert_eq!(e.to_string(), "the capture has no black frame");
+        let e = codec.decode(&FrameStack::U8(frames.clone()), &no_black).unwrap_err();
+        assert_eq!(e.to_string(), "frame[1] is a white frame, as frame[0] is; each frame kind is listed once");
+        let e = codec.decode(
+            &FrameStack::U8(frames[..1].iter().chain(&frames[2..]).cloned().collect()),
+            &[&kinds[..1], &kinds[2..]].concat(),
+        );
+        assert_eq!(e.unwrap_err().to_string(), "the capture has no black frame");
     }
 }

@@ -4,6 +4,7 @@
 //! Everything after decoding (triangulation, clouds, heights) is codec-independent.
 
 pub mod gray;
+pub mod hybrid;
 pub mod phase;
 pub mod sinus_cgc;
 
@@ -208,9 +209,43 @@ pub enum DecodeError {
         /// What is wrong and what was expected.
         why: String,
     },
+    /// The capture lists a frame that the codec does not use: refused rather
+    /// than skipped, so that a frame described wrongly is never silently lost.
+    #[error("frame[{index}] is a {what} frame, which this codec does not use: {why}")]
+    Unused {
+        /// The frame's index in the capture.
+        index: usize,
+        /// What the frame is, e.g. "gray x bit 6".
+        what: String,
+        /// Why the codec does not use it.
+        why: String,
+    },
+    /// Two frames of the capture are the same kind.
+    #[error("frame[{second}] is a {what} frame, as frame[{first}] is; each frame kind is listed once")]
+    Duplicate {
+        /// The first frame of the kind.
+        first: usize,
+        /// The second one.
+        second: usize,
+        /// What the frames are.
+        what: String,
+    },
     /// A count over the limits policy (e.g. phase steps).
     #[error(transparent)]
     Limit(#[from] crate::limits::LimitError),
+}
+
+/// Refuses a capture that lists one frame kind twice ([`DecodeError::Duplicate`]).
+pub fn refuse_duplicates(kinds: &[FrameKind]) -> Result<(), DecodeError> {
+    let mut seen = std::collections::HashMap::new();
+    for (second, k) in kinds.iter().enumerate() {
+        let what = k.describe();
+        if let Some(&first) = seen.get(&what) {
+            return Err(DecodeError::Duplicate { first, second, what });
+        }
+        seen.insert(what, second);
+    }
+    Ok(())
 }
 
 /// Renders the 8-bit projector image of any frame kind for a `width` × `height`
@@ -265,8 +300,8 @@ pub enum AnyCodec {
     Gray(gray::GrayCode),
     /// N-step phase shifting with temporal unwrapping.
     Phase(phase::PhaseCode),
-    /// Phase shifting with complementary Gray-code fringe orders (SLMaster).
-    SinusCgc(sinus_cgc::SinusCgc),
+    /// Gray code + phase shifting (SLMaster's complementary Gray code among its presets).
+    Hybrid(hybrid::HybridCode),
 }
 
 impl AnyCodec {
@@ -274,7 +309,7 @@ impl AnyCodec {
         match self {
             AnyCodec::Gray(c) => c,
             AnyCodec::Phase(c) => c,
-            AnyCodec::SinusCgc(c) => c,
+            AnyCodec::Hybrid(c) => c,
         }
     }
 }

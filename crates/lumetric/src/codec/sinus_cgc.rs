@@ -1,471 +1,107 @@
-//! Sinusoidal phase shifting with a complementary Gray code (SLMaster's
-//! "SinusCompleGrayCode"): N-step fringes of one pitch, unwrapped by a Gray
-//! code of the fringe periods plus one extra bit of half-period blocks.
+//! SLMaster's "SinusCompleGrayCode" as a preset of the general
+//! [`super::hybrid::HybridCode`]: N-step fringes of one period, unwrapped by a
+//! Gray code of the fringe periods plus one extra bit of half-period blocks.
 //!
-//! # Patterns
+//! There is no decoding here: this module names the preset and keeps the
+//! names older code used (`SinusCgc`, `SinusCgcMaps`, `SinusCgcThresholds`);
+//! the manifest codec name `sinus-cgc` is an alias of `hybrid` with
+//! `block_px = period_px / 2` (see `docs/capture-manifest.md`).
+//!
+//! # The SLMaster set
 //!
 //! A projector `width` pixels wide carries `P = width / period_px` fringe
-//! periods along x (vertical fringes). Phase frame `k` of `N` shows
+//! periods along x. Phase frame `k` of `N` shows
 //! `I_k(x) = round(127.5 + 127.5·cos(φ(x) + 2πk/N))` with SLMaster's phase
-//! origin `φ(x) = 2π·(x mod p)/p − π` (p = `period_px`): φ = −π at the centre of
-//! the first pixel of each period. (This is not the origin of
+//! origin `φ(x) = 2π·(x mod p)/p − π`: φ = −π at the centre of the first pixel
+//! of each period (phase origin 0, shift sign +1). (This is not the origin of
 //! [`super::phase::projector_phase`], which is −π at the left *edge* of pixel 0
-//! and, for an even fringe count, 0 there; the SLMaster fringes are that pattern
-//! shifted by π and half a pixel, so this codec renders its phase frames itself.)
+//! and, for an even fringe count, 0 there.)
 //!
-//! The Gray frames count **blocks of p/2 pixels**: `x_block = ⌊x / (p/2)⌋`,
-//! coded with `n + 1` bits where `n = gray_bits` (2^n ≥ P). The Gray frame of
-//! [`FrameKind::Gray`] `{ axis: X, bit: b, inverse: false }` is white where bit
-//! `b` of `gray(x_block)` is 1. Bits `n … 1` are the Gray code of the period
-//! index `⌊x/p⌋` (since `gray(v) >> 1 = gray(v >> 1)`); bit 0 is the
-//! complementary bit, whose edges fall in the middle of each period. For the
-//! SLMaster set (p = 60, n = 5) frame `12 + i` is bit `5 − i`: frame 12 the
-//! MSB (left half black), frame 16 the 60-px blocks, frame 17 the 30-px
-//! complementary bit. In [`Codec::frames`] order: the N phase frames, then the
-//! Gray frames MSB first.
+//! The Gray frames count **blocks of p/2 pixels** with `n + 1` bits, `n =
+//! gray_bits` (2^n ≥ P): bits `n … 1` are the Gray code of the period index,
+//! bit 0 the complementary bit. For the SLMaster set (p = 60, n = 5) frame
+//! `12 + i` is bit `5 − i`: frame 12 the MSB (left half black), frame 16 the
+//! 60-px blocks, frame 17 the 30-px complementary bit. Frame order: the N
+//! phase frames, then the Gray frames MSB first.
 //!
-//! # Decoding (SLMaster's rule)
-//!
-//! - Wrapped phase from the N steps: with `S = Σ I_k sin δ_k`,
-//!   `C = Σ I_k cos δ_k`, `φ = atan2(−S, C)` (= SLMaster's `−atan2(S, C)`),
-//!   modulation `B = (2/N)·√(S² + C²)`, offset `A = mean(I_k)`.
-//! - Each Gray frame is 1 where it is brighter than A.
-//! - `K1` = Gray→binary of bits `n … 1` (the period index), `V` = Gray→binary
-//!   of all `n + 1` bits (the half-period block), `K2 = ⌊(V + 1)/2⌋`.
-//! - Fringe order `K = K2` if `φ ≤ −π/2`, `K2 − 1` if `φ ≥ π/2`, else `K1`: near
-//!   a period boundary (where K1's edge lies and may be blurred) the order comes
-//!   from the complementary code, whose edges lie mid-period.
-//! - `Φ = φ + 2πK + π` and `x_p = Φ/(2π)·p`.
-//!
-//! # Pixel centres
-//!
-//! The projector shows `φ(x)` at pixel index `x`, with φ = −π at `x = 0`, so the
-//! decoded `x_p` of a camera pixel that sees the centre of projector column `c`
-//! is `c`: SLMaster's `x_p` already follows lumetric's convention (pixel centres
-//! at integers) and needs no −½ shift.
-//!
-//! # Sub-sets of the phase steps
-//!
-//! [`SinusCgc::with_phase_subset`] decodes from equally spaced steps only (e.g.
-//! frames 0, 4, 8 of 12: shifts 0, 2π/3, 4π/3, an exact 3-step set); the Gray
-//! frames are then thresholded at the subset's mean.
-//!
-//! # Validity
-//!
-//! A pixel is [`Status::Valid`] unless
-//! - a phase sample used is at the sensor's maximum: [`Status::Saturated`] (the
-//!   Gray frames are binary decisions, which saturation does not bias);
-//! - `B < min_modulation` (default 5 grey levels): [`Status::LowContrast`];
-//! - optionally (`min_gray_margin > 0`, default off) some Gray frame lies within
-//!   `min_gray_margin` of A: [`Status::LowContrast`]. This also masks the blurred
-//!   stripe edges, which the complementary rule tolerates, so it costs valid
-//!   pixels on every edge; use it only to reject dim regions the B test passes;
-//! - `x_p` lies outside the projector, `[−½, width − ½]`: [`Status::OutOfRange`].
+//! Decoding is [`super::hybrid`]'s: with half-period blocks its order rule is
+//! SLMaster's ([`fringe_order`]), and `x_p = (φ + 2πK + π)/(2π)·p` is already
+//! in lumetric's convention (pixel centres at integers).
 
-use std::f64::consts::{PI, TAU};
-
-use rayon::prelude::*;
-
-use super::gray::{gray_decode, gray_encode};
-use super::{Axis, Codec, Correspondence, DecodeError, FrameKind, Status};
+pub use super::hybrid::{
+    coordinate, fringe_order, HybridCode as SinusCgc, HybridMaps as SinusCgcMaps,
+    HybridThresholds as SinusCgcThresholds,
+};
+use super::hybrid::{HybridCode, HybridMaps, HybridParams};
+use super::{Axis, Correspondence, DecodeError, FrameKind};
 use crate::frames::FrameStack;
-use crate::image::Image;
 
-/// Decoding thresholds of [`SinusCgc`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SinusCgcThresholds {
-    /// Smallest fringe modulation B, grey levels. Default 5.
-    pub min_modulation: f32,
-    /// Smallest |Gray frame − A| over the Gray frames, grey levels; 0 turns the
-    /// check off (the default).
-    pub min_gray_margin: f32,
-}
-
-impl Default for SinusCgcThresholds {
-    fn default() -> Self {
-        Self { min_modulation: 5.0, min_gray_margin: 0.0 }
-    }
-}
-
-/// The complementary-Gray-code + phase-shift codec (vertical fringes).
-#[derive(Debug, Clone, PartialEq)]
-pub struct SinusCgc {
-    width: u32,
-    height: u32,
-    period_px: u32,
-    steps: u32,
-    gray_bits: u32,
-    /// Phase steps used when decoding (all `0..steps` unless a subset was chosen).
-    subset: Vec<u32>,
-    /// Decoding thresholds.
-    pub thresholds: SinusCgcThresholds,
-}
-
-/// Everything [`SinusCgc`] decoding measures per camera pixel.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SinusCgcMaps {
-    /// Wrapped phase φ in (−π, π], rad.
-    pub wrapped: Image<f32>,
-    /// Fringe order K (the period index).
-    pub order: Image<i32>,
-    /// Modulation B, grey levels.
-    pub modulation: Image<f32>,
-    /// Offset A (mean of the phase samples used), grey levels.
-    pub offset: Image<f32>,
-    /// [`Status`] code per pixel.
-    pub status: Image<u8>,
-    /// Projector x, pixel centres at integers (NaN where invalid).
-    pub proj_x: Image<f32>,
-}
-
-/// Frame indices of one decode: the phase frames used and the Gray frames MSB first.
-struct Plan {
-    phase: Vec<usize>,
-    /// `(sin δ, cos δ)` of each phase frame used.
-    shifts: Vec<(f32, f32)>,
-    gray: Vec<usize>,
-}
-
-/// SLMaster's fringe order from the wrapped phase φ and the two Gray orders:
-/// `K2` if `φ ≤ −π/2`, `K2 − 1` if `φ ≥ π/2`, else `K1`.
-#[must_use]
-#[inline]
-pub fn fringe_order(phi: f32, k1: i32, k2: i32) -> i32 {
-    if phi <= -std::f32::consts::FRAC_PI_2 {
-        k2
-    } else if phi >= std::f32::consts::FRAC_PI_2 {
-        k2 - 1
-    } else {
-        k1
-    }
-}
-
-/// Projector coordinate of wrapped phase φ in fringe order `k` for a pitch of
-/// `period_px`: `(φ + 2πk + π)/(2π)·p`.
-#[must_use]
-#[inline]
-pub fn coordinate(phi: f64, k: i32, period_px: u32) -> f64 {
-    (phi + TAU * f64::from(k) + PI) / TAU * f64::from(period_px)
-}
-
-impl SinusCgc {
-    /// A codec for a `width` × `height` projector with fringes of `period_px`
-    /// (even, dividing `width`), `steps` phase shifts (≥ 3) and `gray_bits` Gray
-    /// bits for the periods (2^gray_bits ≥ width / period_px) plus the
-    /// complementary bit.
-    pub fn new(width: u32, height: u32, period_px: u32, steps: u32, gray_bits: u32) -> Result<Self, DecodeError> {
-        if width == 0 || height == 0 {
-            return Err(DecodeError::Parameter {
-                name: "projector size",
-                why: format!("{width}x{height}, expected > 0"),
-            });
-        }
-        if period_px < 4 || period_px % 2 != 0 || width % period_px != 0 {
+impl HybridCode {
+    /// SLMaster's layout for a `width` × `height` projector: columns, fringes of
+    /// `period_px` (even), `steps` shifts (≥ 3), and `gray_bits` Gray bits over
+    /// the periods (2^gray_bits ≥ ⌈width / period_px⌉) plus the complementary bit.
+    pub fn sinus_cgc(width: u32, height: u32, period_px: u32, steps: u32, gray_bits: u32) -> Result<Self, DecodeError> {
+        if period_px < 2 || period_px % 2 != 0 {
             return Err(DecodeError::Parameter {
                 name: "period_px",
-                why: format!("{period_px}, expected an even pitch ≥ 4 px that divides the width {width}"),
+                why: format!("{period_px}, expected an even period (the complementary bit halves it)"),
             });
         }
-        if steps < 3 {
-            return Err(DecodeError::Parameter {
-                name: "steps",
-                why: format!("{steps}: phase shifting needs at least 3 steps"),
-            });
-        }
-        crate::limits::check("phase steps", u64::from(steps), crate::limits::Limit::Steps)?;
-        let periods = width / period_px;
-        if gray_bits == 0 || gray_bits > 30 || (1u64 << gray_bits) < u64::from(periods) {
+        let periods = width.div_ceil(period_px);
+        if gray_bits == 0 || gray_bits >= super::hybrid::MAX_GRAY_BITS || (1u64 << gray_bits) < u64::from(periods) {
             return Err(DecodeError::Parameter {
                 name: "gray_bits",
-                why: format!("{gray_bits}, expected 1..=30 bits that count the {periods} periods"),
+                why: format!(
+                    "{gray_bits}, expected 1..{} bits that count the {periods} periods",
+                    super::hybrid::MAX_GRAY_BITS
+                ),
             });
         }
-        Ok(Self {
-            width,
-            height,
-            period_px,
-            steps,
-            gray_bits,
-            subset: (0..steps).collect(),
-            thresholds: SinusCgcThresholds::default(),
+        HybridCode::new(HybridParams {
+            block_px: period_px / 2,
+            gray_bits: Some(gray_bits + 1),
+            ..HybridParams::columns(width, height, period_px, steps)
         })
     }
 
-    /// The parameters of the SLMaster set: 1920×1080, 60 px pitch (32 periods),
+    /// The parameters of the SLMaster set: 1920×1080, 60 px period (32 periods),
     /// 12 steps, 5 Gray bits + the complementary bit.
     #[must_use]
     pub fn slmaster() -> Self {
-        Self {
-            width: 1920,
-            height: 1080,
-            period_px: 60,
-            steps: 12,
-            gray_bits: 5,
-            subset: (0..12).collect(),
-            thresholds: SinusCgcThresholds::default(),
-        }
+        // The parameters are constants that `sinus_cgc` accepts (a unit test checks it).
+        Self::sinus_cgc(1920, 1080, 60, 12, 5).unwrap_or_else(|_| unreachable!("SLMaster's parameters are valid"))
     }
 
-    /// Decodes with only the phase steps `subset` (at least 3, equally spaced
-    /// around the circle, e.g. `[0, 4, 8]` of 12); the other phase frames may be
-    /// present in the capture and are ignored.
-    pub fn with_phase_subset(mut self, subset: &[u32]) -> Result<Self, DecodeError> {
-        let mut s = subset.to_vec();
-        s.sort_unstable();
-        s.dedup();
-        let n = u32::try_from(s.len()).unwrap_or(u32::MAX);
-        let bad = |why: String| Err(DecodeError::Parameter { name: "phase subset", why });
-        if n < 3 || s.len() != subset.len() {
-            return bad(format!("{}, expected at least 3 distinct steps", super::phase::list(subset)));
-        }
-        if s.iter().any(|&k| k >= self.steps) {
-            return bad(format!("{}, expected steps below {}", super::phase::list(subset), self.steps));
-        }
-        if self.steps % n != 0 || s.windows(2).any(|w| w[1] - w[0] != self.steps / n) {
-            return bad(format!(
-                "{}, expected {n} steps equally spaced among {}",
-                super::phase::list(subset),
-                self.steps
-            ));
-        }
-        self.subset = s;
-        Ok(self)
-    }
-
-    /// The phase steps used when decoding.
-    #[must_use]
-    pub fn phase_subset(&self) -> &[u32] {
-        &self.subset
-    }
-
-    /// Fringe pitch, projector pixels.
-    #[must_use]
-    pub fn period_px(&self) -> u32 {
-        self.period_px
-    }
-
-    /// Fringe periods across the width.
-    #[must_use]
-    pub fn periods(&self) -> u32 {
-        self.width / self.period_px
-    }
-
-    /// Phase steps N.
-    #[must_use]
-    pub fn steps(&self) -> u32 {
-        self.steps
-    }
-
-    /// Gray bits of the periods (the complementary bit not counted).
-    #[must_use]
-    pub fn gray_bits(&self) -> u32 {
-        self.gray_bits
-    }
-
-    /// Frame kinds in SLMaster's file order (`0.bmp … `): the N phase steps, then
-    /// the Gray bits MSB first, the complementary bit (bit 0) last.
+    /// The frame kinds in the codec's order ([`super::Codec::frames`]): for the
+    /// SLMaster preset its file order (`0.bmp …`).
     #[must_use]
     pub fn layout_kinds(&self) -> Vec<FrameKind> {
-        let phase = (0..self.steps).map(|step| self.phase_kind(step));
-        let gray = (0..=self.gray_bits).rev().map(|bit| FrameKind::Gray { axis: Axis::X, bit, inverse: false });
-        phase.chain(gray).collect()
+        super::Codec::frames(self)
     }
 
-    fn phase_kind(&self, step: u32) -> FrameKind {
-        FrameKind::Phase { axis: Axis::X, periods: self.periods(), step, steps: self.steps }
+    /// Decodes the first coded axis (columns for the SLMaster preset).
+    pub fn decode_maps(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<HybridMaps, DecodeError> {
+        let axis = self.axes().next().unwrap_or(Axis::X);
+        self.decode_axis(frames, kinds, axis)
     }
 
-    fn plan(&self, kinds: &[FrameKind], n_frames: usize) -> Result<Plan, DecodeError> {
-        if kinds.len() != n_frames {
-            return Err(DecodeError::FrameCount { got: n_frames, want: kinds.len() });
-        }
-        let find = |k: FrameKind| {
-            kinds.iter().position(|q| *q == k).ok_or_else(|| DecodeError::MissingFrame { what: k.describe() })
-        };
-        let phase = self.subset.iter().map(|&s| find(self.phase_kind(s))).collect::<Result<Vec<_>, _>>()?;
-        let shifts = self
-            .subset
-            .iter()
-            .map(|&s| {
-                let d = TAU * f64::from(s) / f64::from(self.steps);
-                (d.sin() as f32, d.cos() as f32)
-            })
-            .collect();
-        let gray = (0..=self.gray_bits)
-            .rev()
-            .map(|bit| find(FrameKind::Gray { axis: Axis::X, bit, inverse: false }))
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Plan { phase, shifts, gray })
-    }
-
-    /// Decodes every map of a capture whose frame `i` is of kind `kinds[i]`.
-    pub fn decode_maps(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<SinusCgcMaps, DecodeError> {
-        let plan = self.plan(kinds, frames.len())?;
-        Ok(match frames {
-            FrameStack::U8(f) => {
-                super::phase::one_size(f)?;
-                self.decode_stack(&plan, f, 255.0)
-            }
-            FrameStack::U16(f) => {
-                super::phase::one_size(f)?;
-                self.decode_stack(&plan, f, 65535.0)
-            }
-        })
-    }
-
-    fn decode_stack<T: Copy + Send + Sync + Into<f32>>(
-        &self,
-        plan: &Plan,
-        frames: &[Image<T>],
-        max: f32,
-    ) -> SinusCgcMaps {
-        let (w, h) = frames.first().map_or((0, 0), Image::size);
-        let mut maps = SinusCgcMaps {
-            wrapped: Image::new(w, h, 0.0),
-            order: Image::new(w, h, 0),
-            modulation: Image::new(w, h, 0.0),
-            offset: Image::new(w, h, 0.0),
-            status: Image::new(w, h, 0),
-            proj_x: Image::new(w, h, f32::NAN),
-        };
-        if w == 0 {
-            return maps;
-        }
-        let n = plan.phase.len() as f32;
-        let t = self.thresholds;
-        let x_max = f64::from(self.width) - 0.5;
-        let SinusCgcMaps { wrapped, order, modulation, offset, status, proj_x } = &mut maps;
-        wrapped
-            .as_mut_slice()
-            .par_chunks_mut(w)
-            .zip(order.as_mut_slice().par_chunks_mut(w))
-            .zip(modulation.as_mut_slice().par_chunks_mut(w))
-            .zip(offset.as_mut_slice().par_chunks_mut(w))
-            .zip(status.as_mut_slice().par_chunks_mut(w).zip(proj_x.as_mut_slice().par_chunks_mut(w)))
-            .enumerate()
-            .for_each(|(y, ((((wr, or), mr), ar), (sr, pr)))| {
-                let phase_rows: Vec<&[T]> = plan.phase.iter().map(|&i| frames[i].row(y)).collect();
-                let gray_rows: Vec<&[T]> = plan.gray.iter().map(|&i| frames[i].row(y)).collect();
-                for x in 0..w {
-                    let (mut s, mut c, mut a) = (0f32, 0f32, 0f32);
-                    let mut saturated = false;
-                    for (row, &(sn, cs)) in phase_rows.iter().zip(&plan.shifts) {
-                        let v: f32 = row[x].into();
-                        saturated |= v >= max;
-                        s += v * sn;
-                        c += v * cs;
-                        a += v;
-                    }
-                    a /= n;
-                    let phi = (-s).atan2(c);
-                    let b = 2.0 / n * (s * s + c * c).sqrt();
-                    // Gray bits MSB first: the code of the half-period block.
-                    let mut code = 0u32;
-                    let mut margin = f32::INFINITY;
-                    for row in &gray_rows {
-                        let v: f32 = row[x].into();
-                        code = (code << 1) | u32::from(v > a);
-                        margin = margin.min((v - a).abs());
-                    }
-                    let k1 = gray_decode(code >> 1) as i32;
-                    let k2 = gray_decode(code).div_ceil(2) as i32; // K2 = (V + 1) div 2
-                    let k = fringe_order(phi, k1, k2);
-                    let xp = coordinate(f64::from(phi), k, self.period_px);
-                    let st = if saturated {
-                        Status::Saturated
-                    } else if b < t.min_modulation || (t.min_gray_margin > 0.0 && margin < t.min_gray_margin) {
-                        Status::LowContrast
-                    } else if !(-0.5..=x_max).contains(&xp) {
-                        Status::OutOfRange
-                    } else {
-                        Status::Valid
-                    };
-                    wr[x] = phi;
-                    or[x] = k;
-                    mr[x] = b;
-                    ar[x] = a;
-                    sr[x] = st as u8;
-                    pr[x] = if st == Status::Valid { xp as f32 } else { f32::NAN };
-                }
-            });
-        maps
-    }
-
-    /// The correspondence of decoded maps. Quality is the modulation B; texture
-    /// is `2B`, the fringe's peak-to-peak, which stands for white − black.
+    /// The correspondence of one axis's maps.
     #[must_use]
-    pub fn correspondence(&self, maps: &SinusCgcMaps) -> Correspondence {
-        Correspondence {
-            proj_x: Some(maps.proj_x.clone()),
-            proj_y: None,
-            status: maps.status.clone(),
-            quality: maps.modulation.clone(),
-            texture: maps.modulation.map(|&b| 2.0 * b),
-            projector_size: (self.width, self.height),
+    pub fn correspondence(&self, maps: &HybridMaps) -> Correspondence {
+        match maps.axis {
+            Axis::X => self.correspondence_of(Some(maps), None),
+            Axis::Y => self.correspondence_of(None, Some(maps)),
         }
-    }
-}
-
-impl Codec for SinusCgc {
-    fn name(&self) -> &'static str {
-        "sinus-cgc"
-    }
-
-    fn projector_size(&self) -> (u32, u32) {
-        (self.width, self.height)
-    }
-
-    /// [`SinusCgc::layout_kinds`]: the phase steps, then the Gray bits MSB first.
-    fn frames(&self) -> Vec<FrameKind> {
-        self.layout_kinds()
-    }
-
-    /// This codec's phase and Gray frames with its own phase origin and
-    /// half-period blocks (see the module docs); other kinds as
-    /// [`super::render_pattern`] draws them.
-    fn pattern(&self, kind: &FrameKind) -> Image<u8> {
-        let (w, h) = (self.width as usize, self.height as usize);
-        let p = self.period_px;
-        let line: Vec<u8> = match *kind {
-            FrameKind::Phase { axis: Axis::X, periods, step, steps }
-                if periods == self.periods() && steps == self.steps && step < steps =>
-            {
-                let delta = TAU * f64::from(step) / f64::from(steps);
-                (0..self.width)
-                    .map(|x| {
-                        let phi = TAU * f64::from(x % p) / f64::from(p) - PI;
-                        (127.5 + 127.5 * (phi + delta).cos()).round().clamp(0.0, 255.0) as u8
-                    })
-                    .collect()
-            }
-            FrameKind::Gray { axis: Axis::X, bit, inverse } if bit <= self.gray_bits => (0..self.width)
-                .map(|x| {
-                    let on = (gray_encode(x / (p / 2)) >> bit) & 1 == 1;
-                    if on != inverse {
-                        255
-                    } else {
-                        0
-                    }
-                })
-                .collect(),
-            _ => return super::render_pattern(kind, self.width, self.height),
-        };
-        let mut img = Image::new(w, h, 0u8);
-        for y in 0..h {
-            img.row_mut(y).copy_from_slice(&line);
-        }
-        img
-    }
-
-    fn decode(&self, frames: &FrameStack, kinds: &[FrameKind]) -> Result<Correspondence, DecodeError> {
-        let maps = self.decode_maps(frames, kinds)?;
-        Ok(self.correspondence(&maps))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::codec::gray::{gray_decode, gray_encode};
+    use crate::codec::{Codec, Status};
+    use crate::image::Image;
+    use std::f64::consts::{PI, TAU};
 
     /// A camera that sees the projector 1:1 at 80 % of its range plus 20 grey levels.
     fn seen(codec: &SinusCgc) -> FrameStack {
@@ -499,14 +135,14 @@ mod tests {
 
     #[test]
     fn ideal_patterns_decode_to_the_projector_column() {
-        for codec in [SinusCgc::slmaster(), SinusCgc::new(240, 4, 12, 4, 5).unwrap()] {
+        for codec in [SinusCgc::slmaster(), SinusCgc::sinus_cgc(240, 4, 12, 4, 5).unwrap()] {
             let kinds = codec.frames();
             let maps = codec.decode_maps(&seen(&codec), &kinds).unwrap();
             let w = codec.projector_size().0 as usize;
             for x in 0..w {
                 assert_eq!(maps.status[(x, 2)], Status::Valid as u8, "x {x}");
-                let err = (maps.proj_x[(x, 2)] - x as f32).abs();
-                assert!(err < 0.05 * codec.period_px() as f32 / 12.0 + 0.02, "x {x}: {}", maps.proj_x[(x, 2)]);
+                let err = (maps.coord[(x, 2)] - x as f32).abs();
+                assert!(err < 0.05 * codec.period_px() as f32 / 12.0 + 0.02, "x {x}: {}", maps.coord[(x, 2)]);
                 // At a period's first pixel φ ≈ ±π: the order may be K − 1 with φ = +π.
                 if x as u32 % codec.period_px() != 0 {
                     assert_eq!(maps.order[(x, 2)], (x as u32 / codec.period_px()) as i32, "x {x}");
@@ -526,14 +162,14 @@ mod tests {
             let d = all.wrapped[(x, 1)] - sub.wrapped[(x, 1)];
             let d = d.sin().atan2(d.cos());
             assert!(d.abs() < 0.02, "x {x}: {d}");
-            assert!((all.proj_x[(x, 1)] - sub.proj_x[(x, 1)]).abs() < 0.2, "x {x}");
+            assert!((all.coord[(x, 1)] - sub.coord[(x, 1)]).abs() < 0.2, "x {x}");
         }
         // A subset of 3 frames only needs those frames and the Gray frames.
         let kinds3: Vec<FrameKind> = [0usize, 4, 8, 12, 13, 14, 15, 16, 17].iter().map(|&i| kinds[i]).collect();
         let FrameStack::U8(f) = &frames else { unreachable!() };
         let f3 = FrameStack::U8([0usize, 4, 8, 12, 13, 14, 15, 16, 17].iter().map(|&i| f[i].clone()).collect());
         let only3 = codec.clone().with_phase_subset(&[8, 0, 4]).unwrap().decode_maps(&f3, &kinds3).unwrap();
-        assert_eq!(only3.proj_x, sub.proj_x);
+        assert_eq!(only3.coord, sub.coord);
         assert!(codec.decode_maps(&f3, &kinds3).is_err());
     }
 
@@ -556,13 +192,13 @@ mod tests {
         }
         let maps = codec.decode_maps(&FrameStack::U8(f), &kinds).unwrap();
         for x in 0..1910 {
-            assert!((maps.proj_x[(x, 0)] - x as f32).abs() < 0.1, "x {x}: {}", maps.proj_x[(x, 0)]);
+            assert!((maps.coord[(x, 0)] - x as f32).abs() < 0.1, "x {x}: {}", maps.coord[(x, 0)]);
         }
     }
 
     #[test]
     fn flat_saturated_and_dim_pixels_are_masked() {
-        let mut codec = SinusCgc::new(240, 4, 12, 4, 5).unwrap();
+        let mut codec = SinusCgc::sinus_cgc(240, 4, 12, 4, 5).unwrap();
         let kinds = codec.frames();
         let FrameStack::U8(mut f) = seen(&codec) else { unreachable!() };
         for img in f.iter_mut() {
@@ -572,7 +208,7 @@ mod tests {
         f[9][(9, 1)] = 255; // a saturated Gray sample (bit 0, already 1 there) does not matter
         let maps = codec.decode_maps(&FrameStack::U8(f.clone()), &kinds).unwrap();
         assert_eq!(maps.status[(0, 1)], Status::LowContrast as u8);
-        assert!(maps.proj_x[(0, 1)].is_nan());
+        assert!(maps.coord[(0, 1)].is_nan());
         assert_eq!(maps.status[(7, 1)], Status::Saturated as u8);
         assert_eq!(maps.status[(9, 1)], Status::Valid as u8);
         // The Gray margin check, when on, masks a Gray sample close to A.
@@ -587,7 +223,7 @@ mod tests {
     #[test]
     fn codes_past_the_projector_are_out_of_range() {
         // 3 periods of 8 px coded with 2 bits: the code of a 4th period is past the edge.
-        let codec = SinusCgc::new(24, 2, 8, 4, 2).unwrap();
+        let codec = SinusCgc::sinus_cgc(24, 2, 8, 4, 2).unwrap();
         let kinds = codec.frames();
         let FrameStack::U8(mut f) = seen(&codec) else { unreachable!() };
         // Pixel 1 of row 0 sees the Gray code of block 7 (period 3) instead of block 0.
@@ -615,14 +251,18 @@ mod tests {
         let mut bad = kinds.clone();
         bad[5] = FrameKind::Phase { axis: Axis::X, periods: 16, step: 5, steps: 12 };
         let e = codec.decode(&FrameStack::U8(f), &bad).unwrap_err();
-        assert_eq!(e.to_string(), "the capture has no phase x 32 periods step 5 of 12 frame");
+        assert_eq!(
+            e.to_string(),
+            "frame[5] is a phase x 16 periods step 5 of 12 frame, which this codec does not use: the phase frames \
+             along x are 32 periods, steps 0..12"
+        );
     }
 
     #[test]
     fn step_counts_over_the_limit_and_mixed_stacks_are_errors() {
-        let e = SinusCgc::new(1920, 1080, 60, u32::MAX, 5).unwrap_err().to_string();
+        let e = SinusCgc::sinus_cgc(1920, 1080, 60, u32::MAX, 5).unwrap_err().to_string();
         assert!(e.contains("--limit steps="), "{e}");
-        let codec = SinusCgc::new(240, 4, 12, 4, 5).unwrap();
+        let codec = SinusCgc::sinus_cgc(240, 4, 12, 4, 5).unwrap();
         let kinds = codec.frames();
         let FrameStack::U8(mut f) = seen(&codec) else { unreachable!() };
         f[6] = Image::new(240, 2, 0);
@@ -636,18 +276,19 @@ mod tests {
     #[test]
     fn bad_parameters_are_errors() {
         let msg = |r: Result<SinusCgc, DecodeError>| r.unwrap_err().to_string();
-        assert!(msg(SinusCgc::new(1920, 1080, 61, 12, 5)).contains("even pitch"));
-        assert!(msg(SinusCgc::new(1900, 1080, 60, 12, 5)).contains("divides the width 1900"));
-        assert!(msg(SinusCgc::new(1920, 1080, 60, 2, 5)).contains("at least 3"));
-        assert!(msg(SinusCgc::new(1920, 1080, 60, 12, 4)).contains("count the 32 periods"));
-        assert!(msg(SinusCgc::new(0, 1080, 60, 12, 5)).contains("expected > 0"));
+        assert!(msg(SinusCgc::sinus_cgc(1920, 1080, 61, 12, 5)).contains("61, expected an even period"));
+        // The width need not be a multiple of the period: 1900 px hold 31 whole periods and a partial one.
+        assert_eq!(SinusCgc::sinus_cgc(1900, 1080, 60, 12, 5).unwrap().periods(Axis::X), 32);
+        assert!(msg(SinusCgc::sinus_cgc(1920, 1080, 60, 2, 5)).contains("at least 3"));
+        assert!(msg(SinusCgc::sinus_cgc(1920, 1080, 60, 12, 4)).contains("count the 32 periods"));
+        assert!(msg(SinusCgc::sinus_cgc(0, 1080, 60, 12, 5)).contains("0x1080, expected 1..=65536"));
         assert!(msg(SinusCgc::slmaster().with_phase_subset(&[0, 4])).contains("at least 3"));
         assert!(msg(SinusCgc::slmaster().with_phase_subset(&[0, 4, 4, 8])).contains("distinct"));
         assert!(msg(SinusCgc::slmaster().with_phase_subset(&[0, 4, 12])).contains("below 12"));
         assert!(msg(SinusCgc::slmaster().with_phase_subset(&[0, 3, 8])).contains("equally spaced"));
         assert!(msg(SinusCgc::slmaster().with_phase_subset(&[0, 2, 4, 6, 8])).contains("equally spaced"));
         assert_eq!(SinusCgc::slmaster().with_phase_subset(&[1, 5, 9]).unwrap().phase_subset(), &[1, 5, 9]);
-        assert_eq!(SinusCgc::new(1920, 1080, 60, 12, 5).unwrap(), SinusCgc::slmaster());
+        assert_eq!(SinusCgc::sinus_cgc(1920, 1080, 60, 12, 5).unwrap(), SinusCgc::slmaster());
     }
 
     proptest::proptest! {
@@ -666,7 +307,7 @@ mod tests {
 
     #[test]
     fn sixteen_bit_frames_decode_like_eight_bit() {
-        let codec = SinusCgc::new(240, 2, 12, 4, 5).unwrap();
+        let codec = SinusCgc::sinus_cgc(240, 2, 12, 4, 5).unwrap();
         let kinds = codec.frames();
         let FrameStack::U8(f) = seen(&codec) else { unreachable!() };
         let f16 = FrameStack::U16(f.iter().map(|i| i.map(|&v| u16::from(v) * 256)).collect());
@@ -676,7 +317,7 @@ mod tests {
         let b = c16.decode_maps(&f16, &kinds).unwrap();
         assert_eq!(a.status, b.status);
         assert_eq!(a.order, b.order);
-        for (p, q) in a.proj_x.as_slice().iter().zip(b.proj_x.as_slice()) {
+        for (p, q) in a.coord.as_slice().iter().zip(b.coord.as_slice()) {
             assert!((p - q).abs() < 1e-3);
         }
     }
