@@ -32,6 +32,9 @@ pub enum CodecArg {
     Gray,
     /// N-step sinusoidal phase over a ladder of fringe counts.
     Phase,
+    /// N-step fringes of one period with a Gray code of blocks of the period
+    /// (--period-px, --block-px; SLMaster's complementary code is --block-px = period / 2).
+    Hybrid,
 }
 
 /// Options of `lumetric patterns`.
@@ -59,6 +62,16 @@ pub struct PatternsArgs {
     /// `lumetric calibrate response`).
     #[arg(long)]
     pub lut: Option<PathBuf>,
+    /// Hybrid: the fringe period, projector px.
+    #[arg(long)]
+    pub period_px: Option<u32>,
+    /// Gray: code blocks of this many projector px (OpenCV's graycode_step; default 1).
+    /// Hybrid: the Gray block width, dividing --period-px (default the period).
+    #[arg(long)]
+    pub block_px: Option<u32>,
+    /// Hybrid: also project the inverse of every Gray frame.
+    #[arg(long)]
+    pub inverse: bool,
 }
 
 /// Checks the projector size and the patterns' total size, loads the LUT and
@@ -82,10 +95,19 @@ fn prepare(args: &PatternsArgs, patterns: usize) -> Result<(Option<Lut>, InputGu
 pub fn run(args: &PatternsArgs) -> Result<()> {
     let (w, h) = args.projector;
     limits::check_pixels("--projector", u64::from(w), u64::from(h))?;
+    check_codec_flags(args)?;
     if args.codec == CodecArg::Phase {
         return run_phase(args);
     }
-    let codec = GrayCode::with_axes(w, h, args.axes != AxesArg::Y, args.axes != AxesArg::X)?;
+    if args.codec == CodecArg::Hybrid {
+        return run_hybrid(args);
+    }
+    let block = args.block_px.unwrap_or(1);
+    let side = w.max(h);
+    if block == 0 || block > side {
+        bail!("--block-px {block}: must be 1..={side} projector px (the larger side of --projector {w}x{h})");
+    }
+    let codec = GrayCode::with_axes(w, h, args.axes != AxesArg::Y, args.axes != AxesArg::X)?.with_block_px(block)?;
     let kinds = codec.frames();
     let (lut, guard) = prepare(args, kinds.len())?;
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
@@ -93,6 +115,69 @@ pub fn run(args: &PatternsArgs) -> Result<()> {
     write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref())?;
     let out = out.commit("patterns")?;
     println!("wrote {} Gray-code patterns for a {w}x{h} projector and capture.toml to {}", kinds.len(), out.display());
+    Ok(())
+}
+
+/// Refuses a flag that the chosen codec does not take, rather than ignoring it.
+fn check_codec_flags(args: &PatternsArgs) -> Result<()> {
+    let (name, takes): (&str, &[&str]) = match args.codec {
+        CodecArg::Gray => ("gray", &["--block-px"]),
+        CodecArg::Phase => ("phase", &["--steps", "--ladder"]),
+        CodecArg::Hybrid => ("hybrid", &["--steps", "--period-px", "--block-px", "--inverse"]),
+    };
+    let given = [
+        ("--ladder", args.ladder.is_some()),
+        ("--period-px", args.period_px.is_some()),
+        ("--block-px", args.block_px.is_some()),
+        ("--inverse", args.inverse),
+    ];
+    if let Some((flag, _)) = given.iter().find(|(f, g)| *g && !takes.contains(f)) {
+        bail!("{flag} does not apply to --codec {name} (it takes {})", takes.join(", "));
+    }
+    Ok(())
+}
+
+/// `lumetric patterns --codec hybrid`: checks the flags in the user's terms, then writes.
+fn run_hybrid(args: &PatternsArgs) -> Result<()> {
+    use lumetric::codec::hybrid::{HybridCode, HybridParams};
+    let (w, h) = args.projector;
+    let Some(period) = args.period_px else {
+        bail!("--codec hybrid needs --period-px N, the fringe period in projector px (e.g. 16)")
+    };
+    let side = w.max(h);
+    if period < 2 || period > side {
+        bail!("--period-px {period}: must be 2..={side} projector px");
+    }
+    let block = args.block_px.unwrap_or(period);
+    if block == 0 || period % block != 0 {
+        bail!("--block-px {block}: must divide --period-px {period} (e.g. {period} or {})", period / 2);
+    }
+    if args.steps < 3 {
+        bail!("--steps {}: phase shifting needs at least 3 steps", args.steps);
+    }
+    limits::check("--steps", u64::from(args.steps), Limit::Steps)?;
+    let (columns, rows) = (args.axes != AxesArg::Y, args.axes != AxesArg::X);
+    let params = HybridParams {
+        columns,
+        rows,
+        block_px: block,
+        inverse: args.inverse,
+        ..HybridParams::columns(w, h, period, args.steps)
+    };
+    let codec = HybridCode::new(params)?;
+    let kinds = codec.frames();
+    let (lut, guard) = prepare(args, kinds.len())?;
+    let out = OutDir::with_guard(&args.out, guard, "--out")?;
+    let manifest = Manifest::for_hybrid(&codec, true);
+    write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref())?;
+    let out = out.commit("patterns")?;
+    println!(
+        "wrote {} hybrid patterns ({} steps, {period} px period, Gray blocks of {block} px) for a {w}x{h} projector \
+         and capture.toml to {}",
+        kinds.len(),
+        args.steps,
+        out.display()
+    );
     Ok(())
 }
 

@@ -42,7 +42,8 @@ pub struct SimulateArgs {
     /// Render without noise.
     #[arg(long)]
     pub noiseless: bool,
-    /// Code: Gray (columns and rows) or phase (3 steps, fringe counts 1, 2, 4, …, 64, columns).
+    /// Code: Gray (columns and rows), phase (3 steps, fringe counts 1, 2, 4, …, 64, columns) or
+    /// hybrid (4 steps, 16 px period, Gray code of 8 px blocks with the complementary bit, columns and rows).
     #[arg(long, value_enum, default_value = "gray")]
     pub codec: crate::patterns::CodecArg,
     /// For --scene qc-reference: the z-stage height, mm.
@@ -78,6 +79,13 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             let c = PhaseCode::new(pw, ph, Axis::X, 3, exponential_ladder(64)?)?;
             let m = Manifest::for_phase(&c, false);
             (AnyCodec::Phase(c), m)
+        }
+        crate::patterns::CodecArg::Hybrid => {
+            use lumetric::codec::hybrid::{HybridCode, HybridParams};
+            let p = HybridParams { rows: true, block_px: 8, ..HybridParams::columns(pw, ph, 16, 4) };
+            let c = HybridCode::new(p)?;
+            let m = Manifest::for_hybrid(&c, false);
+            (AnyCodec::Hybrid(c), m)
         }
     };
     let lut = args.lut.as_deref().map(lumetric::calib::Lut::load).transpose()?;
