@@ -9,8 +9,9 @@ use lumetric::capture::manifest::Manifest;
 
 #[test]
 fn patterns_writes_the_documented_manifests() {
-    let doc = std::fs::read_to_string(PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/capture-manifest.md")))
-        .expect("docs/capture-manifest.md");
+    let doc =
+        std::fs::read_to_string(PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/capture-manifest.md")))
+            .expect("docs/capture-manifest.md");
     let tmp = tempfile::tempdir().expect("temp");
     let mut n = 0;
     for (i, block) in doc.split("```toml\n").skip(1).enumerate() {

@@ -60,7 +60,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let label = match *kind {
             FrameKind::Phase { step, steps, .. } => format!("frame {r}: phase step {step} of {steps}"),
             FrameKind::Gray { bit, .. } => {
-                let role = if bit == 0 { " (complementary)" } else if bit == msb { " (MSB)" } else { "" };
+                let role = if bit == 0 {
+                    " (complementary)"
+                } else if bit == msb {
+                    " (MSB)"
+                } else {
+                    ""
+                };
                 format!("frame {r}: gray bit {bit}{role}")
             }
             _ => kind.describe(),
@@ -80,7 +86,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         write!(path, "{}{px:.1},{py:.1} ", if i == 0 || jump { "M" } else { "L" })?;
     }
     writeln!(s, r##"<path d="{path}" fill="none" stroke="#c03" stroke-width="2"/>"##)?;
-    writeln!(s, r##"<line x1="{left}" y1="{y_base}" x2="{}" y2="{y_base}" stroke="#888"/>"##, left + cell * f64::from(n))?;
+    writeln!(
+        s,
+        r##"<line x1="{left}" y1="{y_base}" x2="{}" y2="{y_base}" stroke="#888"/>"##,
+        left + cell * f64::from(n)
+    )?;
     writeln!(s, r#"<text x="10" y="{}">φ(x) = 2π·((x − x₀) mod p)/p − π</text>"#, y_base - amp + 4.0)?;
     writeln!(s, r#"<text x="10" y="{}">+π</text><text x="10" y="{}">−π</text>"#, y_base - amp + 20.0, y_base + amp)?;
     writeln!(
@@ -95,7 +105,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     for v in 0..(n / b) {
         let cx = left + cell * (f64::from(v * b) + f64::from(b) / 2.0);
-        writeln!(s, r##"<text x="{cx}" y="{}" text-anchor="middle" fill="#036">V = {v}</text>"##, top + row_h * rows + 12.0)?;
+        writeln!(
+            s,
+            r##"<text x="{cx}" y="{}" text-anchor="middle" fill="#036">V = {v}</text>"##,
+            top + row_h * rows + 12.0
+        )?;
     }
     writeln!(s, "</svg>")?;
     std::fs::write(&out, s)?;

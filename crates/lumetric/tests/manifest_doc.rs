@@ -66,9 +66,8 @@ fn decode_example(dir: &Path, label: &str, text: &str) -> usize {
     std::fs::create_dir_all(dir).unwrap();
     for (entry, kind) in m.frames.iter().zip(&kinds) {
         let pat = codec.pattern(kind);
-        let img = Image::from_fn(cw, ch, |i, j| {
-            (f32::from(pat[(i * sx as usize, j * sy as usize)]) * 0.8 + 20.0) as u8
-        });
+        let img =
+            Image::from_fn(cw, ch, |i, j| (f32::from(pat[(i * sx as usize, j * sy as usize)]) * 0.8 + 20.0) as u8);
         let path = dir.join(&entry.file);
         lumetric::io::write_png_u8(&path, &img).unwrap_or_else(|e| panic!("{label}: {e}"));
     }
@@ -125,7 +124,8 @@ fn the_layout_examples_are_the_manifests_the_layouts_stand_for() {
 #[test]
 fn a_frame_the_codec_does_not_use_is_refused_naming_the_entry() {
     let blocks = toml_blocks();
-    let hyb = blocks.iter().find(|b| b.2.contains("--period-px 16 --block-px 8")).expect("the hybrid example").2.clone();
+    let hyb =
+        blocks.iter().find(|b| b.2.contains("--period-px 16 --block-px 8")).expect("the hybrid example").2.clone();
     // An inverse of a bit past the code, and a row frame in a columns-only capture.
     for (extra, why) in [
         ("kind = \"gray\"\naxis = \"x\"\nbit = 3\ninverse = true", "the Gray code along x has bits 0..3"),
@@ -150,5 +150,8 @@ fn a_frame_the_codec_does_not_use_is_refused_naming_the_entry() {
     let e = Manifest::parse(&gray.replace("rows = true", "rows = true\nshift_sign = -1"), "c.toml").unwrap_err();
     assert!(e.to_string().contains("codec.shift_sign: not allowed for name = \"gray\""), "{e}");
     let e = Manifest::parse(&hyb.replace("block_px = 8", "block_px = 5"), "c.toml").unwrap().codec().unwrap_err();
-    assert!(e.to_string().contains("codec.block_px: 5, expected a Gray block width that divides period_px = 16"), "{e}");
+    assert!(
+        e.to_string().contains("codec.block_px: 5, expected a Gray block width that divides period_px = 16"),
+        "{e}"
+    );
 }
