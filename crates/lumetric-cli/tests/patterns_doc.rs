@@ -64,3 +64,32 @@ fn patterns_refuses_flags_and_numbers_the_codec_does_not_take() {
         assert!(!out.exists(), "{args:?} left {}", out.display());
     }
 }
+
+#[test]
+fn simulate_renders_a_hybrid_capture_that_decodes_against_its_truth() {
+    let tmp = tempfile::tempdir().expect("temp");
+    let cap = tmp.path().join("cap");
+    let dec = tmp.path().join("dec");
+    let run = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("runs");
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (c, d) = (cap.to_str().expect("utf-8"), dec.to_str().expect("utf-8"));
+    run(&["simulate", "--scene", "small", "--codec", "hybrid", "--out", c]);
+    let m = Manifest::parse(&std::fs::read_to_string(cap.join("capture.toml")).expect("manifest"), "capture.toml")
+        .expect("parses");
+    assert_eq!((m.codec.name.as_str(), m.codec.period_px, m.codec.block_px), ("hybrid", Some(16), Some(8)));
+    run(&["decode", c, "--out", d]);
+    let px = lumetric::io::read_tiff_f32(&dec.join("proj_x.tiff")).expect("proj_x");
+    let truth = lumetric::io::read_tiff_f32(&cap.join("truth_proj_x.tiff")).expect("truth");
+    let (mut n, mut exact) = (0, 0);
+    for (p, t) in px.as_slice().iter().zip(truth.as_slice()) {
+        if p.is_finite() {
+            n += 1;
+            // The default rig has a gamma-2.2 projector, which biases 4-step phase by a
+            // fraction of a pixel: the check is the fringe order (within a quarter period).
+            exact += usize::from((p - t).abs() < 4.0);
+        }
+    }
+    assert!(n > 40_000 && exact as f64 > 0.995 * n as f64, "{exact} of {n} valid pixels in the right fringe");
+}

@@ -822,6 +822,58 @@ mod tests {
     }
 
     #[test]
+    fn blocks_of_k_pixels_decode_to_the_block_centre() {
+        // 30 × 10 px in blocks of 4: 8 × 3 blocks, the last ones partial (pixels 28, 29 and 8, 9).
+        let codec = GrayCode::new(30, 10).unwrap().with_block_px(4).unwrap();
+        assert_eq!((codec.bits(Axis::X), codec.bits(Axis::Y)), (3, 2));
+        let kinds = codec.frames();
+        let corr = codec.decode(&ideal_capture(&codec, &kinds), &kinds).unwrap();
+        assert_eq!(corr.valid_count(), 300);
+        let (px, py) = (corr.proj_x.unwrap(), corr.proj_y.unwrap());
+        for x in 0..30 {
+            let want = if x >= 28 { 28.5 } else { (x / 4 * 4) as f32 + 1.5 };
+            assert_eq!(px[(x, 3)], want, "x {x}");
+        }
+        assert_eq!((py[(0, 0)], py[(0, 5)], py[(0, 9)]), (1.5, 5.5, 8.5));
+        // Bit 0 of the column code changes every 4 px after the first block pair.
+        let b0 = codec.pattern(&FrameKind::Gray { axis: Axis::X, bit: 0, inverse: false });
+        let edges: Vec<usize> = (1..30).filter(|&x| b0[(x, 0)] != b0[(x - 1, 0)]).collect();
+        assert_eq!(edges, [4, 12, 20, 28]);
+        // A bit past the 3 the blocks need is refused, naming the frame.
+        let mut k = kinds.clone();
+        k.push(FrameKind::Gray { axis: Axis::X, bit: 3, inverse: false });
+        let mut f = ideal_capture(&codec, &kinds);
+        let FrameStack::U8(v) = &mut f else { unreachable!() };
+        v.push(v[0].clone());
+        let e = codec.decode(&f, &k).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "frame[{}] is a gray x bit 3 frame, which this codec does not use: the Gray code along x has bits 0..3 \
+                 (8 blocks of 4 px)",
+                kinds.len()
+            )
+        );
+        assert!(GrayCode::new(30, 10)
+            .unwrap()
+            .with_block_px(0)
+            .unwrap_err()
+            .to_string()
+            .contains("0, expected 1..=30"));
+        assert!(GrayCode::new(30, 10).unwrap().with_block_px(31).is_err());
+    }
+
+    #[test]
+    fn frames_of_other_sizes_are_an_error_not_a_panic() {
+        let codec = GrayCode::new(16, 4).unwrap();
+        let kinds = codec.frames();
+        let FrameStack::U8(mut f) = ideal_capture(&codec, &kinds) else { unreachable!() };
+        f[3] = Image::new(8, 4, 0);
+        let e = codec.decode(&FrameStack::U8(f), &kinds).unwrap_err().to_string();
+        assert!(e.contains("frame 3 is 8x4, frame 0 is 16x4"), "{e}");
+    }
+
+    #[test]
     fn sixteen_bit_frames_decode() {
         let codec = GrayCode::new(64, 8).unwrap();
         let kinds = codec.frames();
