@@ -42,7 +42,9 @@ pub struct SimulateArgs {
     /// Render without noise.
     #[arg(long)]
     pub noiseless: bool,
-    /// Code: Gray (columns and rows) or phase (columns; --steps, --unwrap, --counts; default 3 steps, 1, 2, 4, …, 64).
+    /// Code: Gray (columns and rows), phase (columns; --steps, --unwrap, --counts; default 3 steps,
+    /// fringe counts 1, 2, 4, …, 64) or hybrid (4 steps, 16 px period, Gray code of 8 px blocks with
+    /// the complementary bit, columns and rows).
     #[arg(long, value_enum, default_value = "gray")]
     pub codec: crate::patterns::CodecArg,
     /// Phase: the unwrapping rule (with its default counts unless --counts).
@@ -114,6 +116,13 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             )?;
             let m = Manifest::for_phase(&c, false);
             (AnyCodec::Phase(c), m)
+        }
+        crate::patterns::CodecArg::Hybrid => {
+            use lumetric::codec::hybrid::{HybridCode, HybridParams};
+            let p = HybridParams { rows: true, block_px: 8, ..HybridParams::columns(pw, ph, 16, 4) };
+            let c = HybridCode::new(p)?;
+            let m = Manifest::for_hybrid(&c, false);
+            (AnyCodec::Hybrid(c), m)
         }
     };
     let lut = args.lut.as_deref().map(lumetric::calib::Lut::load).transpose()?;
