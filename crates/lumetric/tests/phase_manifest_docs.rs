@@ -1,4 +1,4 @@
-//! Every ```toml example of docs/capture-manifest-phase.md is a complete manifest
+//! Every ```toml example of docs/capture-manifest.md's phase section is a complete manifest
 //! that parses and decodes frames generated from it to the true columns.
 
 use lumetric::capture::manifest::Manifest;
@@ -6,10 +6,11 @@ use lumetric::codec::{Codec, Status};
 use lumetric::frames::FrameStack;
 
 fn examples() -> Vec<String> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/capture-manifest-phase.md");
-    let text = std::fs::read_to_string(&path).expect("the phase manifest document");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/capture-manifest.md");
+    let text = std::fs::read_to_string(&path).expect("the manifest document");
+    let section = text.find("## Phase shifting with temporal unwrapping").expect("the phase section");
     let mut out = Vec::new();
-    let mut rest = text.as_str();
+    let mut rest = &text[section..];
     while let Some(start) = rest.find("```toml\n") {
         let body = &rest[start + 8..];
         let end = body.find("```").expect("a closed fence");

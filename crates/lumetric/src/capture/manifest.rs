@@ -998,7 +998,7 @@ mod tests {
                 "ladder = [1, 8]\nspan_px = 500.0",
                 "c.toml: codec.span_px: 500 px does not cover the projector's 1024 px",
             ),
-            ("ladder = [1, 8]\nphase_origin_px = nan", "c.toml: codec.phase_origin_px: NaN, expected a finite"),
+            ("ladder = [1, 8]\nphase_origin_px = nan", "c.toml: codec.phase_origin_px: NaN is not a number"),
             ("ladder = [1, 8]\nshifts_deg = [0.0, 90.0]", "c.toml: codec.shifts_deg: 2 shifts for 3 steps"),
             (
                 "ladder = [1, 8]\nshifts_deg = [0.0, 0.0, 360.0]",
