@@ -1,8 +1,10 @@
 //! Geometry: device models, the calibrated rig, triangulation.
 
 pub mod camera;
+pub mod keymap;
 pub mod opencv;
 pub mod rig;
 pub mod triangulate;
+pub mod units;
 
 pub use camera::{CameraModel, Distortion, Pose, Projection, Ray};

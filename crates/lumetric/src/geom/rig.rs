@@ -4,10 +4,11 @@
 //! format, or read from (and written to) OpenCV `FileStorage` YAML/XML as
 //! calibration tools write it (see [`super::opencv`] and [`OpenCvKeys`]).
 //!
-//! The TOML format (lengths in mm, rotation row-major):
+//! The TOML format (lengths in the rig's unit, mm unless declared; rotation row-major):
 //!
 //! ```toml
-//! units = "mm"          # optional; only "mm" is accepted
+//! units = "mm"          # optional (default mm): mm, cm, m, um, in, or "square" (board units)
+//! # unit_mm = 24.5      # optional, with units = "square": one square in mm, when known
 //! rms_px = 0.12         # optional: reprojection RMS of the calibration
 //! comment = "bench rig" # optional
 //!
@@ -37,6 +38,13 @@
 //! ```
 //!
 //! Unknown keys are errors that name the key.
+//!
+//! OpenCV files are read through a key map ([`OpenCvKeys`]): one of the built-in
+//! mappings ([`OpenCvKeys::builtin`]: `slmaster`, `opencv-stereo`, `kamino410`, `lumetric`),
+//! recognised from the keys a file holds ([`OpenCvKeys::detect_in`]), or a user's
+//! `keys.toml` ([`super::keymap`]). A rig in an OpenCV file is in mm unless the file
+//! holds a `units` string entry (lumetric writes one when the unit is not mm), or the key
+//! map or the caller declares the unit ([`RigLoadOptions::units`]).
 
 use std::path::Path;
 
@@ -45,6 +53,7 @@ use serde::{Deserialize, Serialize};
 
 use super::camera::{CameraModel, Distortion, Pose, Projection};
 use super::opencv::{num, FileStorage, FsMatrix, FsNode};
+use super::units::LengthUnit;
 use crate::limits::{self, LimitError, TextFileError};
 
 /// Tolerance on `RᵀR = I` and `det R = 1` when a rig is validated.
@@ -114,10 +123,52 @@ pub enum RigError {
         message: String,
     },
     /// The projector size is neither in the file nor given by the caller.
-    #[error("projector size: not in {source_name}, pass --projector-size WxH")]
+    #[error("projector size: not in {source_name}{looked_for}, pass --projector-size WxH (reconstruct takes it from the decoded capture.toml)")]
     ProjectorSizeMissing {
         /// File name.
         source_name: String,
+        /// ` (looked for KEY)` or empty when the key map has no projector size key.
+        looked_for: String,
+    },
+    /// The camera size is neither in the file nor given by the caller.
+    #[error("camera size: not in {source_name}{looked_for}; give it from the capture (reconstruct takes it from the decoded maps)")]
+    CameraSizeMissing {
+        /// File name.
+        source_name: String,
+        /// ` (looked for KEY)` or empty.
+        looked_for: String,
+    },
+    /// The camera size of the file contradicts the capture's.
+    #[error("camera size: {source_name} holds {file_w}x{file_h}, the capture is {given_w}x{given_h}")]
+    CameraSizeConflict {
+        /// File name.
+        source_name: String,
+        /// Width in the file.
+        file_w: u32,
+        /// Height in the file.
+        file_h: u32,
+        /// Width of the capture.
+        given_w: u32,
+        /// Height of the capture.
+        given_h: u32,
+    },
+    /// A key a key map names is not in the file.
+    #[error("{source_name}: key {key} ({role}) is missing for the {mapping} key map; the file has {found}; name the file's key in a key map (--keys keys.toml with {field} = \"NAME\"){hint}")]
+    KeyNotFound {
+        /// File name(s).
+        source_name: String,
+        /// The key looked for (with its alternatives).
+        key: String,
+        /// What it holds, e.g. `camera matrix`.
+        role: String,
+        /// The key map's name.
+        mapping: String,
+        /// The keys the file has (cut when long).
+        found: String,
+        /// The key map field that names it, e.g. `camera_matrix`.
+        field: String,
+        /// More advice, e.g. `; stereo_calib writes R and T to extrinsics.yml: give both files`, or empty.
+        hint: String,
     },
     /// The caller's projector size contradicts the file's.
     #[error("projector size: {source_name} holds {file_w}x{file_h}, the caller passed {given_w}x{given_h}")]
@@ -134,7 +185,7 @@ pub enum RigError {
         given_h: u32,
     },
     /// An OpenCV file matches no known key set.
-    #[error("{source_name}: no known calibration keys (found {found}); expected SLMaster keys (M1, D1, S, M4, D4, Rlp, Tlp) or stereo keys (cam_int, cam_dist, proj_int, proj_dist, R, T)")]
+    #[error("{source_name}: no known calibration keys (found {found}); expected the keys of SLMaster (M1, D1, M4, D4, Rlp, Tlp), OpenCV's stereo_calib (M1, D1, M2, D2, R, T), kamino410's calibrate.py (cam_int, cam_dist, proj_int, proj_dist, rotation, translation) or lumetric (cam_int, cam_dist, proj_int, proj_dist, R, T); for other names give a key map (--keys keys.toml)")]
     UnknownKeys {
         /// File name.
         source_name: String,
@@ -168,13 +219,29 @@ pub struct Rig {
     pub projector_from_camera: Pose,
 }
 
-/// Optional descriptive fields of a rig TOML file.
+/// Optional descriptive fields of a rig file, and its length unit.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RigMetadata {
     /// Reprojection RMS of the calibration, px.
     pub rms_px: Option<f64>,
     /// Free text.
     pub comment: Option<String>,
+    /// The unit of the rig's lengths (translation, triangulated points); mm unless declared.
+    pub units: LengthUnit,
+}
+
+/// What a caller knows when it reads a rig file ([`Rig::load_full`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RigLoadOptions {
+    /// The projector size, for OpenCV files that lack it; when both have it they must agree.
+    pub projector_size: Option<(u32, u32)>,
+    /// The camera size (e.g. of the decoded maps), for OpenCV files that lack it; when
+    /// both have it they must agree.
+    pub camera_size: Option<(u32, u32)>,
+    /// The key map of OpenCV files; `None`: recognised from the keys ([`OpenCvKeys::detect_in`]).
+    pub keys: Option<OpenCvKeys>,
+    /// The unit the caller declares; a file (or key map) that declares another is an error.
+    pub units: Option<LengthUnit>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -182,6 +249,8 @@ pub struct RigMetadata {
 struct RigToml {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     units: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    unit_mm: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     rms_px: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -212,17 +281,27 @@ pub enum SizeKey {
         /// Key of the height.
         height: String,
     },
+    /// One key holding `(height, width)`: numpy's shape order (kamino410's `img_shape`).
+    Shape(String),
+    /// The format does not store it (it comes from the capture or the caller).
+    Absent,
 }
 
 /// The key names of a calibration in an OpenCV FileStorage file.
 ///
-/// [`OpenCvKeys::default`] is the SLMaster set ([`OpenCvKeys::slmaster`]);
-/// [`OpenCvKeys::stereo`] a `stereoCalibrate`-like set. Intrinsic matrices are
-/// 3×3 `K`; distortion vectors 1×N or N×1 with N in {4, 5, 8, 12, 14} (terms after
-/// `k3` must be zero); the rotation is 3×3 (or a 3×1 Rodrigues vector) and with the
-/// translation (mm) maps camera points into the projector: `X_p = R·X_c + T`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// [`OpenCvKeys::default`] is the SLMaster set ([`OpenCvKeys::slmaster`]); the other
+/// built-in sets are [`OpenCvKeys::opencv_stereo`], [`OpenCvKeys::kamino410`] and
+/// [`OpenCvKeys::stereo`] (lumetric's own). Intrinsic matrices are 3×3 `K`; distortion
+/// vectors 1×N or N×1 with N in {4, 5, 8, 12, 14} (terms after `k3` must be zero); the
+/// rotation is 3×3 (or a 3×1 Rodrigues vector) and with the translation (rig units) maps
+/// camera points into the projector: `X_p = R·X_c + T`.
+///
+/// A key may list alternatives separated by `|` (`rotation|roration`): the first the file
+/// holds is used.
+#[derive(Debug, Clone, PartialEq)]
 pub struct OpenCvKeys {
+    /// The key map's name, for messages (`slmaster`, `kamino410`, a file name...).
+    pub name: String,
     /// Camera K.
     pub camera_k: String,
     /// Camera distortion.
@@ -237,8 +316,10 @@ pub struct OpenCvKeys {
     pub projector_size: SizeKey,
     /// Rotation camera → projector.
     pub rotation: String,
-    /// Translation camera → projector, mm.
+    /// Translation camera → projector, rig units.
     pub translation: String,
+    /// The unit of the translation when the key map declares it.
+    pub units: Option<LengthUnit>,
 }
 
 impl Default for OpenCvKeys {
@@ -247,12 +328,16 @@ impl Default for OpenCvKeys {
     }
 }
 
+/// The names [`OpenCvKeys::builtin`] knows, for messages.
+pub const BUILTIN_KEY_MAPS: &str = "slmaster, opencv-stereo, kamino410, lumetric";
+
 impl OpenCvKeys {
     /// SLMaster's `caliInfo.yml`: `M1`, `D1`, `S` (2×1: w, h), `M4`, `D4`, `Rlp`, `Tlp`.
     /// SLMaster does not store the projector size; lumetric writes it as `S4` (2×1).
     #[must_use]
     pub fn slmaster() -> Self {
         Self {
+            name: "slmaster".into(),
             camera_k: "M1".into(),
             camera_dist: "D1".into(),
             camera_size: SizeKey::Pair("S".into()),
@@ -261,14 +346,17 @@ impl OpenCvKeys {
             projector_size: SizeKey::Pair("S4".into()),
             rotation: "Rlp".into(),
             translation: "Tlp".into(),
+            units: None,
         }
     }
 
-    /// A `stereoCalibrate`-like set: `cam_int`, `cam_dist`, `cam_width`, `cam_height`,
-    /// `proj_int`, `proj_dist`, `proj_width`, `proj_height`, `R`, `T`.
+    /// lumetric's own set (what `lumetric calibrate rig` writes to rig.yml): `cam_int`,
+    /// `cam_dist`, `cam_width`, `cam_height`, `proj_int`, `proj_dist`, `proj_width`,
+    /// `proj_height`, `R`, `T`.
     #[must_use]
     pub fn stereo() -> Self {
         Self {
+            name: "lumetric".into(),
             camera_k: "cam_int".into(),
             camera_dist: "cam_dist".into(),
             camera_size: SizeKey::Scalars { width: "cam_width".into(), height: "cam_height".into() },
@@ -277,14 +365,152 @@ impl OpenCvKeys {
             projector_size: SizeKey::Scalars { width: "proj_width".into(), height: "proj_height".into() },
             rotation: "R".into(),
             translation: "T".into(),
+            units: None,
         }
     }
 
-    /// The known key set whose camera K is in `fs`: SLMaster first, then stereo.
+    /// OpenCV's `samples/cpp/stereo_calib.cpp`: `intrinsics.yml` (`M1`, `D1`, `M2`, `D2`)
+    /// and `extrinsics.yml` (`R`, `T`, and `R1`, `R2`, `P1`, `P2`, `Q`, not needed), read
+    /// together; camera 1 is the camera, camera 2 the projector. No image sizes are stored.
+    #[must_use]
+    pub fn opencv_stereo() -> Self {
+        Self {
+            name: "opencv-stereo".into(),
+            camera_k: "M1".into(),
+            camera_dist: "D1".into(),
+            camera_size: SizeKey::Absent,
+            projector_k: "M2".into(),
+            projector_dist: "D2".into(),
+            projector_size: SizeKey::Absent,
+            rotation: "R".into(),
+            translation: "T".into(),
+            units: None,
+        }
+    }
+
+    /// kamino410's `procam-calibration/calibrate.py` (`calibration_result.xml`):
+    /// `img_shape` (the camera's (height, width)), `cam_int`, `cam_dist`, `proj_int`,
+    /// `proj_dist`, `rotation` (spelled `roration` in early versions), `translation`. The
+    /// projector size is not stored.
+    #[must_use]
+    pub fn kamino410() -> Self {
+        Self {
+            name: "kamino410".into(),
+            camera_k: "cam_int".into(),
+            camera_dist: "cam_dist".into(),
+            camera_size: SizeKey::Shape("img_shape".into()),
+            projector_k: "proj_int".into(),
+            projector_dist: "proj_dist".into(),
+            projector_size: SizeKey::Absent,
+            rotation: "rotation|roration".into(),
+            translation: "translation".into(),
+            units: None,
+        }
+    }
+
+    /// A built-in key map by name: `slmaster`, `opencv-stereo` (also `stereo_calib`),
+    /// `kamino410`, `lumetric`.
+    #[must_use]
+    pub fn builtin(name: &str) -> Option<Self> {
+        match name.trim().to_ascii_lowercase().as_str() {
+            "slmaster" => Some(Self::slmaster()),
+            "opencv-stereo" | "opencv_stereo" | "stereo_calib" | "stereo-calib" => Some(Self::opencv_stereo()),
+            "kamino410" | "kamino" => Some(Self::kamino410()),
+            "lumetric" => Some(Self::stereo()),
+            _ => None,
+        }
+    }
+
+    /// The built-in key maps in the order they are tried.
+    #[must_use]
+    pub fn builtins() -> Vec<Self> {
+        vec![Self::slmaster(), Self::stereo(), Self::kamino410(), Self::opencv_stereo()]
+    }
+
+    /// The six keys every rig needs: `(key, role, key map field)`.
+    fn required(&self) -> [(&str, &'static str, &'static str); 6] {
+        [
+            (&self.camera_k, "camera matrix", "camera_matrix"),
+            (&self.camera_dist, "camera distortion", "camera_distortion"),
+            (&self.projector_k, "projector matrix", "projector_matrix"),
+            (&self.projector_dist, "projector distortion", "projector_distortion"),
+            (&self.rotation, "rotation camera to projector", "rotation"),
+            (&self.translation, "translation camera to projector", "translation"),
+        ]
+    }
+
+    /// The first built-in key map whose six needed keys are all in `fs`.
     #[must_use]
     pub fn detect(fs: &FileStorage) -> Option<Self> {
-        [Self::slmaster(), Self::stereo()].into_iter().find(|k| fs.get(&k.camera_k).is_some())
+        Self::builtins().into_iter().find(|k| k.required().iter().all(|(key, _, _)| resolve(fs, key).is_some()))
     }
+
+    /// [`OpenCvKeys::detect`], or an error naming what is missing for the closest built-in
+    /// key map (the one with most of its keys present), the keys the file has, and how to
+    /// map them.
+    pub fn detect_in(fs: &FileStorage) -> Result<Self, RigError> {
+        if let Some(k) = Self::detect(fs) {
+            return Ok(k);
+        }
+        let score = |k: &Self| k.required().iter().filter(|(key, _, _)| resolve(fs, key).is_some()).count();
+        let best = Self::builtins().into_iter().map(|k| (score(&k), k)).filter(|(n, _)| *n >= 2).max_by_key(|(n, _)| *n);
+        match best {
+            Some((_, keys)) => keys.check_present(fs).map(|()| keys),
+            None => Err(RigError::UnknownKeys { source_name: fs.source.clone(), found: key_list(fs) }),
+        }
+    }
+
+    /// Every needed key of this map is in `fs`, else a [`RigError::KeyNotFound`] for the first missing.
+    pub fn check_present(&self, fs: &FileStorage) -> Result<(), RigError> {
+        for (key, role, field) in self.required() {
+            if resolve(fs, key).is_none() {
+                let stereo_pair = self.name == "opencv-stereo" && (field == "rotation" || field == "translation");
+                let hint = if stereo_pair {
+                    "; OpenCV's stereo_calib writes R and T to extrinsics.yml: give it with intrinsics.yml (--rig intrinsics.yml --rig extrinsics.yml)".to_string()
+                } else {
+                    String::new()
+                };
+                return Err(RigError::KeyNotFound {
+                    source_name: fs.source.clone(),
+                    key: key.replace('|', " or "),
+                    role: role.to_string(),
+                    mapping: self.name.clone(),
+                    found: key_list(fs),
+                    field: field.to_string(),
+                    hint,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// This map with every `a|b` key replaced by the alternative `fs` holds (or the first).
+    fn resolved(&self, fs: &FileStorage) -> Self {
+        let pick = |k: &str| resolve(fs, k).unwrap_or_else(|| k.split('|').next().unwrap_or(k)).to_string();
+        let size = |s: &SizeKey| match s {
+            SizeKey::Pair(k) => SizeKey::Pair(pick(k)),
+            SizeKey::Shape(k) => SizeKey::Shape(pick(k)),
+            SizeKey::Scalars { width, height } => SizeKey::Scalars { width: pick(width), height: pick(height) },
+            SizeKey::Absent => SizeKey::Absent,
+        };
+        Self {
+            name: self.name.clone(),
+            camera_k: pick(&self.camera_k),
+            camera_dist: pick(&self.camera_dist),
+            camera_size: size(&self.camera_size),
+            projector_k: pick(&self.projector_k),
+            projector_dist: pick(&self.projector_dist),
+            projector_size: size(&self.projector_size),
+            rotation: pick(&self.rotation),
+            translation: pick(&self.translation),
+            units: self.units,
+        }
+    }
+}
+
+/// The alternative of `key` (`a|b|c`) that `fs` holds.
+fn resolve<'k>(fs: &FileStorage, key: &'k str) -> Option<&'k str> {
+    key.split('|').find(|k| fs.get(k).is_some())
 }
 
 impl Rig {
@@ -310,11 +536,13 @@ impl Rig {
             field: field.to_string(),
             message,
         };
-        if let Some(units) = &file.units {
-            if units != "mm" {
-                return Err(invalid("units", format!("is \"{}\", expected \"mm\"", short(units))));
+        let units = match &file.units {
+            Some(u) => LengthUnit::parse_with_mm(u, file.unit_mm).map_err(|m| invalid("units", m))?,
+            None if file.unit_mm.is_some() => {
+                return Err(invalid("unit_mm", "is given without units = \"square\"".to_string()));
             }
-        }
+            None => LengthUnit::Mm,
+        };
         if let Some(rms) = file.rms_px {
             if !(rms.is_finite() && rms >= 0.0) {
                 return Err(invalid("rms_px", format!("must be a number of pixels, 0 or more, got {rms}")));
@@ -330,8 +558,8 @@ impl Rig {
             projector: file.projector,
             projector_from_camera: Pose::new(rotation, Vector3::from(pose.translation)),
         };
-        rig.validate_spelled(source, &Spelling::Toml)?;
-        Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment }))
+        rig.validate_spelled(source, &Spelling::Toml, units)?;
+        Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment, units }))
     }
 
     /// Writes lumetric's TOML rig format.
@@ -344,7 +572,8 @@ impl Rig {
     #[must_use]
     pub fn to_toml_string_with(&self, meta: &RigMetadata) -> String {
         let file = RigToml {
-            units: Some("mm".into()),
+            units: Some(meta.units.name().into()),
+            unit_mm: meta.units.unit_mm(),
             rms_px: meta.rms_px,
             comment: meta.comment.clone(),
             camera: self.camera,
@@ -357,9 +586,10 @@ impl Rig {
         let row = |i: usize| (0..3).map(|j| toml_float(p.rotation[(i, j)])).collect::<Vec<_>>().join(", ");
         let t = p.translation.iter().map(|&v| toml_float(v)).collect::<Vec<_>>().join(", ");
         format!(
-            "# lumetric camera-projector rig; the camera frame is the world frame, lengths in mm.\n{body}\n\
+            "# lumetric camera-projector rig; the camera frame is the world frame, lengths in {}.\n{body}\n\
              # X_projector = rotation * X_camera + translation (rotation row-major)\n\
              [projector_from_camera]\nrotation = [\n    [{}],\n    [{}],\n    [{}],\n]\ntranslation = [{t}]\n",
+            meta.units.describe(),
             row(0),
             row(1),
             row(2)
@@ -372,43 +602,138 @@ impl Rig {
         write_atomic(path, &self.to_toml_string())
     }
 
-    /// Reads a rig file: TOML, or OpenCV YAML/XML with a detected key set
-    /// ([`OpenCvKeys::detect`]); chosen by extension (`.toml`, `.yml`, `.yaml`,
-    /// `.xml`), else by content. An OpenCV file without the projector size fails;
-    /// use [`Rig::load_with`].
+    /// Reads a rig file: TOML, or OpenCV YAML/XML/JSON (gzipped or not) with a detected key
+    /// set ([`OpenCvKeys::detect_in`]); chosen by extension (`.toml`, `.yml`, `.yaml`,
+    /// `.xml`, `.json`, each optionally `.gz`), else by content. An OpenCV file without the
+    /// projector size fails; use [`Rig::load_with`] or [`Rig::load_full`].
     pub fn load(path: &Path) -> Result<Self, RigError> {
         Self::load_with(path, None)
     }
 
     /// [`Rig::load`] with the projector `(width, height)` for OpenCV files that lack it.
     ///
-    /// The file is read through [`limits::read_text`] (size-checked); errors name it as given.
+    /// The file is read through [`super::opencv::read_text`] (size-checked); errors name it as given.
     pub fn load_with(path: &Path, projector_size: Option<(u32, u32)>) -> Result<Self, RigError> {
-        let text = limits::read_text(path)?;
-        Self::parse_text(&text, &path.display().to_string(), projector_size)
+        let opts = RigLoadOptions { projector_size, ..RigLoadOptions::default() };
+        Ok(Self::load_full(&[path], &opts)?.0)
+    }
+
+    /// Reads a rig from one file, or from several OpenCV files read as one (OpenCV's
+    /// `stereo_calib` writes `intrinsics.yml` and `extrinsics.yml`; a key in two files is an
+    /// error), with what the caller knows ([`RigLoadOptions`]): sizes, a key map, a unit.
+    /// Returns the rig and its metadata, whose `units` is the rig's length unit.
+    pub fn load_full(paths: &[&Path], opts: &RigLoadOptions) -> Result<(Self, RigMetadata), RigError> {
+        let Some((first, rest)) = paths.split_first() else {
+            return Err(RigError::Invalid {
+                source_name: "rig".into(),
+                field: "files".into(),
+                message: "none given, expected a rig file".into(),
+            });
+        };
+        let text = super::opencv::read_text(first)?;
+        if rest.is_empty() {
+            return Self::parse_text_full(&text, &first.display().to_string(), opts);
+        }
+        let mut merged = Self::parse_file_storage(&text, &first.display().to_string())?;
+        for path in rest {
+            let name = path.display().to_string();
+            let more = Self::parse_file_storage(&super::opencv::read_text(path)?, &name)?;
+            for (k, v) in more.entries() {
+                if merged.get(k).is_some() {
+                    return Err(RigError::Invalid {
+                        source_name: name.clone(),
+                        field: format!("key {}", short(k)),
+                        message: format!("is also in {}; each key must be in one of the files", merged.source),
+                    });
+                }
+                merged.insert(k.clone(), v.clone());
+            }
+            merged.source = format!("{} + {name}", merged.source);
+        }
+        Self::from_file_storage(&merged, opts)
+    }
+
+    /// An OpenCV file's text as a [`FileStorage`]; a TOML rig (by extension or content) is refused.
+    fn parse_file_storage(text: &str, source: &str) -> Result<FileStorage, RigError> {
+        if !is_opencv_text(text, source) {
+            return Err(RigError::Invalid {
+                source_name: source.into(),
+                field: "format".into(),
+                message: "is a TOML rig; only OpenCV FileStorage files (YAML, XML, JSON) are read together".into(),
+            });
+        }
+        FileStorage::parse(text, source)
     }
 
     /// [`Rig::load_with`] on text already read: `source` is the file name, whose extension
-    /// (`.toml`, `.yml`, `.yaml`, `.xml`) picks the format, else the content does. The entry
+    /// (`.toml`, `.yml`, `.yaml`, `.xml`, `.json`) picks the format, else the content does. The entry
     /// point for rigs that are not in a file (and for fuzzing).
     pub fn parse_text(text: &str, source: &str, projector_size: Option<(u32, u32)>) -> Result<Self, RigError> {
-        let name = source.to_string();
-        let ext = Path::new(source).extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
-        let opencv = match ext.as_deref() {
-            Some("toml") => false,
-            Some("yml" | "yaml" | "xml") => true,
-            _ => {
-                let t = text.trim_start_matches('\u{feff}').trim_start();
-                t.starts_with("%YAML") || t.starts_with('<')
+        let opts = RigLoadOptions { projector_size, ..RigLoadOptions::default() };
+        Ok(Self::parse_text_full(text, source, &opts)?.0)
+    }
+
+    /// [`Rig::parse_text`] with every option and the metadata.
+    pub fn parse_text_full(text: &str, source: &str, opts: &RigLoadOptions) -> Result<(Self, RigMetadata), RigError> {
+        if !is_opencv_text(text, source) {
+            let (rig, meta) = Self::parse_toml(text, source)?;
+            if let Some(u) = opts.units {
+                check_units(source, "units", meta.units, u)?;
             }
-        };
-        if !opencv {
-            return Ok(Self::parse_toml(text, &name)?.0);
+            return Ok((rig, meta));
         }
-        let fs = FileStorage::parse(text, &name)?;
-        let keys = OpenCvKeys::detect(&fs)
-            .ok_or_else(|| RigError::UnknownKeys { source_name: name.clone(), found: key_list(&fs) })?;
-        Self::from_opencv(&fs, &keys, projector_size)
+        let fs = FileStorage::parse(text, source)?;
+        Self::from_file_storage(&fs, opts)
+    }
+
+    /// A rig from a parsed OpenCV file with the options' key map (or a detected one).
+    pub fn from_file_storage(fs: &FileStorage, opts: &RigLoadOptions) -> Result<(Self, RigMetadata), RigError> {
+        let keys = match &opts.keys {
+            Some(k) => {
+                k.check_present(fs)?;
+                k.clone()
+            }
+            None => OpenCvKeys::detect_in(fs)?,
+        };
+        let src = fs.source.as_str();
+        // The unit: the file's `units` entry, the key map's, the caller's; all that are given agree.
+        let mut units: Option<(LengthUnit, String)> = None;
+        if let Some(node) = fs.get("units") {
+            let FsNode::Str(text) = node else {
+                return Err(RigError::KeyShape {
+                    source_name: src.into(),
+                    key: "units".into(),
+                    got: node.kind(),
+                    want: "a unit name (mm, cm, m, um, in, square)".into(),
+                });
+            };
+            let unit_mm = fs.get("unit_mm").and_then(FsNode::as_f64);
+            let u = LengthUnit::parse_with_mm(text, unit_mm).map_err(|m| RigError::Invalid {
+                source_name: src.into(),
+                field: "units".into(),
+                message: m,
+            })?;
+            units = Some((u, format!("{src} units")));
+        }
+        for (given, by) in [(keys.units, format!("the key map {}", keys.name)), (opts.units, "the caller".to_string())] {
+            if let Some(u) = given {
+                match &units {
+                    Some((have, who)) if !same_unit(*have, u) => {
+                        return Err(RigError::Invalid {
+                            source_name: src.into(),
+                            field: "units".into(),
+                            message: format!("{who} says {}, {by} says {}: declare one unit", have.describe(), u.describe()),
+                        })
+                    }
+                    Some(_) => {}
+                    None => units = Some((u, by)),
+                }
+            }
+        }
+        let units = units.map_or(LengthUnit::Mm, |(u, _)| u);
+        let rig = Self::from_opencv_in(fs, &keys, opts, units)?;
+        let rms_px = ["rms", "stereo_rms", "avg_reprojection_error"].iter().find_map(|k| fs.get(k).and_then(FsNode::as_f64));
+        Ok((rig, RigMetadata { rms_px: rms_px.filter(|v| v.is_finite() && *v >= 0.0), comment: None, units }))
     }
 
     /// Builds a rig from an OpenCV calibration file. `projector_size` is used when the
@@ -418,13 +743,42 @@ impl Rig {
         keys: &OpenCvKeys,
         projector_size: Option<(u32, u32)>,
     ) -> Result<Self, RigError> {
+        let opts = RigLoadOptions { projector_size, ..RigLoadOptions::default() };
+        Self::from_opencv_in(fs, keys, &opts, keys.units.unwrap_or_default())
+    }
+
+    fn from_opencv_in(
+        fs: &FileStorage,
+        keys: &OpenCvKeys,
+        opts: &RigLoadOptions,
+        units: LengthUnit,
+    ) -> Result<Self, RigError> {
+        let keys = &keys.resolved(fs);
         let src = fs.source.as_str();
-        let camera_size = read_size(fs, &keys.camera_size)?.ok_or_else(|| RigError::MissingKey {
-            source_name: src.to_string(),
-            key: size_key_name(&keys.camera_size),
-        })?;
+        let looked = |k: &SizeKey| match k {
+            SizeKey::Absent => String::new(),
+            other => format!(" (looked for {})", size_key_name(other)),
+        };
+        let camera_size = match (read_size(fs, &keys.camera_size)?, opts.camera_size) {
+            (Some(f), Some(g)) if f != g => {
+                return Err(RigError::CameraSizeConflict {
+                    source_name: src.to_string(),
+                    file_w: f.0,
+                    file_h: f.1,
+                    given_w: g.0,
+                    given_h: g.1,
+                })
+            }
+            (Some(s), _) | (None, Some(s)) => s,
+            (None, None) => {
+                return Err(RigError::CameraSizeMissing {
+                    source_name: src.to_string(),
+                    looked_for: looked(&keys.camera_size),
+                })
+            }
+        };
         let file_proj = read_size(fs, &keys.projector_size)?;
-        let proj_size = match (file_proj, projector_size) {
+        let proj_size = match (file_proj, opts.projector_size) {
             (Some(f), Some(g)) if f != g => {
                 return Err(RigError::ProjectorSizeConflict {
                     source_name: src.to_string(),
@@ -435,7 +789,12 @@ impl Rig {
                 })
             }
             (Some(s), _) | (None, Some(s)) => s,
-            (None, None) => return Err(RigError::ProjectorSizeMissing { source_name: src.to_string() }),
+            (None, None) => {
+                return Err(RigError::ProjectorSizeMissing {
+                    source_name: src.to_string(),
+                    looked_for: looked(&keys.projector_size),
+                })
+            }
         };
         let camera = device(fs, &keys.camera_k, &keys.camera_dist, camera_size)?;
         let projector = device(fs, &keys.projector_k, &keys.projector_dist, proj_size)?;
@@ -451,7 +810,7 @@ impl Rig {
         };
         let translation = vector3(fs, &keys.translation)?;
         let rig = Rig { camera, projector, projector_from_camera: Pose::new(rotation, translation) };
-        rig.validate_spelled(src, &Spelling::OpenCv(keys))?;
+        rig.validate_spelled(src, &Spelling::OpenCv(keys), units)?;
         Ok(rig)
     }
 
@@ -459,6 +818,8 @@ impl Rig {
     /// devices, which OpenCV files do not describe.
     pub fn to_file_storage(&self, keys: &OpenCvKeys) -> Result<FileStorage, RigError> {
         let mut fs = FileStorage::new("rig");
+        // `a|b` keys are written under their first spelling.
+        let keys = &keys.resolved(&fs);
         for (name, dev) in [("camera", &self.camera), ("projector", &self.projector)] {
             if dev.projection != Projection::Pinhole {
                 return Err(RigError::Unsupported {
@@ -478,6 +839,11 @@ impl Rig {
                 fs.insert(width.clone(), FsNode::Int(i64::from(c.width)));
                 fs.insert(height.clone(), FsNode::Int(i64::from(c.height)));
             }
+            SizeKey::Shape(name) => fs.insert(
+                name.clone(),
+                FsNode::Matrix(FsMatrix::new(2, 1, vec![f64::from(c.height), f64::from(c.width)])),
+            ),
+            SizeKey::Absent => {}
         };
         fs.insert(keys.camera_k.clone(), k(&self.camera));
         fs.insert(keys.camera_dist.clone(), d(&self.camera));
@@ -491,6 +857,20 @@ impl Rig {
             FsNode::Matrix(FsMatrix::new(3, 3, p.rotation.transpose().as_slice().to_vec())),
         );
         fs.insert(keys.translation.clone(), FsNode::Matrix(FsMatrix::new(3, 1, p.translation.as_slice().to_vec())));
+        Ok(fs)
+    }
+
+    /// [`Rig::to_file_storage`] with the rig's unit: a `units` string entry (and `unit_mm`
+    /// for a board square of known size) when the unit is not mm, which [`Rig::load_full`]
+    /// reads back (OpenCV ignores entries it is not asked for).
+    pub fn to_file_storage_in(&self, keys: &OpenCvKeys, units: LengthUnit) -> Result<FileStorage, RigError> {
+        let mut fs = self.to_file_storage(keys)?;
+        if units != LengthUnit::Mm {
+            fs.insert("units", FsNode::Str(units.name().into()));
+            if let Some(mm) = units.unit_mm() {
+                fs.insert("unit_mm", FsNode::Real(mm));
+            }
+        }
         Ok(fs)
     }
 
@@ -510,10 +890,17 @@ impl Rig {
     /// and a projector that looks into the camera's field: its optical axis less than 90°
     /// from the camera's, and a point on the camera's axis at 10 baselines in front of it.
     pub fn validate(&self) -> Result<(), RigError> {
-        self.validate_spelled("rig", &Spelling::Toml)
+        self.validate_spelled("rig", &Spelling::Toml, LengthUnit::Mm)
     }
 
-    fn validate_spelled(&self, source: &str, spell: &Spelling<'_>) -> Result<(), RigError> {
+    /// [`Rig::validate`] for a rig in `units` (messages give lengths in it; the zero-baseline
+    /// bound is [`MIN_BASELINE_MM`] converted to it when its size in mm is known).
+    pub fn validate_in(&self, units: LengthUnit) -> Result<(), RigError> {
+        self.validate_spelled("rig", &Spelling::Toml, units)
+    }
+
+    fn validate_spelled(&self, source: &str, spell: &Spelling<'_>, units: LengthUnit) -> Result<(), RigError> {
+        let unit = units.label();
         let invalid =
             |field: String, message: String| RigError::Invalid { source_name: source.to_string(), field, message };
         for (name, c) in [("camera", &self.camera), ("projector", &self.projector)] {
@@ -562,14 +949,15 @@ impl Rig {
             ));
         }
         let t = p.translation;
-        let t_text = format!("[{}, {}, {}] mm", num(t.x), num(t.y), num(t.z));
+        let t_text = format!("[{}, {}, {}] {unit}", num(t.x), num(t.y), num(t.z));
         if !t.iter().all(|v| v.is_finite()) {
             return Err(invalid(spell.translation(), format!("must hold finite numbers, got {t_text}")));
         }
         let baseline = t.norm();
+        let min_baseline = MIN_BASELINE_MM / units.to_mm().unwrap_or(1.0);
         let pinholes =
             self.camera.projection == Projection::Pinhole && self.projector.projection == Projection::Pinhole;
-        if pinholes && baseline < MIN_BASELINE_MM {
+        if pinholes && baseline < min_baseline {
             return Err(invalid(
                 spell.translation(),
                 format!(
@@ -596,14 +984,14 @@ impl Rig {
                 ),
             ));
         }
-        if baseline >= MIN_BASELINE_MM {
+        if baseline >= min_baseline {
             let depth = 10.0 * baseline;
             let z_projector = axis.z * depth + t.z;
             if z_projector <= 0.0 {
                 return Err(invalid(
                     spell.pose(),
                     format!(
-                        "puts the projector in front of the scene: a point on the camera's axis {depth:.1} mm away (10 baselines) is {:.1} mm behind the projector; expected the projector beside the camera, facing the same scene",
+                        "puts the projector in front of the scene: a point on the camera's axis {depth:.1} {unit} away (10 baselines) is {:.1} {unit} behind the projector; expected the projector beside the camera, facing the same scene",
                         -z_projector
                     ),
                 ));
@@ -612,7 +1000,7 @@ impl Rig {
         Ok(())
     }
 
-    /// Distance between the camera and projector centres, mm.
+    /// Distance between the camera and projector centres, in the rig's unit (mm unless declared).
     #[must_use]
     pub fn baseline_mm(&self) -> f64 {
         self.projector_from_camera.translation.norm()
@@ -728,8 +1116,46 @@ fn check_finite(src: &str, key: &str, m: &FsMatrix) -> Result<(), RigError> {
 
 fn size_key_name(k: &SizeKey) -> String {
     match k {
-        SizeKey::Pair(n) => n.clone(),
+        SizeKey::Pair(n) | SizeKey::Shape(n) => n.replace('|', " or "),
         SizeKey::Scalars { width, height } => format!("{width}/{height}"),
+        SizeKey::Absent => "(not stored)".into(),
+    }
+}
+
+/// True when the file names an OpenCV FileStorage (by extension, `.gz` aside, else by content).
+fn is_opencv_text(text: &str, source: &str) -> bool {
+    let name = source.to_ascii_lowercase();
+    let name = name.strip_suffix(".gz").unwrap_or(&name);
+    let ext = Path::new(name).extension().map(|e| e.to_string_lossy().into_owned());
+    match ext.as_deref() {
+        Some("toml") => false,
+        Some("yml" | "yaml" | "xml" | "json") => true,
+        _ => {
+            let t = text.trim_start_matches('\u{feff}').trim_start();
+            t.starts_with("%YAML") || t.starts_with('<') || t.starts_with('{')
+        }
+    }
+}
+
+/// Two units are the same (a board square of unknown size matches one of known size).
+fn same_unit(a: LengthUnit, b: LengthUnit) -> bool {
+    match (a, b) {
+        (LengthUnit::Square { mm: Some(x) }, LengthUnit::Square { mm: Some(y) }) => x == y,
+        (LengthUnit::Square { .. }, LengthUnit::Square { .. }) => true,
+        _ => a == b,
+    }
+}
+
+/// The unit a file declares against the one the caller declares.
+fn check_units(source: &str, field: &str, file: LengthUnit, given: LengthUnit) -> Result<(), RigError> {
+    if same_unit(file, given) {
+        Ok(())
+    } else {
+        Err(RigError::Invalid {
+            source_name: source.into(),
+            field: field.into(),
+            message: format!("is {} but {} was declared: declare one unit", file.describe(), given.describe()),
+        })
     }
 }
 
@@ -791,6 +1217,17 @@ fn read_size(fs: &FileStorage, key: &SizeKey) -> Result<Option<(u32, u32)>, RigE
                 (Some(_), None) => Err(RigError::MissingKey { source_name: src.to_string(), key: height.clone() }),
             }
         }
+        SizeKey::Shape(name) => match fs.numbers(name)? {
+            None => Ok(None),
+            Some(v) if v.len() == 2 => Ok(Some((pixel_count(src, name, v[1])?, pixel_count(src, name, v[0])?))),
+            Some(v) => Err(RigError::KeyShape {
+                source_name: src.to_string(),
+                key: name.clone(),
+                got: format!("{} values", v.len()),
+                want: "2 (height, width)".into(),
+            }),
+        },
+        SizeKey::Absent => Ok(None),
     }
 }
 
@@ -908,7 +1345,7 @@ mod tests {
     #[test]
     fn toml_round_trip_is_exact() {
         let rig = sample_rig();
-        let meta = RigMetadata { rms_px: Some(0.125), comment: Some("bench".into()) };
+        let meta = RigMetadata { rms_px: Some(0.125), comment: Some("bench".into()), units: LengthUnit::Mm };
         let text = rig.to_toml_string_with(&meta);
         assert!(text.contains("[camera.distortion]") && text.contains("units = \"mm\""), "{text}");
         assert!(text.contains("[projector_from_camera]\nrotation = [\n    [0.99"), "{text}");
@@ -944,8 +1381,37 @@ mod tests {
         let mut rig = sample_rig();
         rig.projector_from_camera.rotation = -rig.projector_from_camera.rotation; // det −1
         assert!(rig.validate().unwrap_err().to_string().contains("det"));
+        let text = sample_rig().to_toml_string().replace("units = \"mm\"", "units = \"furlong\"");
+        let e = Rig::parse_toml(&text, "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml: units \"furlong\" is not a length unit, expected one of mm, cm"), "{e}");
+    }
+
+    #[test]
+    fn declared_units_are_kept_and_used_in_messages() {
+        let meta = RigMetadata { units: LengthUnit::Square { mm: Some(24.5) }, ..RigMetadata::default() };
+        let text = sample_rig().to_toml_string_with(&meta);
+        assert!(text.contains("units = \"square\"\nunit_mm = 24.5\n"), "{text}");
+        assert!(text.starts_with("# lumetric camera-projector rig; the camera frame is the world frame, lengths in squares (1 square = 24.5 mm)."), "{text}");
+        let (rig, back) = Rig::parse_toml(&text, "rig.toml").unwrap();
+        assert_eq!((rig, back.units), (sample_rig(), meta.units));
         let text = sample_rig().to_toml_string().replace("units = \"mm\"", "units = \"m\"");
-        assert!(Rig::from_toml_str(&text).unwrap_err().to_string().contains("units"));
+        assert_eq!(Rig::parse_toml(&text, "rig.toml").unwrap().1.units, LengthUnit::M);
+        let bad = text.replace("units = \"m\"", "units = \"m\"\nunit_mm = 3.0");
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert_eq!(e, "rig.toml: units unit_mm = 3 contradicts units = \"m\" (1 m = 1000 mm)");
+        let bad = sample_rig().to_toml_string().replace("units = \"mm\"", "unit_mm = 3.0");
+        let e = Rig::parse_toml(&bad, "rig.toml").unwrap_err().to_string();
+        assert_eq!(e, "rig.toml: unit_mm is given without units = \"square\"");
+        // Lengths in messages are in the rig's unit.
+        let mut zero = sample_rig();
+        zero.projector_from_camera.translation = Vector3::zeros();
+        let text = zero.to_toml_string_with(&RigMetadata { units: LengthUnit::Square { mm: None }, ..RigMetadata::default() });
+        let e = Rig::parse_toml(&text, "rig.toml").unwrap_err().to_string();
+        assert!(e.starts_with("rig.toml: projector_from_camera.translation is [0, 0, 0] squares:"), "{e}");
+        // A caller that declares another unit than the file is refused.
+        let opts = RigLoadOptions { units: Some(LengthUnit::Cm), ..RigLoadOptions::default() };
+        let e = Rig::parse_text_full(&sample_rig().to_toml_string(), "rig.toml", &opts).unwrap_err().to_string();
+        assert_eq!(e, "rig.toml: units is mm but cm was declared: declare one unit");
     }
 
     fn rig_err(rig: &Rig) -> String {
@@ -1179,7 +1645,13 @@ mod tests {
             return;
         }
         let e = Rig::load(path).unwrap_err().to_string();
-        assert_eq!(e, format!("projector size: not in {}, pass --projector-size WxH", path.display()));
+        assert_eq!(
+            e,
+            format!(
+                "projector size: not in {} (looked for S4), pass --projector-size WxH (reconstruct takes it from the decoded capture.toml)",
+                path.display()
+            )
+        );
         let rig = Rig::load_with(path, Some((1920, 1080))).unwrap();
         assert!((rig.camera.fx - 1754.11).abs() < 0.01, "fx {}", rig.camera.fx);
         assert_eq!((rig.camera.width, rig.camera.height), (1280, 1024));
