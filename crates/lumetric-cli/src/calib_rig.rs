@@ -321,6 +321,8 @@ fn write_rig_files(out: &Path, rig: &Rig, cal: &StereoCalibration) -> Result<()>
             "lumetric calibrate rig: camera RMS {:.4} px, projector RMS {:.4} px, stereo RMS {:.4} px",
             cal.camera_rms_px, cal.projector_rms_px, cal.stereo_rms_px
         )),
+        // --square is taken as mm (the rig's unit is that of --square).
+        ..RigMetadata::default()
     };
     let toml = rig.to_toml_string_with(&meta);
     lumetric::io::write_atomic(&out.join("rig.toml"), |f| std::io::Write::write_all(f, toml.as_bytes()))?;

@@ -7,10 +7,11 @@ use clap::Args;
 use lumetric::capture::manifest::Manifest;
 use lumetric::codec::{Correspondence, Status};
 use lumetric::frames::Frame;
-use lumetric::geom::rig::Rig;
+use lumetric::geom::rig::{Rig, RigLoadOptions};
 use lumetric::geom::triangulate::{self, depth_image, MeshOptions, Method, TriangulateOptions};
+use lumetric::geom::units::LengthUnit;
 use lumetric::image::Image;
-use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
+use lumetric::io::ply::{write_cloud_ply_in, write_mesh_ply_in, PlyFormat};
 use lumetric::io::preview::{write_preview, PreviewOptions};
 use serde_json::json;
 
@@ -33,9 +34,19 @@ pub enum MethodArg {
 pub struct ReconstructArgs {
     /// Folder written by `lumetric decode` (proj_x.tiff, proj_y.tiff, status.png, texture.tiff, capture.toml).
     pub decoded: PathBuf,
-    /// Calibrated rig: lumetric TOML, or OpenCV FileStorage YAML/XML (SLMaster or stereoCalibrate keys).
-    #[arg(long)]
-    pub rig: PathBuf,
+    /// Calibrated rig: lumetric TOML, or OpenCV FileStorage YAML/XML/JSON (also .gz) with the
+    /// keys of SLMaster, OpenCV's stereo_calib, kamino410's calibrate.py or lumetric (or any,
+    /// with --keys). Repeat for a rig in several files: --rig intrinsics.yml --rig extrinsics.yml.
+    #[arg(long, required = true)]
+    pub rig: Vec<PathBuf>,
+    /// Key map of an OpenCV rig file: a built-in name (slmaster, opencv-stereo, kamino410,
+    /// lumetric) or a keys.toml naming the file's keys (see the library's geom::keymap docs).
+    #[arg(long, value_name = "NAME|keys.toml")]
+    pub keys: Option<String>,
+    /// Length unit of the rig when its file does not say (mm, cm, m, um, in, square); a file
+    /// that says another is an error. Every length out (cloud, depth, JSON) is in it.
+    #[arg(long, value_name = "UNIT")]
+    pub rig_units: Option<String>,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -45,12 +56,14 @@ pub struct ReconstructArgs {
     /// Projector size WxH, when the rig file does not hold it.
     #[arg(long, value_parser = parse_size)]
     pub projector_size: Option<(u32, u32)>,
-    /// Midpoint: largest gap between the two rays, mm.
-    #[arg(long, default_value_t = 1.0)]
-    pub max_ray_gap_mm: f64,
-    /// Nearest and farthest accepted depth, mm, as MIN,MAX.
-    #[arg(long, value_delimiter = ',')]
-    pub z_range_mm: Option<Vec<f64>>,
+    /// Midpoint: largest gap between the two rays, in rig units (mm unless the rig says
+    /// otherwise; --max-ray-gap-mm is the old name, also in rig units).
+    #[arg(long, visible_alias = "max-ray-gap-mm", default_value_t = 1.0)]
+    pub max_ray_gap: f64,
+    /// Nearest and farthest accepted depth as MIN,MAX, in rig units (--z-range-mm is the old
+    /// name, also in rig units).
+    #[arg(long, visible_alias = "z-range-mm", value_delimiter = ',')]
+    pub z_range: Option<Vec<f64>>,
     /// Mesh: drop triangles with an edge longer than this many pixel footprints.
     #[arg(long, default_value_t = 4.0)]
     pub max_edge_ratio: f64,
@@ -135,30 +148,70 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
     Ok(Correspondence { proj_x, proj_y, status, quality, texture, projector_size: (pw, ph) })
 }
 
+/// The flag as the user spelled it: the old alias when it is on the command line.
+fn spelled(flag: &'static str, alias: &'static str) -> &'static str {
+    let typed = std::env::args().any(|a| a == alias || a.starts_with(&format!("{alias}=")));
+    if typed {
+        alias
+    } else {
+        flag
+    }
+}
+
 /// Runs `lumetric reconstruct`.
 pub fn run(args: &ReconstructArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
-    positive("--max-ray-gap-mm", args.max_ray_gap_mm)?;
+    let gap_flag = spelled("--max-ray-gap", "--max-ray-gap-mm");
+    let z_flag = spelled("--z-range", "--z-range-mm");
+    positive(gap_flag, args.max_ray_gap)?;
     positive("--max-edge-ratio", args.max_edge_ratio)?;
-    let z_range_mm = match args.z_range_mm.as_deref() {
+    let z_range = match args.z_range.as_deref() {
         Some(&[a, b]) if a.is_finite() && a >= 0.0 && b > a => (a, b),
         Some(v) => bail!(
-            "--z-range-mm {}: expected MIN,MAX in mm with 0 <= MIN < MAX",
+            "{z_flag} {}: expected MIN,MAX in rig units with 0 <= MIN < MAX",
             v.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
         ),
         None => (0.0, f64::INFINITY),
     };
-    let out = OutDir::new(&args.out, &[&args.decoded, &args.rig])?;
+    let declared = match &args.rig_units {
+        Some(u) => Some(LengthUnit::parse(u).map_err(|m| anyhow::anyhow!("--rig-units: {m}"))?),
+        None => None,
+    };
+    let keys = match &args.keys {
+        Some(k) => Some(lumetric::geom::keymap::load(k)?),
+        None => None,
+    };
+    let mut inputs: Vec<&Path> = vec![&args.decoded];
+    inputs.extend(args.rig.iter().map(PathBuf::as_path));
+    if let Some(k) = &args.keys {
+        if Path::new(k).is_file() {
+            inputs.push(Path::new(k));
+        }
+    }
+    let out = OutDir::new(&args.out, &inputs)?;
     let corr = read_correspondence(&args.decoded)?;
-    let rig = Rig::load_with(&args.rig, args.projector_size.or(Some(corr.projector_size)))?;
+    let rig_paths: Vec<&Path> = args.rig.iter().map(PathBuf::as_path).collect();
+    let opts = RigLoadOptions {
+        projector_size: args.projector_size.or(Some(corr.projector_size)),
+        camera_size: Some((
+            u32::try_from(corr.status.width()).unwrap_or(u32::MAX),
+            u32::try_from(corr.status.height()).unwrap_or(u32::MAX),
+        )),
+        keys,
+        units: declared,
+    };
+    let (rig, meta) = Rig::load_full(&rig_paths, &opts)?;
+    let units = meta.units;
+    let unit = units.label();
+    let rig_names = args.rig.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" + ");
     let method = match args.method {
         MethodArg::Auto => Method::Auto,
         MethodArg::Column => Method::Column,
         MethodArg::Midpoint => Method::Midpoint,
     };
-    let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap_mm, z_range_mm };
+    let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap, z_range_mm: z_range };
     let points = triangulate::triangulate(&corr, &rig, &opts)
-        .with_context(|| format!("{} with the rig {}", args.decoded.display(), args.rig.display()))?;
+        .with_context(|| format!("{} with the rig {rig_names}", args.decoded.display()))?;
     let cloud = triangulate::point_cloud(&points, &corr);
     if cloud.is_empty() {
         let valid = corr.valid_count();
@@ -166,40 +219,51 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
             bail!("{}: no valid pixel in status.png, so no point to triangulate", args.decoded.display());
         }
         bail!(
-            "{}: none of the {valid} valid pixels triangulated with the rig {}: check the rig (baseline, projector size{}) and --z-range-mm",
+            "{}: none of the {valid} valid pixels triangulated with the rig {rig_names}: check the rig (baseline, projector size{}) and {z_flag} (in {unit})",
             args.decoded.display(),
-            args.rig.display(),
             if args.projector_size.is_some() { ", --projector-size" } else { "" }
         );
     }
     let mesh =
         triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
-    write_cloud_ply(&out.join("cloud.ply"), &cloud, format)?;
-    write_mesh_ply(&out.join("mesh.ply"), &mesh, format)?;
+    let unit_text = if units == LengthUnit::Mm { "millimetres".to_string() } else { units.describe() };
+    write_cloud_ply_in(&out.join("cloud.ply"), &cloud, format, &unit_text)?;
+    write_mesh_ply_in(&out.join("mesh.ply"), &mesh, format, &unit_text)?;
     if args.obj {
-        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &mesh)?;
+        lumetric::io::obj::write_mesh_obj_in(&out.join("mesh.obj"), &mesh, &unit_text)?;
     }
     let depth = depth_image(&points);
     lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
-    let preview = PreviewOptions { unit: "mm".into(), title: Some("depth z".into()), ..PreviewOptions::default() };
+    let preview = PreviewOptions { unit: unit.into(), title: Some("depth z".into()), ..PreviewOptions::default() };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
     let z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
     let (zmin, zmax) = z.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-    let summary = json!({
+    let mut summary = json!({
         "decoded": args.decoded.display().to_string(),
-        "rig": args.rig.display().to_string(),
+        "rig": rig_names,
+        "units": units.name(),
+        "units_description": units.describe(),
         "valid_pixels": corr.valid_count(),
         "points": cloud.len(),
         "triangles": mesh.faces.len(),
-        "z_min_mm": zmin, "z_max_mm": zmax,
-        "baseline_mm": rig.baseline_mm(),
+        "z_min": zmin, "z_max": zmax,
+        "baseline": rig.baseline_mm(),
         "elapsed_s": t0.elapsed().as_secs_f64(),
     });
+    // In mm too when the rig's unit has a known size in mm.
+    if let Some(f) = units.to_mm() {
+        summary["z_min_mm"] = json!(f64::from(zmin) * f);
+        summary["z_max_mm"] = json!(f64::from(zmax) * f);
+        summary["baseline_mm"] = json!(rig.baseline_mm() * f);
+    }
+    if let Some(mm) = units.unit_mm() {
+        summary["unit_mm"] = json!(mm);
+    }
     write_json(&out.join("reconstruct.json"), &summary)?;
     let out = out.commit("reconstruct")?;
     println!(
-        "{} points, {} triangles, depth {zmin:.1}..{zmax:.1} mm; cloud.ply, mesh.ply, depth.png in {}",
+        "{} points, {} triangles, depth {zmin:.1}..{zmax:.1} {unit}; cloud.ply, mesh.ply, depth.png in {}",
         cloud.len(),
         mesh.faces.len(),
         out.display()

@@ -46,7 +46,9 @@ fn repr(node: &FsNode) -> Value {
         FsNode::Real(r) => json!({"type": "real", "value": num(*r)}),
         FsNode::Str(s) => json!({"type": "str", "value": s}),
         FsNode::Seq(items) => json!({"type": "seq", "items": items.iter().map(repr).collect::<Vec<_>>()}),
-        FsNode::Map(entries) => json!({"type": "map", "entries": entries.iter().map(|(k, v)| json!([k, repr(v)])).collect::<Vec<_>>()}),
+        FsNode::Map(entries) => {
+            json!({"type": "map", "entries": entries.iter().map(|(k, v)| json!([k, repr(v)])).collect::<Vec<_>>()})
+        }
     }
 }
 
@@ -66,7 +68,8 @@ fn every_shape_reads_back_as_opencv_wrote_it() {
         }
         assert_eq!(&got, want, "{name}");
         // And through lumetric's writers, in each format.
-        for (format, text) in [("yml", fs.to_yaml_string()), ("xml", fs.to_xml_string()), ("json", fs.to_json_string())] {
+        for (format, text) in [("yml", fs.to_yaml_string()), ("xml", fs.to_xml_string()), ("json", fs.to_json_string())]
+        {
             let back = FileStorage::parse(&text, "again").unwrap_or_else(|e| panic!("{name} as {format}: {e}\n{text}"));
             assert_eq!(&entries(&back), want, "{name} written as {format}");
         }
@@ -167,7 +170,8 @@ fn other_key_names_read_through_a_key_map() {
         );
         let keys = keymap::load(dir().join("keys.toml").to_str().unwrap()).unwrap();
         let (rig, meta) =
-            Rig::load_full(&[&path], &RigLoadOptions { keys: Some(keys.clone()), ..RigLoadOptions::default() }).unwrap();
+            Rig::load_full(&[&path], &RigLoadOptions { keys: Some(keys.clone()), ..RigLoadOptions::default() })
+                .unwrap();
         check_rig(&rig, name);
         assert_eq!((rig.camera.width, rig.projector.width, rig.projector.height), (1280, 1920, 1080));
         assert_eq!(meta.units, LengthUnit::Mm);

@@ -51,7 +51,11 @@ impl Names {
             Names::Many(v) => v.iter().map(String::as_str).collect(),
         };
         if list.is_empty() || list.iter().any(|k| k.trim().is_empty() || k.contains('|')) {
-            return Err(invalid(file, field, "must name a key (a non-empty string without '|', or a list of them)".into()));
+            return Err(invalid(
+                file,
+                field,
+                "must name a key (a non-empty string without '|', or a list of them)".into(),
+            ));
         }
         Ok(list.join("|"))
     }
@@ -108,7 +112,11 @@ pub fn parse(text: &str, source: &str) -> Result<OpenCvKeys, RigError> {
     let mut keys = match &file.base {
         Some(b) => OpenCvKeys::builtin(b).ok_or_else(|| {
             let shown: String = b.chars().take(40).collect();
-            invalid(source, "base", format!("\"{shown}\" is not a built-in key map, expected one of {BUILTIN_KEY_MAPS}"))
+            invalid(
+                source,
+                "base",
+                format!("\"{shown}\" is not a built-in key map, expected one of {BUILTIN_KEY_MAPS}"),
+            )
         })?,
         None => OpenCvKeys {
             name: String::new(),
@@ -129,7 +137,11 @@ pub fn parse(text: &str, source: &str) -> Result<OpenCvKeys, RigError> {
             *slot = n.joined(source, field)?;
         }
         if slot.is_empty() {
-            return Err(invalid(source, field, "is missing: name the file's key (or give base = a built-in map)".into()));
+            return Err(invalid(
+                source,
+                field,
+                "is missing: name the file's key (or give base = a built-in map)".into(),
+            ));
         }
         Ok(())
     };
@@ -154,11 +166,9 @@ pub fn parse(text: &str, source: &str) -> Result<OpenCvKeys, RigError> {
                 width: w.joined(source, &field("width"))?,
                 height: h.joined(source, &field("height"))?,
             })),
-            (None, None, Some(_), None) | (None, None, None, Some(_)) => Err(invalid(
-                source,
-                &format!("{device}_width/{device}_height"),
-                "must be given together".into(),
-            )),
+            (None, None, Some(_), None) | (None, None, None, Some(_)) => {
+                Err(invalid(source, &format!("{device}_width/{device}_height"), "must be given together".into()))
+            }
             _ => Err(invalid(
                 source,
                 &field("size"),
@@ -169,13 +179,9 @@ pub fn parse(text: &str, source: &str) -> Result<OpenCvKeys, RigError> {
     if let Some(k) = size("camera", &file.camera_size, &file.camera_shape, &file.camera_width, &file.camera_height)? {
         keys.camera_size = k;
     }
-    if let Some(k) = size(
-        "projector",
-        &file.projector_size,
-        &file.projector_shape,
-        &file.projector_width,
-        &file.projector_height,
-    )? {
+    if let Some(k) =
+        size("projector", &file.projector_size, &file.projector_shape, &file.projector_width, &file.projector_height)?
+    {
         keys.projector_size = k;
     }
     match (&file.units, file.unit_mm) {
@@ -215,10 +221,7 @@ mod tests {
     #[test]
     fn key_map_errors_name_the_field() {
         let e = parse("camera_matrix = \"K\"\n", "keys.toml").unwrap_err().to_string();
-        assert_eq!(
-            e,
-            "keys.toml: camera_distortion is missing: name the file's key (or give base = a built-in map)"
-        );
+        assert_eq!(e, "keys.toml: camera_distortion is missing: name the file's key (or give base = a built-in map)");
         let e = parse("base = \"opencv\"\n", "keys.toml").unwrap_err().to_string();
         assert!(e.starts_with("keys.toml: base \"opencv\" is not a built-in key map, expected one of slmaster"), "{e}");
         let e = parse("base = \"slmaster\"\ncamera_matrx = \"K\"\n", "keys.toml").unwrap_err().to_string();

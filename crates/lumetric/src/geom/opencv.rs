@@ -307,7 +307,11 @@ impl FileStorage {
         let mut node = node;
         match &mut node {
             FsNode::Map(entries) => Ok(Self::from_parsed(source, std::mem::take(entries))),
-            other => Err(parse_err(source, 1, &format!("the top level is {}, expected an object of named entries", other.kind()))),
+            other => Err(parse_err(
+                source,
+                1,
+                &format!("the top level is {}, expected an object of named entries", other.kind()),
+            )),
         }
     }
 
@@ -390,7 +394,8 @@ pub fn read_text(path: &Path) -> Result<String, TextFileError> {
         .read_to_end(&mut bytes)
         .map_err(|e| TextFileError::Read(name.clone(), format!("not a gzip file or a damaged one: {e}")))?;
     limits::check(&format!("{name} (decompressed)"), u64::try_from(bytes.len()).unwrap_or(u64::MAX), Limit::TextBytes)?;
-    String::from_utf8(bytes).map_err(|e| TextFileError::NotUtf8(format!("{name} (decompressed)"), e.utf8_error().valid_up_to()))
+    String::from_utf8(bytes)
+        .map_err(|e| TextFileError::NotUtf8(format!("{name} (decompressed)"), e.utf8_error().valid_up_to()))
 }
 
 fn parse_err(source: &str, line: usize, message: &str) -> RigError {
@@ -650,8 +655,7 @@ fn parse_yaml_lines(lines: &[Line], source: &str) -> Result<Vec<(String, FsNode)
             let Body::Map(entries, seen) = &mut top.body else {
                 return Err(parse_err(source, line.number, "'key: value' where a '- item' was expected"));
             };
-            let (key, rest) =
-                split_key(text).ok_or_else(|| parse_err(source, line.number, "expected 'key: value'"))?;
+            let (key, rest) = split_key(text).ok_or_else(|| parse_err(source, line.number, "expected 'key: value'"))?;
             let (tag, rest) = split_tag(rest);
             if rest.is_empty() {
                 let what = format!("key {}", short(&key));
@@ -839,7 +843,11 @@ impl<'a> Flow<'a> {
                     }
                     self.pos += 1;
                     if !valid_key(&key, quoted) {
-                        return Err(parse_err(self.source, line, &format!("{} is not a key (a letter or '_' first)", short(&key))));
+                        return Err(parse_err(
+                            self.source,
+                            line,
+                            &format!("{} is not a key (a letter or '_' first)", short(&key)),
+                        ));
                     }
                     if let Some(FlowFrame::Map(_, _, pending, _)) = stack.last_mut() {
                         *pending = Some(key);
@@ -864,11 +872,19 @@ impl<'a> Flow<'a> {
                 self.pos += 1;
                 match stack.pop() {
                     Some(FlowFrame::Seq(items)) if close == ']' => FsNode::Seq(items),
-                    Some(FlowFrame::Map(entries, _, None, open_line)) if close == '}' => self.finish_map(entries, open_line)?,
-                    Some(FlowFrame::Map(_, _, Some(k), _)) => {
-                        return Err(parse_err(self.source, line, &format!("flow mapping key {} has no value", short(&k))))
+                    Some(FlowFrame::Map(entries, _, None, open_line)) if close == '}' => {
+                        self.finish_map(entries, open_line)?
                     }
-                    _ => return Err(parse_err(self.source, line, &format!("'{close}' does not close an open bracket"))),
+                    Some(FlowFrame::Map(_, _, Some(k), _)) => {
+                        return Err(parse_err(
+                            self.source,
+                            line,
+                            &format!("flow mapping key {} has no value", short(&k)),
+                        ))
+                    }
+                    _ => {
+                        return Err(parse_err(self.source, line, &format!("'{close}' does not close an open bracket")))
+                    }
                 }
             } else if r.starts_with(',') {
                 self.pos += 1;
@@ -891,7 +907,9 @@ impl<'a> Flow<'a> {
                         "false" => FsNode::Int(0),
                         "null" => FsNode::Str(String::new()),
                         t => match parse_scalar(t) {
-                            FsNode::Str(_) => return Err(parse_err(self.source, line, &format!("{} is not a JSON value", short(t)))),
+                            FsNode::Str(_) => {
+                                return Err(parse_err(self.source, line, &format!("{} is not a JSON value", short(t))))
+                            }
                             n => n,
                         },
                     }
@@ -921,7 +939,13 @@ impl<'a> Flow<'a> {
                 };
                 if kind == "opencv-matrix" || kind == "opencv-nd-matrix" {
                     entries.remove(i);
-                    return Ok(FsNode::Matrix(map_to_matrix("(object)", entries, kind == "opencv-nd-matrix", self.source, line)?));
+                    return Ok(FsNode::Matrix(map_to_matrix(
+                        "(object)",
+                        entries,
+                        kind == "opencv-nd-matrix",
+                        self.source,
+                        line,
+                    )?));
                 }
             }
         }
@@ -1046,7 +1070,13 @@ fn map_to_matrix(
     let channels = if channel_text.is_empty() { Ok(1) } else { channel_text.parse::<usize>() };
     let channels = match channels {
         Ok(c) if (1..=MAX_CHANNELS).contains(&c) => c,
-        _ => return Err(err(format!("dt {} has {} channels, expected 1 to {MAX_CHANNELS}", short(&dt), short(channel_text)))),
+        _ => {
+            return Err(err(format!(
+                "dt {} has {} channels, expected 1 to {MAX_CHANNELS}",
+                short(&dt),
+                short(channel_text)
+            )))
+        }
     };
     let data = match field("data") {
         Some(node) => node.numbers(),
@@ -1145,7 +1175,10 @@ impl XmlFrame {
                     return Err(parse_err(
                         source,
                         self.line,
-                        &format!("element <{}> mixes named elements with sequence items (text or <_>)", short(&self.name)),
+                        &format!(
+                            "element <{}> mixes named elements with sequence items (text or <_>)",
+                            short(&self.name)
+                        ),
                     ));
                 }
                 return Ok(FsNode::Seq(std::mem::take(&mut self.children).into_iter().map(|(_, v)| v).collect()));
@@ -1283,7 +1316,11 @@ impl<'a> XmlParser<'a> {
                 let Some(parent) = stack.last_mut() else {
                     // </opencv_storage>: the root's children are the entries.
                     if top.children.iter().any(|(k, _)| k == XML_ITEM) || !xml_tokens(&top.text).is_empty() {
-                        return Err(parse_err(self.source, top.line, "<opencv_storage> holds sequence items; expected named elements"));
+                        return Err(parse_err(
+                            self.source,
+                            top.line,
+                            "<opencv_storage> holds sequence items; expected named elements",
+                        ));
                     }
                     return self.end_of_document(top.children);
                 };
@@ -1400,10 +1437,9 @@ fn fmt_scalar_yaml(node: &FsNode) -> String {
     match node {
         FsNode::Int(i) => i.to_string(),
         FsNode::Real(r) => fmt_real(*r),
-        FsNode::Str(s) => format!(
-            "\"{}\"",
-            s.replace('\\', "\\\\").replace('"', "\\\"").replace('\n', "\\n").replace('\r', "\\r")
-        ),
+        FsNode::Str(s) => {
+            format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\"").replace('\n', "\\n").replace('\r', "\\r"))
+        }
         _ => String::new(),
     }
 }
@@ -1504,7 +1540,8 @@ fn write_xml_entry(out: &mut String, key: &str, node: &FsNode, indent: usize) {
     let inner = " ".repeat(indent + 2);
     match node {
         FsNode::Matrix(m) => {
-            let dt = if m.dt.starts_with(|c: char| c.is_ascii_digit()) { format!("\"{}\"", m.dt) } else { m.dt.clone() };
+            let dt =
+                if m.dt.starts_with(|c: char| c.is_ascii_digit()) { format!("\"{}\"", m.dt) } else { m.dt.clone() };
             if m.sizes.is_empty() {
                 let _ = writeln!(out, "{pad}<{key} type_id=\"opencv-matrix\">");
                 let _ = writeln!(out, "{inner}<rows>{}</rows>", m.rows);
@@ -1636,7 +1673,10 @@ mod tests {
         assert_eq!(fs.numbers("size").unwrap(), Some(vec![1280.0, 1024.0]));
         let FsNode::Map(nested) = fs.get("nested").unwrap() else { panic!("nested is not a map") };
         assert_eq!(nested[0], ("a".to_string(), FsNode::Int(1)));
-        assert_eq!(nested[1].1, FsNode::Matrix(FsMatrix { rows: 1, cols: 2, dt: "f".into(), data: vec![0.5, -2.0], sizes: Vec::new() }));
+        assert_eq!(
+            nested[1].1,
+            FsNode::Matrix(FsMatrix { rows: 1, cols: 2, dt: "f".into(), data: vec![0.5, -2.0], sizes: Vec::new() })
+        );
     }
 
     #[test]
@@ -1680,7 +1720,13 @@ mod tests {
         let FsNode::Map(m) = &items[2] else { panic!("map item") };
         let FsNode::Matrix(mat) = &m[1].1 else { panic!("matrix") };
         assert_eq!((mat.channels(), mat.data.len()), (3, 3));
-        assert_eq!(items[3], FsNode::Map(vec![("x".into(), FsNode::Int(1)), ("y".into(), FsNode::Seq(vec![FsNode::Int(1), FsNode::Int(2)]))]));
+        assert_eq!(
+            items[3],
+            FsNode::Map(vec![
+                ("x".into(), FsNode::Int(1)),
+                ("y".into(), FsNode::Seq(vec![FsNode::Int(1), FsNode::Int(2)]))
+            ])
+        );
         assert_eq!(items[4], FsNode::Seq(vec![FsNode::Int(5), FsNode::Int(6)]));
         assert_eq!(fs.get("compact"), Some(&FsNode::Seq(vec![FsNode::Str("a".into()), FsNode::Str("b".into())])));
         assert_eq!(fs.get("after"), Some(&FsNode::Map(vec![])));
@@ -1712,7 +1758,8 @@ mod tests {
             let e = FileStorage::parse(text, "x.yml").unwrap_err().to_string();
             assert_eq!(e, want, "{text}");
         }
-        let xml = "<?xml version=\"1.0\"?>\n<opencv_storage>\n<s>1 2\n<_><a>1</a></_>\n<b>3</b></s>\n</opencv_storage>\n";
+        let xml =
+            "<?xml version=\"1.0\"?>\n<opencv_storage>\n<s>1 2\n<_><a>1</a></_>\n<b>3</b></s>\n</opencv_storage>\n";
         let e = FileStorage::parse(xml, "x.xml").unwrap_err().to_string();
         assert_eq!(e, "x.xml:3: element <s> mixes named elements with sequence items (text or <_>)");
     }

@@ -453,7 +453,8 @@ impl OpenCvKeys {
             return Ok(k);
         }
         let score = |k: &Self| k.required().iter().filter(|(key, _, _)| resolve(fs, key).is_some()).count();
-        let best = Self::builtins().into_iter().map(|k| (score(&k), k)).filter(|(n, _)| *n >= 2).max_by_key(|(n, _)| *n);
+        let best =
+            Self::builtins().into_iter().map(|k| (score(&k), k)).filter(|(n, _)| *n >= 2).max_by_key(|(n, _)| *n);
         match best {
             Some((_, keys)) => keys.check_present(fs).map(|()| keys),
             None => Err(RigError::UnknownKeys { source_name: fs.source.clone(), found: key_list(fs) }),
@@ -715,14 +716,19 @@ impl Rig {
             })?;
             units = Some((u, format!("{src} units")));
         }
-        for (given, by) in [(keys.units, format!("the key map {}", keys.name)), (opts.units, "the caller".to_string())] {
+        for (given, by) in [(keys.units, format!("the key map {}", keys.name)), (opts.units, "the caller".to_string())]
+        {
             if let Some(u) = given {
                 match &units {
                     Some((have, who)) if !same_unit(*have, u) => {
                         return Err(RigError::Invalid {
                             source_name: src.into(),
                             field: "units".into(),
-                            message: format!("{who} says {}, {by} says {}: declare one unit", have.describe(), u.describe()),
+                            message: format!(
+                                "{who} says {}, {by} says {}: declare one unit",
+                                have.describe(),
+                                u.describe()
+                            ),
                         })
                     }
                     Some(_) => {}
@@ -732,7 +738,8 @@ impl Rig {
         }
         let units = units.map_or(LengthUnit::Mm, |(u, _)| u);
         let rig = Self::from_opencv_in(fs, &keys, opts, units)?;
-        let rms_px = ["rms", "stereo_rms", "avg_reprojection_error"].iter().find_map(|k| fs.get(k).and_then(FsNode::as_f64));
+        let rms_px =
+            ["rms", "stereo_rms", "avg_reprojection_error"].iter().find_map(|k| fs.get(k).and_then(FsNode::as_f64));
         Ok((rig, RigMetadata { rms_px: rms_px.filter(|v| v.is_finite() && *v >= 0.0), comment: None, units }))
     }
 
@@ -1405,7 +1412,8 @@ mod tests {
         // Lengths in messages are in the rig's unit.
         let mut zero = sample_rig();
         zero.projector_from_camera.translation = Vector3::zeros();
-        let text = zero.to_toml_string_with(&RigMetadata { units: LengthUnit::Square { mm: None }, ..RigMetadata::default() });
+        let text =
+            zero.to_toml_string_with(&RigMetadata { units: LengthUnit::Square { mm: None }, ..RigMetadata::default() });
         let e = Rig::parse_toml(&text, "rig.toml").unwrap_err().to_string();
         assert!(e.starts_with("rig.toml: projector_from_camera.translation is [0, 0, 0] squares:"), "{e}");
         // A caller that declares another unit than the file is refused.

@@ -51,8 +51,9 @@ impl LengthUnit {
             "mm" | "millimetre" | "millimetres" | "millimeter" | "millimeters" => Self::Mm,
             "cm" | "centimetre" | "centimetres" | "centimeter" | "centimeters" => Self::Cm,
             "m" | "metre" | "metres" | "meter" | "meters" => Self::M,
-            "um" | "µm" | "μm" | "micron" | "microns" | "micrometre" | "micrometres" | "micrometer"
-            | "micrometers" => Self::Um,
+            "um" | "µm" | "μm" | "micron" | "microns" | "micrometre" | "micrometres" | "micrometer" | "micrometers" => {
+                Self::Um
+            }
             "in" | "inch" | "inches" => Self::In,
             "square" | "squares" | "board" | "board unit" | "board units" | "board_units" | "board-units" => {
                 Self::Square { mm: None }
@@ -78,7 +79,11 @@ impl LengthUnit {
             known => {
                 let own = known.to_mm().unwrap_or(1.0);
                 if ((mm - own) / own).abs() > 1e-9 {
-                    Err(format!("unit_mm = {mm} contradicts units = \"{}\" (1 {} = {own} mm)", known.name(), known.name()))
+                    Err(format!(
+                        "unit_mm = {mm} contradicts units = \"{}\" (1 {} = {own} mm)",
+                        known.name(),
+                        known.name()
+                    ))
                 } else {
                     Ok(known)
                 }
@@ -183,6 +188,9 @@ mod tests {
         let e = LengthUnit::parse_with_mm("cm", Some(25.0)).unwrap_err();
         assert_eq!(e, "unit_mm = 25 contradicts units = \"cm\" (1 cm = 10 mm)");
         assert_eq!(LengthUnit::parse_with_mm("cm", Some(10.0)).unwrap(), LengthUnit::Cm);
-        assert_eq!(LengthUnit::parse_with_mm("squares", Some(24.5)).unwrap().describe(), "squares (1 square = 24.5 mm)");
+        assert_eq!(
+            LengthUnit::parse_with_mm("squares", Some(24.5)).unwrap().describe(),
+            "squares (1 square = 24.5 mm)"
+        );
     }
 }

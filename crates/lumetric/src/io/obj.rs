@@ -13,6 +13,12 @@ use crate::cloud::Mesh;
 /// Writes a mesh as OBJ (atomically). A non-finite vertex or a face index past the
 /// vertex count is an error; a non-finite intensity is written as 0.
 pub fn write_mesh_obj(path: &Path, mesh: &Mesh) -> Result<(), IoError> {
+    write_mesh_obj_in(path, mesh, "millimetres")
+}
+
+/// [`write_mesh_obj`] with the length unit named in the header comment (e.g. `cm`).
+pub fn write_mesh_obj_in(path: &Path, mesh: &Mesh, unit: &str) -> Result<(), IoError> {
+    let unit = unit.replace(['\n', '\r'], " ");
     let n = mesh.vertices.len();
     if mesh.intensity.len() != n {
         return Err(IoError::bad_data(path, format!("{} intensities for {n} vertices", mesh.intensity.len())));
@@ -22,7 +28,7 @@ pub fn write_mesh_obj(path: &Path, mesh: &Mesh) -> Result<(), IoError> {
     }
     super::ply::check_faces(path, mesh)?;
     write_atomic(path, |w| {
-        writeln!(w, "# lumetric mesh: millimetres, camera frame (x right, y down, z forward)")?;
+        writeln!(w, "# lumetric mesh: {unit}, camera frame (x right, y down, z forward)")?;
         writeln!(w, "# {n} vertices, {} triangles", mesh.faces.len())?;
         for (p, &i) in mesh.vertices.iter().zip(&mesh.intensity) {
             let g = if i.is_finite() { i.clamp(0.0, 1.0) } else { 0.0 };

@@ -76,13 +76,13 @@ fn check_vertices(path: &Path, points: &[[f32; 3]], intensity: &[f32]) -> Result
     Ok(())
 }
 
-fn header(format: PlyFormat, n_vertices: usize, n_faces: Option<usize>) -> String {
+fn header(format: PlyFormat, n_vertices: usize, n_faces: Option<usize>, unit: &str) -> String {
     let fmt = match format {
         PlyFormat::BinaryLittleEndian => "binary_little_endian",
         PlyFormat::Ascii => "ascii",
     };
     let mut h = format!(
-        "ply\nformat {fmt} 1.0\ncomment lumetric: millimetres, camera frame (x right, y down, z forward)\n\
+        "ply\nformat {fmt} 1.0\ncomment lumetric: {unit}, camera frame (x right, y down, z forward)\n\
          element vertex {n_vertices}\nproperty float x\nproperty float y\nproperty float z\n\
          property uchar red\nproperty uchar green\nproperty uchar blue\nproperty float intensity\n"
     );
@@ -91,6 +91,11 @@ fn header(format: PlyFormat, n_vertices: usize, n_faces: Option<usize>) -> Strin
     }
     h.push_str("end_header\n");
     h
+}
+
+/// A header comment stays on one line.
+fn one_line(s: &str) -> String {
+    s.replace(['\n', '\r'], " ")
 }
 
 fn write_vertices(w: &mut impl Write, format: PlyFormat, points: &[[f32; 3]], intensity: &[f32]) -> io::Result<()> {
@@ -116,19 +121,29 @@ fn write_vertices(w: &mut impl Write, format: PlyFormat, points: &[[f32; 3]], in
 
 /// Writes a point cloud as PLY (atomically). `pixel` is not written.
 pub fn write_cloud_ply(path: &Path, cloud: &PointCloud, format: PlyFormat) -> Result<(), IoError> {
+    write_cloud_ply_in(path, cloud, format, "millimetres")
+}
+
+/// [`write_cloud_ply`] with the length unit named in the header comment (e.g. `cm`).
+pub fn write_cloud_ply_in(path: &Path, cloud: &PointCloud, format: PlyFormat, unit: &str) -> Result<(), IoError> {
     check_vertices(path, &cloud.points, &cloud.intensity)?;
     write_atomic(path, |w| {
-        w.write_all(header(format, cloud.points.len(), None).as_bytes())?;
+        w.write_all(header(format, cloud.points.len(), None, &one_line(unit)).as_bytes())?;
         write_vertices(w, format, &cloud.points, &cloud.intensity)
     })
 }
 
 /// Writes a triangle mesh as PLY (atomically); face indices must be below the vertex count.
 pub fn write_mesh_ply(path: &Path, mesh: &Mesh, format: PlyFormat) -> Result<(), IoError> {
+    write_mesh_ply_in(path, mesh, format, "millimetres")
+}
+
+/// [`write_mesh_ply`] with the length unit named in the header comment (e.g. `cm`).
+pub fn write_mesh_ply_in(path: &Path, mesh: &Mesh, format: PlyFormat, unit: &str) -> Result<(), IoError> {
     check_vertices(path, &mesh.vertices, &mesh.intensity)?;
     check_faces(path, mesh)?;
     write_atomic(path, |w| {
-        w.write_all(header(format, mesh.vertices.len(), Some(mesh.faces.len())).as_bytes())?;
+        w.write_all(header(format, mesh.vertices.len(), Some(mesh.faces.len()), &one_line(unit)).as_bytes())?;
         write_vertices(w, format, &mesh.vertices, &mesh.intensity)?;
         for f in &mesh.faces {
             match format {
