@@ -146,7 +146,7 @@ fn kamino410_calibrate_py_output_reads_with_the_camera_size_from_img_shape() {
         check_rig(&rig, name);
         // img_shape is (height, width).
         assert_eq!((rig.camera.width, rig.camera.height), (1280, 1024), "{name}");
-        assert_eq!(meta.rms_px, Some(0.42542493326352931));
+        assert_eq!(meta.rms_px, Some(0.425_424_933_263_529_3));
     }
     // kamino410's own sample file spells the rotation `roration`.
     let text = std::fs::read_to_string(dir().join("calibration_result.xml")).unwrap().replace("rotation", "roration");

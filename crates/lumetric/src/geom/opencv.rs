@@ -491,7 +491,12 @@ fn logical_lines(text: &str, source: &str) -> Result<Vec<Line>, RigError> {
         }
     }
     if let Some((line, _)) = open {
-        return Err(parse_err(source, line.number, "'[' or '{' is not closed before the end of the file"));
+        let opener = match (line.text.find('{'), line.text.find('[')) {
+            (Some(brace), Some(bracket)) if brace < bracket => '{',
+            (Some(_), None) => '{',
+            _ => '[',
+        };
+        return Err(parse_err(source, line.number, &format!("'{opener}' is not closed before the end of the file")));
     }
     Ok(out)
 }
@@ -1161,12 +1166,9 @@ impl XmlFrame {
 
     /// The value of the closed element.
     fn finish(mut self, source: &str) -> Result<FsNode, RigError> {
-        match self.type_id.as_deref() {
-            Some(kind @ ("opencv-matrix" | "opencv-nd-matrix")) => {
-                let nd = kind == "opencv-nd-matrix";
-                return Ok(FsNode::Matrix(map_to_matrix(&self.name, self.children, nd, source, self.line)?));
-            }
-            _ => {}
+        if let Some(kind @ ("opencv-matrix" | "opencv-nd-matrix")) = self.type_id.as_deref() {
+            let nd = kind == "opencv-nd-matrix";
+            return Ok(FsNode::Matrix(map_to_matrix(&self.name, self.children, nd, source, self.line)?));
         }
         if !self.children.is_empty() {
             if !xml_tokens(&self.text).is_empty() || self.children.iter().any(|(k, _)| k == XML_ITEM) {
@@ -1739,7 +1741,7 @@ mod tests {
     #[test]
     fn faults_in_nodes_no_reader_needs_are_errors_with_their_line() {
         let cases: [(&str, &str); 8] = [
-            ("a: 1\nunused:\n   - [ 1, 2\n", "x.yml:3: '[' or '{' is not closed before the end of the file"),
+            ("a: 1\nunused:\n   - [ 1, 2\n", "x.yml:3: '[' is not closed before the end of the file"),
             ("a: 1\nunused:\n   - { k 1 }\n", "x.yml:3: flow mapping key k 1 has no ':'"),
             ("a: 1\nunused:\n   - { a: 1, a: 2 }\n", "x.yml:3: duplicate key a"),
             ("a: 1\nunused: [ 1 ] ]\n", "x.yml:2: text after the closing bracket: ]"),

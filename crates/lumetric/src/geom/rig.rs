@@ -152,23 +152,14 @@ pub enum RigError {
         /// Height of the capture.
         given_h: u32,
     },
-    /// A key a key map names is not in the file.
-    #[error("{source_name}: key {key} ({role}) is missing for the {mapping} key map; the file has {found}; name the file's key in a key map (--keys keys.toml with {field} = \"NAME\"){hint}")]
+    /// A key a key map names is not in the file: the message names the key, what it holds,
+    /// the key map, the keys the file has (cut when long) and the key map field to set.
+    #[error("{source_name}: {message}")]
     KeyNotFound {
         /// File name(s).
         source_name: String,
-        /// The key looked for (with its alternatives).
-        key: String,
-        /// What it holds, e.g. `camera matrix`.
-        role: String,
-        /// The key map's name.
-        mapping: String,
-        /// The keys the file has (cut when long).
-        found: String,
-        /// The key map field that names it, e.g. `camera_matrix`.
-        field: String,
-        /// More advice, e.g. `; stereo_calib writes R and T to extrinsics.yml: give both files`, or empty.
-        hint: String,
+        /// The rest of the one-line message.
+        message: String,
     },
     /// The caller's projector size contradicts the file's.
     #[error("projector size: {source_name} holds {file_w}x{file_h}, the caller passed {given_w}x{given_h}")]
@@ -185,7 +176,7 @@ pub enum RigError {
         given_h: u32,
     },
     /// An OpenCV file matches no known key set.
-    #[error("{source_name}: no known calibration keys (found {found}); expected the keys of SLMaster (M1, D1, M4, D4, Rlp, Tlp), OpenCV's stereo_calib (M1, D1, M2, D2, R, T), kamino410's calibrate.py (cam_int, cam_dist, proj_int, proj_dist, rotation, translation) or lumetric (cam_int, cam_dist, proj_int, proj_dist, R, T); for other names give a key map (--keys keys.toml)")]
+    #[error("{source_name}: no known calibration keys (found {found}); the built-in key maps (slmaster, opencv-stereo, kamino410, lumetric) each need a camera and a projector matrix and distortion, a rotation and a translation; name the file's keys with --keys keys.toml")]
     UnknownKeys {
         /// File name.
         source_name: String,
@@ -473,12 +464,12 @@ impl OpenCvKeys {
                 };
                 return Err(RigError::KeyNotFound {
                     source_name: fs.source.clone(),
-                    key: key.replace('|', " or "),
-                    role: role.to_string(),
-                    mapping: self.name.clone(),
-                    found: key_list(fs),
-                    field: field.to_string(),
-                    hint,
+                    message: format!(
+                        "key {} ({role}) is missing for the {} key map; the file has {}; name the file's key in a key map (--keys keys.toml with {field} = \"NAME\"){hint}",
+                        key.replace('|', " or "),
+                        self.name,
+                        key_list(fs)
+                    ),
                 });
             }
         }
