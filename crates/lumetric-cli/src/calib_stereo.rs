@@ -248,7 +248,7 @@ pub fn run(args: &StereoArgs) -> Result<()> {
         "lumetric calibrate stereo: camera1 RMS {:.4} px, camera2 RMS {:.4} px, stereo RMS {:.4} px",
         cal.camera_rms_px, cal.projector_rms_px, cal.stereo_rms_px
     );
-    let meta = RigMetadata { rms_px: Some(cal.stereo_rms_px), comment: Some(comment) };
+    let meta = RigMetadata { rms_px: Some(cal.stereo_rms_px), comment: Some(comment), ..RigMetadata::default() };
     let toml = rig.to_toml_string_with(&meta);
     lumetric::io::write_atomic(&out.join("rig2.toml"), |f| std::io::Write::write_all(f, toml.as_bytes()))?;
 

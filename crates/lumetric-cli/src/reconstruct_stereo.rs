@@ -31,12 +31,24 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     if args.projector_size.is_some() {
         bail!("--projector-size: a two-camera rig does not need the projector; leave it out with --camera2");
     }
-    positive("--max-ray-gap-mm", args.max_ray_gap_mm)?;
+    if args.keys.is_some() || args.rig_units.is_some() {
+        bail!("--keys and --rig-units read OpenCV files of one camera and a projector; a two-camera rig TOML declares its own units, leave them out with --camera2");
+    }
+    let rig_path = match args.rig.as_slice() {
+        [one] => one.as_path(),
+        _ => bail!(
+            "--rig: give one two-camera rig TOML with --camera2 (as `calibrate stereo` writes rig2.toml), got {} files",
+            args.rig.len()
+        ),
+    };
+    let gap_flag = crate::reconstruct::spelled("--max-ray-gap", "--max-ray-gap-mm");
+    let z_flag = crate::reconstruct::spelled("--z-range", "--z-range-mm");
+    positive(gap_flag, args.max_ray_gap)?;
     positive("--max-edge-ratio", args.max_edge_ratio)?;
-    let z_range = match args.z_range_mm.as_deref() {
+    let z_range = match args.z_range.as_deref() {
         Some(&[a, b]) if a.is_finite() && a >= 0.0 && b > a => (a, b),
         Some(v) => bail!(
-            "--z-range-mm {}: expected MIN,MAX in the rig's unit with 0 <= MIN < MAX",
+            "{z_flag} {}: expected MIN,MAX in the rig's unit with 0 <= MIN < MAX",
             v.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
         ),
         None => (0.0, f64::INFINITY),
@@ -44,13 +56,13 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     if args.decoded == decoded2 {
         bail!("--camera2 {}: the same folder as camera 1's, expected camera 2's decoded capture", decoded2.display());
     }
-    let out = OutDir::new(&args.out, &[&args.decoded, decoded2, &args.rig])?;
-    let (rig, _) = StereoRig::load(&args.rig)?;
+    let out = OutDir::new(&args.out, &[&args.decoded, decoded2, rig_path])?;
+    let (rig, _) = StereoRig::load(rig_path)?;
     let corr1 = read_correspondence(&args.decoded)?;
     let corr2 = read_correspondence(decoded2)?;
-    let opts = StereoMatchOptions { max_ray_gap: args.max_ray_gap_mm, z_range, ..StereoMatchOptions::default() };
+    let opts = StereoMatchOptions { max_ray_gap: args.max_ray_gap, z_range, ..StereoMatchOptions::default() };
     let (matches, points) = reconstruct_stereo(&corr1, &corr2, &rig, &opts).with_context(|| {
-        format!("{} and {} with the rig {}", args.decoded.display(), decoded2.display(), args.rig.display())
+        format!("{} and {} with the rig {}", args.decoded.display(), decoded2.display(), rig_path.display())
     })?;
     let cloud = triangulate::point_cloud(&points, &corr1);
     let matched = matches.as_slice().iter().filter(|m| m[0].is_finite()).count();
@@ -63,8 +75,8 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
             );
         }
         bail!(
-            "none of camera 1's {v1} valid pixels triangulated ({matched} matched in camera 2): check that both folders decode one projection, the rig {} (camera order, camera2_from_camera1), --max-ray-gap-mm and --z-range-mm",
-            args.rig.display()
+            "none of camera 1's {v1} valid pixels triangulated ({matched} matched in camera 2): check that both folders decode one projection, the rig {} (camera order, camera2_from_camera1), {gap_flag} and {z_flag}",
+            rig_path.display()
         );
     }
     let units = rig.units.clone();
@@ -96,7 +108,7 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     let summary = json!({
         "decoded": args.decoded.display().to_string(),
         "decoded_camera2": decoded2.display().to_string(),
-        "rig": args.rig.display().to_string(),
+        "rig": rig_path.display().to_string(),
         "units": units,
         "valid_pixels": corr1.valid_count(),
         "valid_pixels_camera2": corr2.valid_count(),

@@ -1,10 +1,12 @@
 //! Geometry: device models, the calibrated rig, triangulation.
 
 pub mod camera;
+pub mod keymap;
 pub mod opencv;
 pub mod rig;
 pub mod stereo_match;
 pub mod stereo_rig;
 pub mod triangulate;
+pub mod units;
 
 pub use camera::{CameraModel, Distortion, Pose, Projection, Ray};

@@ -180,6 +180,8 @@ impl StereoRig {
         if units.trim().is_empty() || units.chars().count() > 16 {
             return Err(invalid("units", format!("is \"{}\", expected a length unit such as \"mm\"", short(&units))));
         }
+        // The unit the one-camera rig files take (geom::units), so both rig kinds agree.
+        let length_unit = crate::geom::units::LengthUnit::parse(&units).map_err(|why| invalid("units", why))?;
         if let Some(rms) = file.rms_px {
             if !(rms.is_finite() && rms >= 0.0) {
                 return Err(invalid("rms_px", format!("must be a number of pixels, 0 or more, got {rms}")));
@@ -200,7 +202,7 @@ impl StereoRig {
         let rig =
             StereoRig { camera1: file.camera1, camera2: file.camera2, camera2_from_camera1: c21, projector, units };
         rig.validate_in(source)?;
-        Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment }))
+        Ok((rig, RigMetadata { rms_px: file.rms_px, comment: file.comment, units: length_unit }))
     }
 
     /// Reads a two-camera rig TOML file (size-checked through [`limits::read_text`]).
@@ -318,7 +320,7 @@ mod tests {
     #[test]
     fn toml_round_trip_is_exact_with_and_without_projector() {
         let rig = sample();
-        let meta = RigMetadata { rms_px: Some(0.25), comment: Some("bench".into()) };
+        let meta = RigMetadata { rms_px: Some(0.25), comment: Some("bench".into()), ..RigMetadata::default() };
         let text = rig.to_toml_string_with(&meta);
         let (back, m) = StereoRig::parse_toml(&text, "rig2.toml").unwrap();
         assert_eq!(back, rig);
