@@ -248,7 +248,7 @@ fn calibrate_stereo_recovers_the_virtual_pair() {
         "--out",
         s(&out2),
     ]);
-    assert!(stderr(&o).contains("--square: must be a positive number, got -12"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--square -12: expected the positive side of one square"), "{}", stderr(&o));
 }
 
 #[test]
