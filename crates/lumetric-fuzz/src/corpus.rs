@@ -125,12 +125,14 @@ pub fn make(root: &Path) -> std::io::Result<()> {
         intensity: vec![0.1, 0.5, 0.9],
         pixel: vec![[0, 0], [1, 0], [0, 1]],
         colour: Vec::new(),
+        ..Default::default()
     };
     let mesh = Mesh {
         vertices: vec![[0.0, 0.0, 800.0], [1.0, 0.0, 800.0], [0.0, 1.0, 801.0], [1.0, 1.0, 802.0]],
         intensity: vec![0.2, 0.4, 0.6, 0.8],
         faces: vec![[0, 1, 2], [1, 3, 2]],
         colour: Vec::new(),
+        ..Default::default()
     };
     let ply = d("ply")?;
     write_cloud_ply(&ply.join("cloud_ascii.ply"), &cloud, PlyFormat::Ascii).map_err(io)?;

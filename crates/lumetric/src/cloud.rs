@@ -15,6 +15,17 @@ pub struct PointCloud {
     /// Colour per point (8-bit RGB, as the camera stored it) for colour captures, same
     /// length as `points`; empty for grey captures, whose writers colour by `intensity`.
     pub colour: Vec<[u8; 3]>,
+    /// Unit normal per point, oriented towards the camera; empty when not computed.
+    pub normals: Vec<[f32; 3]>,
+    /// Standard uncertainty of each point along the camera ray, mm (NaN where the codec
+    /// gives none); empty when no σ is known.
+    pub sigma_mm: Vec<f32>,
+    /// Decoding quality per point in 0..=1 (the codec's margin, normalised); empty when
+    /// not known.
+    pub quality: Vec<f32>,
+    /// True for points made by hole filling rather than measured; empty when no point was
+    /// filled. Filled points never count as measured in any figure.
+    pub filled: Vec<bool>,
 }
 
 impl PointCloud {
@@ -56,4 +67,15 @@ pub struct Mesh {
     pub colour: Vec<[u8; 3]>,
     /// Triangles as indices into `vertices`, counter-clockwise seen from the camera.
     pub faces: Vec<[u32; 3]>,
+    /// Camera pixel `(x, y)` of each vertex (same length as `vertices`); empty when the
+    /// mesh did not come from a camera grid.
+    pub pixel: Vec<[u32; 2]>,
+    /// Unit normal per vertex, oriented towards the camera; empty when not computed.
+    pub normals: Vec<[f32; 3]>,
+    /// Standard uncertainty per vertex along the camera ray, mm; empty when unknown.
+    pub sigma_mm: Vec<f32>,
+    /// Decoding quality per vertex in 0..=1; empty when not known.
+    pub quality: Vec<f32>,
+    /// True for vertices made by hole filling; empty when none was filled.
+    pub filled: Vec<bool>,
 }

@@ -615,7 +615,14 @@ pub fn grid_mesh(points: &PointMap, corr: &Correspondence, camera: &CameraModel,
             }
         }
     }
-    Mesh { vertices: cloud.points, intensity: cloud.intensity, colour: cloud.colour, faces }
+    Mesh {
+        vertices: cloud.points,
+        intensity: cloud.intensity,
+        colour: cloud.colour,
+        faces,
+        pixel: cloud.pixel,
+        ..Mesh::default()
+    }
 }
 
 #[cfg(test)]

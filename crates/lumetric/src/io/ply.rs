@@ -507,6 +507,7 @@ mod tests {
             intensity: vec![0.0, 0.5, 1.0],
             pixel: vec![[0, 0], [1, 0], [2, 0]],
             colour: Vec::new(),
+            ..Default::default()
         }
     }
 
@@ -516,6 +517,7 @@ mod tests {
             intensity: vec![0.1, 0.2, f32::NAN, 2.0],
             faces: vec![[0, 2, 1], [1, 2, 3]],
             colour: Vec::new(),
+            ..Default::default()
         }
     }
 
