@@ -333,6 +333,20 @@ impl CoaxialMap {
     }
 }
 
+/// The file [`ProjectorGamma::save`] writes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GammaFile {
+    kind: String,
+    version: u32,
+    g: Vec<f64>,
+}
+
+const GAMMA_KIND: &str = "lumetric-projector-gamma";
+
+/// File name of the projector response `lumetric hdr calibrate-coaxial` writes beside the map.
+pub const GAMMA_JSON: &str = "projector_gamma.json";
+
 /// The projector's level → linear energy map `g` and its inverse.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProjectorGamma {
@@ -372,6 +386,59 @@ impl ProjectorGamma {
         table[0] = 0.0;
         table[255] = 1.0;
         Ok(Self { table })
+    }
+
+    /// The table `g(0..=255)`.
+    #[must_use]
+    pub fn table(&self) -> &[f64; 256] {
+        &self.table
+    }
+
+    /// From a table of 256 energies: finite, non-decreasing, `g(0) = 0`, `g(255) = 1`.
+    pub fn from_table(values: &[f64]) -> Result<Self, WeightMapError> {
+        let table: [f64; 256] = values.try_into().map_err(|_| {
+            param("projector response table", format!("has {} values, expected 256 (levels 0..=255)", values.len()))
+        })?;
+        if let Some((v, t)) = table.iter().enumerate().find(|(_, t)| !(t.is_finite() && (0.0..=1.0).contains(*t))) {
+            return Err(param("projector response table", format!("level {v} is {t}, expected 0..=1")));
+        }
+        if let Some(v) = (1..256).find(|&v| table[v] < table[v - 1]) {
+            return Err(param(
+                "projector response table",
+                format!("falls at level {v} ({} after {}), expected non-decreasing", table[v], table[v - 1]),
+            ));
+        }
+        if table[0] != 0.0 || table[255] != 1.0 {
+            return Err(param(
+                "projector response table",
+                format!("has g(0) = {} and g(255) = {}, expected 0 and 1", table[0], table[255]),
+            ));
+        }
+        Ok(Self { table })
+    }
+
+    /// Writes the table as JSON (`{"kind": "lumetric-projector-gamma", "g": [...]}`).
+    pub fn save(&self, path: &Path) -> Result<(), WeightMapError> {
+        let text =
+            serde_json::to_string_pretty(&GammaFile { kind: GAMMA_KIND.into(), version: 1, g: self.table.to_vec() })
+                .unwrap_or_default();
+        crate::io::write_atomic(path, |out| {
+            use std::io::Write;
+            out.write_all(text.as_bytes())?;
+            out.write_all(b"\n")
+        })?;
+        Ok(())
+    }
+
+    /// Reads a table written by [`Self::save`].
+    pub fn load(path: &Path) -> Result<Self, WeightMapError> {
+        let text = limits::read_text(path)?;
+        let bad = |why: String| WeightMapError::File { path: path.to_path_buf(), why };
+        let f: GammaFile = serde_json::from_str(&text).map_err(|e| bad(format!("not a projector response: {e}")))?;
+        if f.kind != GAMMA_KIND || f.version != 1 {
+            return Err(bad(format!("kind \"{}\" version {}, expected \"{GAMMA_KIND}\" version 1", f.kind, f.version)));
+        }
+        Self::from_table(&f.g).map_err(|e| bad(e.to_string()))
     }
 
     /// `g(v)`.
@@ -716,24 +783,7 @@ pub fn build_weight_map_with<R: ProCam + ?Sized>(
         if converged {
             break;
         }
-        // W'[corr(p)] += (target / P[p]) · 1/count.
-        let mut next = vec![0f32; pwu * phu];
-        for (i, &t) in map.target.iter().enumerate() {
-            let t = t as usize;
-            let (Some(&c), Some(&v)) = (map.count.get(t), p.value.get(i)) else { continue };
-            if let Some(slot) = next.get_mut(t) {
-                *slot += target / v.max(floor) / c.max(1) as f32;
-            }
-        }
-        for (nv, &wv) in next.iter_mut().zip(&w) {
-            *nv = nv.min(1.0 / wv.max(f32::MIN_POSITIVE));
-        }
-        let addressed: Vec<bool> = map.count.iter().map(|&c| c > 0).collect();
-        fill_unaddressed(&mut next, &addressed, pwu, phu);
-        blur(&mut next, pwu, phu, &kernel);
-        for (wv, &nv) in w.iter_mut().zip(&next) {
-            *wv = (*wv * nv).clamp(0.0, 1.0);
-        }
+        update_weights(&mut w, map, &p.value, &kernel, floor, target);
         let weights = Image::from_vec(pwu, phu, w.clone()).unwrap_or_else(|_| Image::new(pwu, phu, 1.0));
         let shown = apply_weights(&white, &weights, gamma)?;
         set_exposure(rig, 1.0)?;
@@ -751,6 +801,131 @@ pub fn build_weight_map_with<R: ProCam + ?Sized>(
     }
     let weights = Image::from_vec(pwu, phu, w).unwrap_or_else(|_| Image::new(pwu, phu, 1.0));
     Ok(WeightMap { weights, iterations: reports, frames, converged })
+}
+
+/// One update of the loop: `W'[corr(p)] += (target / P[p]) · 1/count`, capped at
+/// `1 / W`, unaddressed projector pixels filled, blurred, then `W ← clamp(W·W', 0, 1)`.
+fn update_weights(w: &mut [f32], map: &CoaxialMap, value: &[f32], kernel: &[f32], floor: f32, target: f32) {
+    let (pwu, phu) = (map.projector_size.0 as usize, map.projector_size.1 as usize);
+    let mut next = vec![0f32; pwu * phu];
+    for (i, &t) in map.target.iter().enumerate() {
+        let t = t as usize;
+        let (Some(&c), Some(&v)) = (map.count.get(t), value.get(i)) else { continue };
+        if let Some(slot) = next.get_mut(t) {
+            *slot += target / v.max(floor) / c.max(1) as f32;
+        }
+    }
+    for (nv, &wv) in next.iter_mut().zip(w.iter()) {
+        *nv = nv.min(1.0 / wv.max(f32::MIN_POSITIVE));
+    }
+    let addressed: Vec<bool> = map.count.iter().map(|&c| c > 0).collect();
+    fill_unaddressed(&mut next, &addressed, pwu, phu);
+    blur(&mut next, pwu, phu, kernel);
+    for (wv, &nv) in w.iter_mut().zip(&next) {
+        *wv = (*wv * nv).clamp(0.0, 1.0);
+    }
+}
+
+/// The result of [`weight_map_step`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct WeightStep {
+    /// The weights to project next (the previous ones when the capture converged).
+    pub weights: Image<f32>,
+    /// The capture that was given, summarised (`iteration` is 0 without previous weights, else 1).
+    pub report: IterationReport,
+    /// Whether that capture had no over-exposed mapped pixel: the weights it was taken
+    /// under (`previous`, or 1) are final.
+    pub converged: bool,
+}
+
+/// One step of the loop of [`build_weight_map`] from frames already captured,
+/// for a rig lumetric does not drive: `frames` are the coaxial camera's images of
+/// white projected through `previous` (W = 1 when `None`), each with its
+/// relative exposure (1 = the default; a first step is an HDR capture at 1 and
+/// shorter exposures, later steps one frame at 1). Each pixel takes its longest
+/// unsaturated exposure; a pixel is over-exposed when the frame at exposure 1
+/// saturates it (or, without such a frame, when its radiance reaches 1).
+/// `saturation` is the camera's saturation level in DN (`None`: the
+/// container's maximum, 255 or 65535).
+pub fn weight_map_step(
+    map: &CoaxialMap,
+    frames: &[(Frame, f64)],
+    saturation: Option<u32>,
+    previous: Option<&Image<f32>>,
+    options: &WeightMapOptions,
+) -> Result<WeightStep, WeightMapError> {
+    options.validate()?;
+    let (pwu, phu) = (map.projector_size.0 as usize, map.projector_size.1 as usize);
+    let n = map.target.len();
+    if frames.is_empty() {
+        return Err(param(
+            "--frame",
+            "none given, expected the coaxial camera's image of white (FILE:EXPOSURE)".into(),
+        ));
+    }
+    limits::check_count("--frame", frames.len(), Limit::Steps)?;
+    for (i, (f, e)) in frames.iter().enumerate() {
+        let (w, h) = f.size();
+        if (w, h) != (map.camera_size.0 as usize, map.camera_size.1 as usize) {
+            return Err(param(
+                &format!("--frame {}", i + 1),
+                format!(
+                    "is {w}x{h}, expected the coaxial map's camera size {}x{}",
+                    map.camera_size.0, map.camera_size.1
+                ),
+            ));
+        }
+        if !(e.is_finite() && *e > 0.0) {
+            return Err(param(&format!("--frame {}", i + 1), format!("exposure must be a positive number, got {e}")));
+        }
+    }
+    if let Some(p) = previous {
+        if p.size() != (pwu, phu) {
+            return Err(param(
+                "--weights",
+                format!("map is {}x{}, expected the projector size {pwu}x{phu}", p.width(), p.height()),
+            ));
+        }
+    }
+    let mut order: Vec<usize> = (0..frames.len()).collect();
+    order.sort_by(|&a, &b| frames[b].1.total_cmp(&frames[a].1));
+    let mut r =
+        Radiance { value: vec![0.0; n], saturated: vec![true; n], over_default: Vec::new(), frames: frames.len() };
+    for &k in &order {
+        let (frame, e) = &frames[k];
+        let redo = r.saturated.clone();
+        let mut sat = r.saturated.clone();
+        frame_radiance(frame, *e, saturation, &mut r.value, &mut sat, Some(&redo));
+        r.saturated = sat;
+    }
+    r.over_default = match frames.iter().find(|(_, e)| *e == 1.0) {
+        Some((frame, _)) => {
+            let (mut v, mut s) = (vec![0f32; n], vec![false; n]);
+            frame_radiance(frame, 1.0, saturation, &mut v, &mut s, None);
+            s
+        }
+        None => r.value.iter().zip(&r.saturated).map(|(&v, &s)| s || v >= 1.0).collect(),
+    };
+    let mut w: Vec<f32> = previous.map_or_else(|| vec![1f32; pwu * phu], |p| p.as_slice().to_vec());
+    let mapped: Vec<bool> = map.target.iter().map(|&t| t != UNMAPPED).collect();
+    let over = mapped.iter().zip(&r.over_default).filter(|(&m, &o)| m && o).count();
+    let max = mapped.iter().zip(&r.value).filter(|(&m, _)| m).map(|(_, &v)| f64::from(v)).fold(0.0, f64::max);
+    let lo = w.iter().copied().fold(f32::INFINITY, f32::min);
+    let hi = w.iter().copied().fold(0f32, f32::max);
+    let report = IterationReport {
+        iteration: u32::from(previous.is_some()),
+        frames: frames.len(),
+        over_exposed: over,
+        weight_range: [f64::from(lo), f64::from(hi)],
+        max_radiance: max,
+    };
+    let converged = over == 0;
+    if !converged {
+        let kernel = blur_kernel(options.blur_sigma_px)?;
+        update_weights(&mut w, map, &r.value, &kernel, options.noise_floor as f32, options.target as f32);
+    }
+    let weights = Image::from_vec(pwu, phu, w).unwrap_or_else(|_| Image::new(pwu, phu, 1.0));
+    Ok(WeightStep { weights, report, converged })
 }
 
 /// Fills the values of projector pixels no camera pixel addresses with the
@@ -1032,5 +1207,78 @@ mod tests {
         assert!((wm.weights[(0, 0)] - 0.5 / 0.6).abs() < 0.02, "dark weight {}", wm.weights[(0, 0)]);
         let wb = wm.weights[(35, 4)];
         assert!((wb - 0.5 / 240.0).abs() < 0.5 / 240.0 * 0.3, "bright weight {wb}");
+    }
+
+    #[test]
+    fn stepping_with_recorded_frames_gives_the_closed_loop_map() {
+        let (w, h) = (40u32, 8u32);
+        let albedo: Vec<f32> = (0..w * h).map(|i| [0.6f32, 6.0, 60.0, 240.0][((i % w) / 10) as usize]).collect();
+        let g = ProjectorGamma::power(2.2).unwrap();
+        let map = identity_map(w, h);
+        let opts = WeightMapOptions { blur_sigma_px: 1.0, ..WeightMapOptions::default() };
+        let mut toy = Toy { albedo: albedo.clone(), size: (w, h), exposure: 1.0, gamma: 2.2 };
+        let set = |t: &mut Toy, e| {
+            t.exposure = e;
+            Ok(())
+        };
+        let closed = build_weight_map_with(&mut toy, set, &map, &g, &opts).unwrap();
+        // The same loop by hand: an HDR capture under W = 1, then one frame per step.
+        let white = Image::new(w as usize, h as usize, 255u8);
+        let mut toy = Toy { albedo, size: (w, h), exposure: 1.0, gamma: 2.2 };
+        let mut frames = Vec::new();
+        for e in [1.0, 1.0 / 16.0, 1.0 / 256.0] {
+            toy.exposure = e;
+            frames.push((toy.capture(&white).unwrap(), e));
+        }
+        toy.exposure = 1.0;
+        let mut step = weight_map_step(&map, &frames, None, None, &opts).unwrap();
+        assert_eq!(step.report, closed.iterations[0]);
+        // The loop projects at most `max_iterations` maps; the last one projected is the result.
+        let (mut steps, mut projected) = (1, Image::new(w as usize, h as usize, 1f32));
+        while !step.converged && steps <= opts.max_iterations as usize {
+            projected = step.weights.clone();
+            let frame = toy.capture(&apply_weights(&white, &projected, &g).unwrap()).unwrap();
+            step = weight_map_step(&map, &[(frame, 1.0)], None, Some(&projected), &opts).unwrap();
+            // A step does not know how many came before it: compare the rest.
+            assert_eq!(
+                IterationReport { iteration: closed.iterations[steps].iteration, ..step.report.clone() },
+                closed.iterations[steps]
+            );
+            steps += 1;
+        }
+        assert_eq!(steps, closed.iterations.len());
+        assert_eq!(projected, closed.weights);
+        if step.converged {
+            assert_eq!(step.weights, projected, "a converged step keeps the weights it was taken under");
+        }
+        // Bad input is named.
+        let small = Frame::U8(Image::new(4, 4, 0u8));
+        let e = weight_map_step(&map, &[(small, 1.0)], None, None, &opts).unwrap_err().to_string();
+        assert_eq!(e, "--frame 1 is 4x4, expected the coaxial map's camera size 40x8");
+        let e = weight_map_step(&map, &[], None, None, &opts).unwrap_err().to_string();
+        assert!(e.starts_with("--frame none given"), "{e}");
+        let e = weight_map_step(&map, &frames[..1], None, Some(&Image::new(3, 3, 1.0)), &opts).unwrap_err().to_string();
+        assert_eq!(e, "--weights map is 3x3, expected the projector size 40x8");
+    }
+
+    #[test]
+    fn the_projector_response_table_round_trips_and_is_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let g = ProjectorGamma::power(2.2).unwrap();
+        let path = dir.path().join(GAMMA_JSON);
+        g.save(&path).unwrap();
+        let back = ProjectorGamma::load(&path).unwrap();
+        for (a, b) in back.table().iter().zip(g.table()) {
+            assert!((a - b).abs() <= 1e-15, "{a} vs {b}");
+        }
+        let e = ProjectorGamma::from_table(&[0.0, 1.0]).unwrap_err().to_string();
+        assert_eq!(e, "projector response table has 2 values, expected 256 (levels 0..=255)");
+        let mut t = g.table().to_vec();
+        t[200] = t[199] - 1e-3;
+        let e = ProjectorGamma::from_table(&t).unwrap_err().to_string();
+        assert!(e.starts_with("projector response table falls at level 200"), "{e}");
+        std::fs::write(&path, "{\"kind\": \"x\", \"version\": 1, \"g\": []}").unwrap();
+        let e = ProjectorGamma::load(&path).unwrap_err().to_string();
+        assert!(e.ends_with("kind \"x\" version 1, expected \"lumetric-projector-gamma\" version 1"), "{e}");
     }
 }
