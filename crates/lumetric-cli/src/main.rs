@@ -7,6 +7,7 @@ mod decode;
 mod demo;
 mod demo_hdr;
 mod demo_integral;
+mod hdr;
 mod inspect;
 mod integral;
 mod outdir;
@@ -56,6 +57,9 @@ enum Command {
     Integral(integral::IntegralCommand),
     /// Simulate a Gray-code or phase capture of a built-in scene (frames, capture.toml, rig.toml, truth).
     Simulate(simulate::SimulateArgs),
+    /// HDR SMISS: calibrate the coaxial camera and build the projector weight map (weights.tiff).
+    #[command(subcommand)]
+    Hdr(hdr::HdrCommand),
 }
 
 /// The command line with negative numbers accepted after a space everywhere: a
@@ -92,6 +96,7 @@ fn run() -> anyhow::Result<()> {
         Command::Measure(a) => inspect::measure(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Integral(c) => integral::run(c),
+        Command::Hdr(c) => hdr::run(c),
     }
 }
 

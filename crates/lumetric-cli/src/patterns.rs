@@ -129,6 +129,34 @@ pub struct PatternsArgs {
     /// Gray: direct/global separation frames to add.
     #[command(flatten)]
     pub separation: SeparationFlags,
+    /// Write every pattern through this projector weight map (weights.tiff from
+    /// `lumetric hdr weightmap`): I' = g^-1(g(I)·W) per projector pixel (HDR SMISS).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// With --weights: the projector response g (projector_gamma.json from
+    /// `lumetric hdr calibrate-coaxial`); without it g(v) = (v/255)^--gamma.
+    #[arg(long = "projector-gamma", requires = "weights")]
+    pub projector_gamma: Option<PathBuf>,
+    /// With --weights and no --projector-gamma: the power-law response's exponent.
+    #[arg(long, default_value_t = 2.2)]
+    pub gamma: f64,
+}
+
+/// What every pattern goes through before it is written: the linearisation LUT
+/// or the HDR weight map (not both: the map's response g already models the projector).
+pub struct Shaping {
+    lut: Option<Lut>,
+    weights: Option<(lumetric::Image<f32>, lumetric::photometry::weightmap::ProjectorGamma)>,
+}
+
+impl Shaping {
+    fn apply(&self, pattern: lumetric::Image<u8>) -> Result<lumetric::Image<u8>> {
+        Ok(match (&self.lut, &self.weights) {
+            (Some(l), _) => l.apply(&pattern),
+            (None, Some((w, g))) => lumetric::photometry::weightmap::apply_weights(&pattern, w, g)?,
+            (None, None) => pattern,
+        })
+    }
 }
 
 /// The shape of `--separation` frames.
@@ -187,8 +215,10 @@ impl SeparationFlags {
 
 /// Checks the projector size and the patterns' total size, loads the LUT and
 /// checks `--out` against it: everything before the output folder is made.
-fn prepare(args: &PatternsArgs, patterns: usize) -> Result<(Option<Lut>, InputGuard)> {
-    let guard = InputGuard::new(&args.lut.iter().map(PathBuf::as_path).collect::<Vec<_>>());
+fn prepare(args: &PatternsArgs, patterns: usize) -> Result<(Shaping, InputGuard)> {
+    let inputs: Vec<&Path> =
+        args.lut.iter().chain(&args.weights).chain(&args.projector_gamma).map(PathBuf::as_path).collect();
+    let guard = InputGuard::new(&inputs);
     guard.check_dir(&args.out, "--out")?;
     let (w, h) = args.projector;
     let n = u64::try_from(patterns).unwrap_or(u64::MAX);
@@ -199,7 +229,14 @@ fn prepare(args: &PatternsArgs, patterns: usize) -> Result<(Option<Lut>, InputGu
         Limit::CaptureBytes,
     )?;
     let lut = args.lut.as_deref().map(Lut::load).transpose()?;
-    Ok((lut, guard))
+    if lut.is_some() && args.weights.is_some() {
+        bail!("--lut and --weights: give one (the weight map's projector response g already linearises the projector)");
+    }
+    let weights = match &args.weights {
+        Some(p) => Some(crate::hdr::weights_for(p, args.projector, args.projector_gamma.as_deref(), args.gamma)?),
+        None => None,
+    };
+    Ok((Shaping { lut, weights }, guard))
 }
 
 /// Runs `lumetric patterns`.
@@ -230,7 +267,7 @@ pub fn run(args: &PatternsArgs) -> Result<()> {
     let (lut, guard) = prepare(args, kinds.len())?;
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
     let manifest = Manifest::for_gray(&codec, &kinds, true);
-    write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref(), args.exposures.as_deref())?;
+    write_patterns(out.path(), &manifest, &kinds, &codec, &lut, args.exposures.as_deref())?;
     let out = out.commit("patterns")?;
     let sep = kinds.iter().filter(|k| matches!(k, FrameKind::Separation { .. })).count();
     let sep = if sep > 0 { format!(" (with {sep} separation frames)") } else { String::new() };
@@ -277,7 +314,7 @@ fn run_global(args: &PatternsArgs) -> Result<()> {
     let (lut, guard) = prepare(args, kinds.len())?;
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
     let manifest = Manifest::for_global_codec(&codec, true);
-    write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref(), args.exposures.as_deref())?;
+    write_patterns(out.path(), &manifest, &kinds, &codec, &lut, args.exposures.as_deref())?;
     let out = out.commit("patterns")?;
     println!(
         "wrote {} {} patterns for a {w}x{h} projector and capture.toml to {}",
@@ -320,7 +357,7 @@ fn run_hybrid(args: &PatternsArgs) -> Result<()> {
     let (lut, guard) = prepare(args, kinds.len())?;
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
     let manifest = Manifest::for_hybrid(&codec, true);
-    write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref(), args.exposures.as_deref())?;
+    write_patterns(out.path(), &manifest, &kinds, &codec, &lut, args.exposures.as_deref())?;
     let out = out.commit("patterns")?;
     println!(
         "wrote {} hybrid patterns ({} steps, {period} px period, Gray blocks of {block} px) for a {w}x{h} projector \
@@ -397,7 +434,7 @@ fn run_phase(args: &PatternsArgs) -> Result<()> {
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
     let manifest = Manifest::for_phase(&codec, true);
     let kinds = codec.frames();
-    write_patterns(out.path(), &manifest, &kinds, &codec, lut.as_ref(), args.exposures.as_deref())?;
+    write_patterns(out.path(), &manifest, &kinds, &codec, &lut, args.exposures.as_deref())?;
     let out = out.commit("patterns")?;
     println!(
         "wrote {} phase patterns ({} steps × fringe counts {}, {} unwrapping) for a {w}x{h} projector and capture.toml to {}",
@@ -416,16 +453,12 @@ fn write_patterns(
     manifest: &Manifest,
     kinds: &[FrameKind],
     codec: &dyn Codec,
-    lut: Option<&Lut>,
+    shaping: &Shaping,
     exposures: Option<&[f64]>,
 ) -> Result<()> {
     for (entry, kind) in manifest.frames.iter().zip(kinds) {
         if let Some(p) = &entry.pattern {
-            let pattern = codec.pattern(kind);
-            let pattern = match lut {
-                Some(l) => l.apply(&pattern),
-                None => pattern,
-            };
+            let pattern = shaping.apply(codec.pattern(kind))?;
             lumetric::io::write_png_u8(&out.join(p), &pattern)?;
         }
     }

@@ -30,6 +30,10 @@ pub enum SceneArg {
     Corner,
     /// Dark rubber beside polished metal at --hdr-ratio (320x256 camera, 8 bits, noise σ = 5 grey levels).
     Hdr,
+    /// The HDR scene as `lumetric hdr … --virtual` sees it (dark room, a 50,000:1 projector,
+    /// the weight map's exposure: the darkest lit radiance at 60 % of full scale); scan it
+    /// with --weights from `lumetric hdr weightmap --virtual` at the same --hdr-ratio/--polarisers.
+    HdrSmiss,
 }
 
 /// Options of `lumetric simulate`.
@@ -76,9 +80,19 @@ pub struct SimulateArgs {
     /// `lumetric decode` fuses them.
     #[arg(long, value_delimiter = ',')]
     pub exposures: Option<Vec<f64>>,
-    /// For --scene hdr: brightest over darkest lit radiance (10 to 1e6).
+    /// For --scene hdr and hdr-smiss: brightest over darkest lit radiance (10 to 1e6).
     #[arg(long, default_value_t = 400.0)]
     pub hdr_ratio: f64,
+    /// For --scene hdr and hdr-smiss: crossed polarisers passing this fraction of the diffuse light, (0, 1].
+    #[arg(long)]
+    pub polarisers: Option<f64>,
+    /// Project every pattern through this weight map (weights.tiff from `lumetric hdr weightmap`):
+    /// I' = g^-1(g(I)·W), g the virtual projector's power law (or --projector-gamma).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// With --weights: the projector response (projector_gamma.json from `lumetric hdr calibrate-coaxial`).
+    #[arg(long = "projector-gamma", requires = "weights")]
+    pub projector_gamma: Option<PathBuf>,
 }
 
 /// Runs `lumetric simulate`.
@@ -111,10 +125,25 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     if !(10.0..=1e6).contains(&args.hdr_ratio) {
         anyhow::bail!("--hdr-ratio: must be a number from 10 to 1e6, got {}", args.hdr_ratio);
     }
-    if args.scene != SceneArg::Hdr && args.hdr_ratio != 400.0 {
-        anyhow::bail!("--hdr-ratio applies to --scene hdr only");
+    let hdr_scene = matches!(args.scene, SceneArg::Hdr | SceneArg::HdrSmiss);
+    if !hdr_scene && args.hdr_ratio != 400.0 {
+        anyhow::bail!("--hdr-ratio applies to --scene hdr and hdr-smiss only");
     }
-    let inputs: Vec<&std::path::Path> = args.lut.as_deref().into_iter().collect();
+    if let Some(p) = args.polarisers {
+        if !hdr_scene {
+            anyhow::bail!("--polarisers applies to --scene hdr and hdr-smiss only");
+        }
+        if !(p > 0.0 && p <= 1.0) {
+            anyhow::bail!("--polarisers: must be a diffuse transmission in (0, 1], got {p}");
+        }
+    }
+    if args.lut.is_some() && args.weights.is_some() {
+        anyhow::bail!(
+            "--lut and --weights: give one (the weight map's projector response g already linearises the projector)"
+        );
+    }
+    let inputs: Vec<&std::path::Path> =
+        args.lut.iter().chain(&args.weights).chain(&args.projector_gamma).map(PathBuf::as_path).collect();
     let out = OutDir::new(&args.out, &inputs)?;
     let pb = step("simulating a capture");
     let base = if args.noiseless { lumetric_sim::SimOptions::noiseless() } else { lumetric_sim::SimOptions::default() };
@@ -139,7 +168,26 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             } else {
                 base
             };
-            lumetric_sim::hdr::hdr_rig_with(args.hdr_ratio, lumetric_sim::SimOptions { seed: args.seed, ..o })?
+            let mut rig =
+                lumetric_sim::hdr::hdr_rig_with(args.hdr_ratio, lumetric_sim::SimOptions { seed: args.seed, ..o })?;
+            if args.polarisers.is_some() {
+                rig.set_options(lumetric_sim::SimOptions { polarisers: args.polarisers, ..rig.options().clone() })?;
+            }
+            rig
+        }
+        SceneArg::HdrSmiss => {
+            let v = lumetric_sim::coaxial::virtual_hdr(args.hdr_ratio, args.polarisers, args.seed)?;
+            let mut rig = v.geometry;
+            if args.noiseless {
+                let o = lumetric_sim::SimOptions {
+                    read_noise_dn: 0.0,
+                    gain_e_per_dn: f64::INFINITY,
+                    ..rig.options().clone()
+                };
+                rig.set_options(o)?;
+            }
+            lumetric::hw::ProCam::set_exposure(&mut rig, v.exposure_weightmap)?;
+            rig
         }
     };
     let (pw, ph) = lumetric::hw::ProCam::projector_size(&rig);
@@ -181,12 +229,19 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         }
     };
     let lut = args.lut.as_deref().map(lumetric::photometry::Lut::load).transpose()?;
-    let patterns: Vec<_> = manifest
-        .kinds()?
-        .iter()
-        .map(|k| codec.pattern(k))
-        .map(|p| lut.as_ref().map_or_else(|| p.clone(), |l| l.apply(&p)))
-        .collect();
+    let weights = match &args.weights {
+        Some(p) => Some(crate::hdr::weights_for(p, (pw, ph), args.projector_gamma.as_deref(), rig.options().gamma)?),
+        None => None,
+    };
+    let mut patterns = Vec::new();
+    for k in manifest.kinds()? {
+        let p = codec.pattern(&k);
+        patterns.push(match (&lut, &weights) {
+            (Some(l), _) => l.apply(&p),
+            (None, Some((w, g))) => lumetric::photometry::weightmap::apply_weights(&p, w, g)?,
+            (None, None) => p,
+        });
+    }
     // One set of frames per exposure (one set at the rig's own exposure without --exposures).
     let sets = match &args.exposures {
         None => vec![lumetric::hw::scan(&mut rig, &patterns)?],

@@ -344,6 +344,52 @@ pub fn hdr_comparison_options(seed: u64) -> SimOptions {
     SimOptions { ambient: 0.0, global_fraction: 0.0, black_level: 2e-5, seed, ..crate::hdr::hdr_camera_options() }
 }
 
+/// The HDR scene's geometry camera and its coaxial camera, set up as
+/// `lumetric demo --hdr` and `lumetric hdr … --virtual` use them.
+pub struct VirtualHdr {
+    /// The geometry camera (left at relative exposure 1).
+    pub geometry: VirtualRig,
+    /// The coaxial camera beside it (same seed negated), at relative exposure 1.
+    pub coaxial: CoaxialRig,
+    /// The dynamic range the geometry camera sees (after the polarisers).
+    pub seen: crate::hdr::DynamicRange,
+    /// The scene's dynamic range as built (no polarisers).
+    pub scene_dynamic_range: f64,
+    /// The weight map's default exposure: the darkest lit radiance at 60 % of full scale.
+    pub exposure_weightmap: f64,
+    /// The weight map's HDR capture: 1, 1/16, 1/256, … while the brightest would saturate.
+    pub weightmap_exposures: Vec<f64>,
+}
+
+/// Builds [`VirtualHdr`] for the HDR scene at `ratio`, with crossed polarisers
+/// passing `polarisers` of the diffuse light when given.
+pub fn virtual_hdr(ratio: f64, polarisers: Option<f64>, seed: u64) -> Result<VirtualHdr, CoaxialError> {
+    let mut geometry = crate::hdr::hdr_rig_with(ratio, hdr_comparison_options(seed))?;
+    let scene_dynamic_range = crate::hdr::dynamic_range(&geometry).ratio;
+    if polarisers.is_some() {
+        let o = SimOptions { polarisers, ..geometry.options().clone() };
+        geometry.set_options(o)?;
+    }
+    let seen = crate::hdr::dynamic_range(&geometry);
+    let o = geometry.options().clone();
+    let e0 = 0.6 * o.max_dn() / (seen.min * o.exposure_dn);
+    let (mut exposures, mut e) = (vec![1.0], 1.0 / 16.0);
+    while e0 * seen.max * o.exposure_dn * e * 16.0 > o.max_dn() && exposures.len() < 6 {
+        exposures.push(e);
+        e /= 16.0;
+    }
+    let camera = coaxial_camera_for(geometry.projector(), 320)?;
+    let coaxial = CoaxialRig::beside(&geometry, camera, Misalignment::default(), SimOptions { seed: !seed, ..o })?;
+    Ok(VirtualHdr {
+        geometry,
+        coaxial,
+        seen,
+        scene_dynamic_range,
+        exposure_weightmap: e0,
+        weightmap_exposures: exposures,
+    })
+}
+
 /// Runs the three scans of the HDR scene at `ratio` (see [`HdrComparison`]).
 /// Multi-exposure uses exposures 1, 4, 16, … up to the ratio (factor 4
 /// steps, 2 grey levels of the 8-bit camera's ≈ 50:1 each); the weight map sets
@@ -355,36 +401,27 @@ pub fn hdr_comparison(
     options: &WeightMapOptions,
     seed: u64,
 ) -> Result<HdrComparison, CoaxialError> {
-    let mut geometry = crate::hdr::hdr_rig_with(ratio, hdr_comparison_options(seed))?;
-    let scene_dynamic_range = crate::hdr::dynamic_range(&geometry).ratio;
-    if polarisers.is_some() {
-        let o = SimOptions { polarisers, ..geometry.options().clone() };
-        geometry.set_options(o)?;
-    }
+    let VirtualHdr {
+        mut geometry,
+        mut coaxial,
+        seen,
+        scene_dynamic_range,
+        exposure_weightmap: e0,
+        weightmap_exposures,
+    } = virtual_hdr(ratio, polarisers, seed)?;
     let (pw, ph) = geometry.projector_size();
     let codec = GrayCode::with_axes(pw, ph, true, false)?;
     let single = crate::hdr::hdr_scan(&mut geometry, &codec, &[1.0]).map_err(scan_err)?;
-    let seen = crate::hdr::dynamic_range(&geometry);
     let mut exposures = vec![1.0];
     while *exposures.last().unwrap_or(&1.0) * 230.0 / seen.ratio.max(1.0) < 100.0 && exposures.len() < 8 {
         exposures.push(exposures.last().unwrap_or(&1.0) * 4.0);
     }
     let multi = crate::hdr::hdr_scan(&mut geometry, &codec, &exposures).map_err(scan_err)?;
-    // The weight map's default exposure: the darkest lit radiance at 60 % of full scale.
-    let o = geometry.options().clone();
-    let e0 = 0.6 * o.max_dn() / (seen.min * o.exposure_dn);
     let mut wm_options = options.clone();
-    let mut e = 1.0 / 16.0;
-    wm_options.exposures = vec![1.0];
-    while e0 * seen.max * o.exposure_dn * e * 16.0 > o.max_dn() && wm_options.exposures.len() < 6 {
-        wm_options.exposures.push(e);
-        e /= 16.0;
-    }
-    let camera = coaxial_camera_for(geometry.projector(), 320)?;
-    let mut coax = CoaxialRig::beside(&geometry, camera, Misalignment::default(), SimOptions { seed: !seed, ..o })?;
+    wm_options.exposures = weightmap_exposures;
     geometry.set_exposure(e0)?;
-    coax.set_exposure(e0)?;
-    let scan = weightmap_gray_scan(&mut geometry, &mut coax, &codec, &wm_options)?;
+    coaxial.set_exposure(e0)?;
+    let scan = weightmap_gray_scan(&mut geometry, &mut coaxial, &codec, &wm_options)?;
     geometry.set_exposure(1.0)?;
     let coverage_weightmap = crate::eval::coverage_exact(&scan.correspondence, geometry.ground_truth());
     Ok(HdrComparison {
