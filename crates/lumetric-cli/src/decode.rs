@@ -329,6 +329,25 @@ pub fn decode_folder_with(
         }
         other => (other.decode(&capture.frames, &capture.kinds).with_context(ctx)?, None),
     };
+    let mut corr = corr;
+    if let Some(b) = &capture.bracket {
+        // The thresholds were scaled to the longest exposure (the loosest); each pixel
+        // now needs them at its own noise scale, as a single exposure would.
+        let per_dn = |mut t: lumetric::codec::gray::GrayThresholds| {
+            let k = b.units_per_dn as f32;
+            t.shadow /= k;
+            t.contrast /= k;
+            t
+        };
+        let t = match &codec {
+            AnyCodec::Gray(c) => Some(per_dn(c.thresholds)),
+            AnyCodec::BitPlane(c) => Some(per_dn(c.thresholds)),
+            _ => None,
+        };
+        if let Some(t) = t {
+            lumetric::photometry::fusion::tighten_to_pixel_noise(&mut corr, &b.dn_scale, t);
+        }
+    }
     Ok(Decoded { corr, phase, capture, codec })
 }
 

@@ -201,7 +201,9 @@ pub fn hdr_scan(
         let (fused, n) = capture_bracketed(rig, &patterns, exposures, &FusionOptions::default())?;
         let mut c = codec.clone();
         c.thresholds = fused.gray_thresholds(codec.thresholds);
-        (c.decode(&fused.frames, &kinds)?, n)
+        let mut corr = c.decode(&fused.frames, &kinds)?;
+        lumetric::photometry::fusion::tighten_to_pixel_noise(&mut corr, &fused.dn_scale, codec.thresholds);
+        (corr, n)
     };
     let truth = rig.ground_truth();
     let lit = truth.lit_count().max(1);

@@ -79,6 +79,9 @@ pub struct Bracket {
     pub units_per_dn: f64,
     /// Fused units per grey level at relative exposure 1.
     pub scale: f64,
+    /// Per pixel, fused units per grey level of the noise of the samples kept
+    /// ([`crate::photometry::fusion::Fused::dn_scale`]).
+    pub dn_scale: crate::image::Image<f32>,
 }
 
 /// A loaded capture.
@@ -284,6 +287,7 @@ fn fuse_bracket(
         frames_per_exposure: fused.frames_per_exposure,
         units_per_dn: fused.units_per_dn(),
         scale: fused.scale,
+        dn_scale: fused.dn_scale,
     };
     Ok((fused.frames, one, Some(bracket)))
 }

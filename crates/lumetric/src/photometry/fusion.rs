@@ -32,6 +32,7 @@
 //! longest exposure are multiplied by it ([`Fused::gray_thresholds`]).
 
 use crate::codec::gray::GrayThresholds;
+use crate::codec::{Correspondence, Status};
 use crate::frames::{FrameStack, FrameStackError};
 use crate::hw::{HwError, ProCam};
 use crate::image::Image;
@@ -100,6 +101,11 @@ pub struct Fused {
     pub saturation: f64,
     /// Noise floor used, grey levels.
     pub noise_floor: f64,
+    /// Per pixel, fused units per grey level of one sample's noise: `scale · √K / Σe`
+    /// over the `K` samples kept, the largest over the frames (the brightest frame's,
+    /// the noisiest). A threshold in grey levels of the camera is this many fused
+    /// units at that pixel ([`tighten_to_pixel_noise`]).
+    pub dn_scale: Image<f32>,
 }
 
 impl Fused {
@@ -115,6 +121,34 @@ impl Fused {
     pub fn gray_thresholds(&self, t: GrayThresholds) -> GrayThresholds {
         let k = self.units_per_dn() as f32;
         GrayThresholds { shadow: t.shadow * k, contrast: t.contrast * k, global_ratio: t.global_ratio }
+    }
+}
+
+/// Re-applies Gray thresholds given in grey levels of the camera at each pixel's
+/// own noise scale (`dn_scale`, from [`Fused::dn_scale`]): a pixel decoded from the
+/// fused frames with thresholds scaled to the longest exposure
+/// ([`Fused::gray_thresholds`], the loosest) becomes [`Status::Shadow`] when its
+/// white − black is at most `t.shadow · dn_scale`, and [`Status::LowContrast`]
+/// (or [`Status::Saturated`] where the white is) when its weakest bit's margin is
+/// below `t.contrast · dn_scale`. So a bright pixel measured in a short exposure
+/// needs the margin, in grey levels of that exposure, that one exposure would need:
+/// the same rule as a single-exposure scan, like for like. Only tightens.
+pub fn tighten_to_pixel_noise(corr: &mut Correspondence, dn_scale: &Image<f32>, t: GrayThresholds) {
+    if corr.status.size() != dn_scale.size() {
+        return;
+    }
+    let status = corr.status.as_mut_slice();
+    for (i, s) in status.iter_mut().enumerate() {
+        if *s != Status::Valid as u8 {
+            continue;
+        }
+        let u = dn_scale.as_slice()[i];
+        let (texture, margin) = (corr.texture.as_slice()[i], corr.quality.as_slice()[i]);
+        if texture <= t.shadow * u {
+            *s = Status::Shadow as u8;
+        } else if margin < t.contrast * u {
+            *s = Status::LowContrast as u8;
+        }
     }
 }
 
@@ -143,6 +177,16 @@ pub fn check_exposures(what: &str, exposures: &[f64]) -> Result<(), FusionError>
 /// else the radiance `X` of the module docs' rule.
 #[must_use]
 pub fn fuse_pixel(samples: &[(f64, f64)], saturation: f64, noise_floor: f64, response: Option<&[f64]>) -> Option<f64> {
+    fuse_pixel_kept(samples, saturation, noise_floor, response).map(|(x, _, _)| x)
+}
+
+/// [`fuse_pixel`] with the samples it kept: `(X, count, Σ e)`.
+fn fuse_pixel_kept(
+    samples: &[(f64, f64)],
+    saturation: f64,
+    noise_floor: f64,
+    response: Option<&[f64]>,
+) -> Option<(f64, u32, f64)> {
     let f = |z: f64| match response {
         None => z,
         Some(r) => lookup(r, z),
@@ -153,14 +197,15 @@ pub fn fuse_pixel(samples: &[(f64, f64)], saturation: f64, noise_floor: f64, res
     if longest.is_nan() {
         return None;
     }
-    let (mut num, mut den) = (0.0, 0.0);
+    let (mut num, mut den, mut kept) = (0.0, 0.0, 0u32);
     for &(z, e) in samples {
         if z < saturation && (e == longest || z >= noise_floor) {
             num += f(z);
             den += e;
+            kept += 1;
         }
     }
-    Some(num / den)
+    Some((num / den, kept, den))
 }
 
 /// `r[z]` with linear interpolation for fractional `z`, clamped to the table.
@@ -270,15 +315,21 @@ pub fn fuse(brackets: &[FrameStack], exposures: &[f64], opts: &FusionOptions) ->
     let scale = e_max.min(65535.0 * e_min / f_sat);
     let mut frames = Vec::with_capacity(n);
     let mut buf: Vec<(f64, f64)> = Vec::with_capacity(exposures.len());
+    // Per pixel, the largest fused units per grey level of read noise over the frames.
+    let mut dn_scale = vec![(scale / e_max) as f32; w * h];
     for i in 0..n {
         let srcs: Vec<Samples<'_>> = brackets.iter().filter_map(|b| samples(b, i)).collect();
         let mut out = vec![0u16; w * h];
-        for (p, o) in out.iter_mut().enumerate() {
+        for (p, (o, u)) in out.iter_mut().zip(dn_scale.iter_mut()).enumerate() {
             buf.clear();
             buf.extend(srcs.iter().zip(exposures).map(|(s, &e)| (s.get(p), e)));
-            *o = match fuse_pixel(&buf, saturation, noise_floor, response) {
-                // Clamped to the range first: the cast cannot wrap.
-                Some(x) => (x * scale).round().clamp(0.0, 65534.0) as u16,
+            *o = match fuse_pixel_kept(&buf, saturation, noise_floor, response) {
+                Some((x, kept, sum_e)) => {
+                    // X = Σz / Σe over `kept` samples: its noise is √kept/Σe grey levels of one sample.
+                    *u = u.max((scale * f64::from(kept).sqrt() / sum_e) as f32);
+                    // Clamped to the range first: the cast cannot wrap.
+                    (x * scale).round().clamp(0.0, 65534.0) as u16
+                }
                 None => u16::MAX,
             };
         }
@@ -287,8 +338,13 @@ pub fn fuse(brackets: &[FrameStack], exposures: &[f64], opts: &FusionOptions) ->
             why: "frame buffer does not match its size".into(),
         })?));
     }
+    let dn_scale = Image::from_vec(w, h, dn_scale).map_err(|_| FusionError::Parameter {
+        what: "frames".into(),
+        why: "frame buffer does not match its size".into(),
+    })?;
     Ok(Fused {
         frames: FrameStack::from_frames(frames, &[])?,
+        dn_scale,
         scale,
         exposures: exposures.to_vec(),
         frames_in: n.saturating_mul(exposures.len()),
