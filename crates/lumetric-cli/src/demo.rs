@@ -6,6 +6,8 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 use lumetric::codec::gray::GrayCode;
+use lumetric::geom::holes::HoleOptions;
+use lumetric::geom::mesh::{surface_from_rig, RigSurface, SurfaceOptions};
 use lumetric::geom::triangulate::{depth_image, Method, TriangulateOptions};
 use lumetric::image::Image;
 use lumetric::io::ply::{write_cloud_ply, write_mesh_ply, PlyFormat};
@@ -47,6 +49,11 @@ pub struct DemoArgs {
     /// through the coaxial camera's projector weight map.
     #[arg(long, conflicts_with_all = ["phase", "integral"])]
     pub hdr: bool,
+    /// Fill holes up to this many pixels (quadratic fit over the rim along each pixel's
+    /// ray) and bridge one-pixel gaps; 0 = off (the mesh of measured points only). Filled
+    /// points are flagged and never counted as measured.
+    #[arg(long, value_name = "N", default_value_t = 64)]
+    pub fill_holes_px: usize,
     /// With --phase: repeated scans.
     #[arg(long, default_value_t = 100)]
     pub repeats: usize,
@@ -64,6 +71,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         return crate::demo_hdr::run(args);
     }
     let t0 = Instant::now();
+    crate::reconstruct::check_fill_holes_px(args.fill_holes_px)?;
     let out = OutDir::new(&args.out, &[])?;
     let pb = step("ray casting the demo scene (1280x1024 camera, 1024x768 projector)");
     let opts = lumetric_sim::SimOptions { seed: args.seed, ..lumetric_sim::SimOptions::default() };
@@ -75,8 +83,24 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let codec = GrayCode::new(pw, ph)?;
     let tri = TriangulateOptions { method: Method::Column, ..TriangulateOptions::default() };
     let scan = run_gray_scan(&mut rig, &codec, &tri, setup_s)?;
+    pb.set_message("filling holes, meshing");
+    let t_mesh = Instant::now();
+    let calib = lumetric_sim::eval::true_rig(&rig);
+    let holes = (args.fill_holes_px > 0).then(|| HoleOptions { max_hole_px: args.fill_holes_px, ..HoleOptions::default() });
+    // An integer Gray-code column is uniform within ±½ column: σ = 1/√12 column.
+    let sigma_column = Some((1.0 / 12f64.sqrt()) as f32);
+    let surf = surface_from_rig(
+        &scan.points,
+        &scan.correspondence,
+        &calib,
+        holes.as_ref(),
+        sigma_column,
+        None,
+        &SurfaceOptions::default(),
+    )?;
+    let mesh_s = t_mesh.elapsed().as_secs_f64();
     pb.set_message("writing cloud, mesh and previews");
-    let files = write_outputs(out.path(), &scan, rig.ground_truth(), args)?;
+    let files = write_outputs(out.path(), &scan, &surf, rig.ground_truth(), args)?;
     pb.finish_and_clear();
     let elapsed_s = t0.elapsed().as_secs_f64();
 
@@ -89,7 +113,10 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     report["frames"] = json!(scan.frames.len());
     report["seed"] = json!(args.seed);
     report["sim_options"] = json!(format!("{:?}", rig.options()));
+    report["stage_times_s"]["mesh_s"] = json!(mesh_s);
     report["files"] = json!(files);
+    report["mesh"] = crate::reconstruct::mesh_json(&surf, args.fill_holes_px);
+    report["filled"] = filled_vs_truth(&surf, rig.ground_truth(), r.rms_error_mm);
     write_json(&out.join("report.json"), &report)?;
     let out = out.commit("demo")?;
     if args.json {
@@ -114,10 +141,19 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             "  point error: RMS {:.4} mm, p99 {:.4} mm; column quantisation alone: RMS {:.4} mm (ratio {:.3})",
             r.rms_error_mm, r.p99_error_mm, r.quantization_rms_mm, r.error_to_quantization_ratio
         );
+        let st = &surf.surface.stats;
+        println!(
+            "  mesh: {} pieces (largest {:.1} % of the faces), {} boundary edges, {} non-manifold vertices; {} points filled",
+            st.pieces,
+            100.0 * st.largest_piece_faces as f64 / st.faces.max(1) as f64,
+            st.boundary_edges,
+            st.non_manifold_vertices,
+            surf.holes.filled_px()
+        );
         println!(
             "  {} points, {} triangles; {:.2} s in all (decode {:.1} ms); outputs in {}",
-            scan.cloud.len(),
-            scan.mesh.faces.len(),
+            surf.surface.cloud.len(),
+            surf.surface.mesh.faces.len(),
             elapsed_s,
             scan.times.decode_s * 1e3,
             out.display()
@@ -126,18 +162,49 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     Ok(())
 }
 
+/// The filled points scored against truth, beside the measured points' RMS.
+fn filled_vs_truth(surf: &RigSurface, truth: &lumetric_sim::GroundTruth, measured_rms_mm: f64) -> serde_json::Value {
+    let (mut n, mut sum, mut unlit) = (0usize, 0.0f64, 0usize);
+    let (w, h) = surf.filled.size();
+    for y in 0..h {
+        for x in 0..w {
+            if !surf.filled[(x, y)] {
+                continue;
+            }
+            if truth.surface[(x, y)] == lumetric_sim::scene::NO_SURFACE {
+                unlit += 1;
+                continue;
+            }
+            let (p, t) = (surf.points.points[(x, y)], truth.points[(x, y)]);
+            let d2: f64 = (0..3).map(|k| f64::from(p[k] - t[k]).powi(2)).sum();
+            if d2.is_finite() {
+                n += 1;
+                sum += d2;
+            }
+        }
+    }
+    json!({
+        "points": surf.holes.filled_px(),
+        "scored_points": n,
+        "off_any_surface": unlit,
+        "rms_error_mm": if n > 0 { (sum / n as f64).sqrt() } else { f64::NAN },
+        "measured_rms_error_mm": measured_rms_mm,
+    })
+}
+
 fn write_outputs(
     out: &Path,
     scan: &GrayScan,
+    surf: &RigSurface,
     truth: &lumetric_sim::GroundTruth,
     args: &DemoArgs,
 ) -> Result<Vec<String>> {
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
     let mut files = vec!["cloud.ply".to_string(), "mesh.ply".into(), "depth.tiff".into(), "depth.png".into()];
-    write_cloud_ply(&out.join("cloud.ply"), &scan.cloud, format)?;
-    write_mesh_ply(&out.join("mesh.ply"), &scan.mesh, format)?;
+    write_cloud_ply(&out.join("cloud.ply"), &surf.surface.cloud, format)?;
+    write_mesh_ply(&out.join("mesh.ply"), &surf.surface.mesh, format)?;
     if args.obj {
-        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &scan.mesh)?;
+        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &surf.surface.mesh)?;
         files.push("mesh.obj".into());
     }
     let depth = depth_image(&scan.points);
@@ -163,6 +230,8 @@ fn write_outputs(
     };
     write_preview(&out.join("error.png"), &err, &err_opts)?;
     files.push("error.png".into());
+    crate::reconstruct::write_filled_mask(&out.join("filled.png"), &surf.filled)?;
+    files.push("filled.png".into());
     crate::decode::write_correspondence(out, &scan.correspondence)?;
     files.extend(
         ["proj_x.tiff", "proj_y.tiff", "proj_x.png", "proj_y.png", "status.png", "status_preview.png"]

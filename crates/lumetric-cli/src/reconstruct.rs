@@ -8,7 +8,9 @@ use lumetric::capture::manifest::Manifest;
 use lumetric::codec::{Correspondence, Status};
 use lumetric::frames::Frame;
 use lumetric::geom::rig::{Rig, RigLoadOptions};
-use lumetric::geom::triangulate::{self, depth_image, MeshOptions, Method, TriangulateOptions};
+use lumetric::geom::holes::HoleOptions;
+use lumetric::geom::mesh::{surface_from_rig, RigSurface, SurfaceOptions};
+use lumetric::geom::triangulate::{self, depth_image, Method, TriangulateOptions};
 use lumetric::geom::units::LengthUnit;
 use lumetric::image::Image;
 use lumetric::io::ply::{write_cloud_ply_in, write_mesh_ply_in, PlyFormat};
@@ -72,6 +74,12 @@ pub struct ReconstructArgs {
     /// Mesh: drop triangles with an edge longer than this many pixel footprints.
     #[arg(long, default_value_t = 4.0)]
     pub max_edge_ratio: f64,
+    /// Fill holes up to this many pixels (a quadratic fitted over the rim, along each
+    /// pixel's ray; refused where the rim spans a depth jump) and bridge one-pixel gaps;
+    /// 0 = off. Filled points are flagged (filled.png, the PLY `filled` property) and never
+    /// counted as measured.
+    #[arg(long, value_name = "N", default_value_t = 64)]
+    pub fill_holes_px: usize,
     /// Write ASCII PLY instead of binary.
     #[arg(long)]
     pub ascii: bool,
@@ -104,6 +112,11 @@ fn read_texture_rgb(dir: &Path) -> Result<Option<lumetric::io::RgbImage>> {
 
 /// Reads the maps `lumetric decode` wrote back into a correspondence.
 pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
+    Ok(read_correspondence_and_codec(dir)?.0)
+}
+
+/// [`read_correspondence`] and the codec name capture.toml gives.
+fn read_correspondence_and_codec(dir: &Path) -> Result<(Correspondence, String)> {
     let manifest_path = dir.join("capture.toml");
     if !manifest_path.is_file() {
         bail!("{}: missing, expected the folder `lumetric decode` wrote", manifest_path.display());
@@ -161,7 +174,31 @@ pub fn read_correspondence(dir: &Path) -> Result<Correspondence> {
         }
     }
     let [pw, ph] = manifest.codec.projector;
-    Ok(Correspondence { proj_x, proj_y, status, quality, texture, projector_size: (pw, ph) })
+    let corr = Correspondence { proj_x, proj_y, status, quality, texture, projector_size: (pw, ph) };
+    Ok((corr, manifest.codec.name))
+}
+
+/// Checks `--fill-holes-px` against the frame-pixel limit (a hole is at most a frame).
+pub(crate) fn check_fill_holes_px(n: usize) -> Result<()> {
+    lumetric::limits::check_count("--fill-holes-px", n, lumetric::limits::Limit::FramePixels)?;
+    Ok(())
+}
+
+/// The mesh statistics and hole-filling counts, as reconstruct.json and report.json hold them.
+pub(crate) fn mesh_json(surf: &RigSurface, fill_holes_px: usize) -> serde_json::Value {
+    let mut v = serde_json::to_value(surf.surface.stats).unwrap_or_default();
+    v["largest_piece_fraction"] =
+        json!(surf.surface.stats.largest_piece_faces as f64 / surf.surface.stats.faces.max(1) as f64);
+    v["fill_holes_px"] = json!(fill_holes_px);
+    v["holes"] = serde_json::to_value(surf.holes).unwrap_or_default();
+    v["filled_points"] = json!(surf.holes.filled_px());
+    v
+}
+
+/// Writes the filled-point mask: 255 where a point was filled, 0 elsewhere.
+pub(crate) fn write_filled_mask(path: &Path, filled: &Image<bool>) -> Result<()> {
+    lumetric::io::write_png_u8(path, &filled.map(|&f| if f { 255u8 } else { 0 }))?;
+    Ok(())
 }
 
 /// The flag as the user spelled it: the old alias when it is on the command line.
@@ -184,6 +221,7 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     let z_flag = spelled("--z-range", "--z-range-mm");
     positive(gap_flag, args.max_ray_gap)?;
     positive("--max-edge-ratio", args.max_edge_ratio)?;
+    check_fill_holes_px(args.fill_holes_px)?;
     let z_range = match args.z_range.as_deref() {
         Some(&[a, b]) if a.is_finite() && a >= 0.0 && b > a => (a, b),
         Some(v) => bail!(
@@ -208,7 +246,7 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
         }
     }
     let out = OutDir::new(&args.out, &inputs)?;
-    let corr = read_correspondence(&args.decoded)?;
+    let (corr, codec_name) = read_correspondence_and_codec(&args.decoded)?;
     let rig_paths: Vec<&Path> = args.rig.iter().map(PathBuf::as_path).collect();
     let opts = RigLoadOptions {
         projector_size: args.projector_size.or(Some(corr.projector_size)),
@@ -231,8 +269,8 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     let opts = TriangulateOptions { method, max_ray_gap_mm: args.max_ray_gap, z_range_mm: z_range };
     let points = triangulate::triangulate(&corr, &rig, &opts)
         .with_context(|| format!("{} with the rig {rig_names}", args.decoded.display()))?;
-    let mut cloud = triangulate::point_cloud(&points, &corr);
-    if cloud.is_empty() {
+    let measured = points.valid_count();
+    if measured == 0 {
         let valid = corr.valid_count();
         if valid == 0 {
             bail!("{}: no valid pixel in status.png, so no point to triangulate", args.decoded.display());
@@ -243,21 +281,23 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
             if args.projector_size.is_some() { ", --projector-size" } else { "" }
         );
     }
-    let mut mesh =
-        triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
-    // A colour capture's texture colours the points; the mesh's vertices are the cloud's, in order.
-    if let Some(rgb) = read_texture_rgb(&args.decoded)? {
-        if cloud.set_colour(&rgb) {
-            mesh.colour.clone_from(&cloud.colour);
-        }
-    }
+    // An integer column code is uniform within ±½ column: σ = 1/√12 column. Phase codes
+    // carry no σ in the decoded folder.
+    let integer_code = ["gray", "xor02", "xor04", "maxmin-gray", "ensemble"].contains(&codec_name.as_str());
+    let sigma_column = integer_code.then_some((1.0 / 12f64.sqrt()) as f32);
+    let holes = (args.fill_holes_px > 0).then(|| HoleOptions { max_hole_px: args.fill_holes_px, ..HoleOptions::default() });
+    let rgb = read_texture_rgb(&args.decoded)?;
+    let surface_opts = SurfaceOptions { max_edge_ratio: args.max_edge_ratio, ..SurfaceOptions::default() };
+    let surf = surface_from_rig(&points, &corr, &rig, holes.as_ref(), sigma_column, rgb.as_ref(), &surface_opts)?;
+    let (cloud, mesh) = (&surf.surface.cloud, &surf.surface.mesh);
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
     let unit_text = if units == LengthUnit::Mm { "millimetres".to_string() } else { units.describe() };
-    write_cloud_ply_in(&out.join("cloud.ply"), &cloud, format, &unit_text)?;
-    write_mesh_ply_in(&out.join("mesh.ply"), &mesh, format, &unit_text)?;
+    write_cloud_ply_in(&out.join("cloud.ply"), cloud, format, &unit_text)?;
+    write_mesh_ply_in(&out.join("mesh.ply"), mesh, format, &unit_text)?;
     if args.obj {
-        lumetric::io::obj::write_mesh_obj_in(&out.join("mesh.obj"), &mesh, &unit_text)?;
+        lumetric::io::obj::write_mesh_obj_in(&out.join("mesh.obj"), mesh, &unit_text)?;
     }
+    write_filled_mask(&out.join("filled.png"), &surf.filled)?;
     let depth = depth_image(&points);
     lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
     let preview = PreviewOptions { unit: unit.into(), title: Some("depth z".into()), ..PreviewOptions::default() };
@@ -270,8 +310,11 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
         "units": units.name(),
         "units_description": units.describe(),
         "valid_pixels": corr.valid_count(),
-        "points": cloud.len(),
+        "points": measured,
+        "filled_points": surf.holes.filled_px(),
+        "cloud_points": cloud.len(),
         "triangles": mesh.faces.len(),
+        "mesh": mesh_json(&surf, args.fill_holes_px),
         "z_min": zmin, "z_max": zmax,
         "baseline": rig.baseline_mm(),
         "elapsed_s": t0.elapsed().as_secs_f64(),
@@ -288,9 +331,10 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     write_json(&out.join("reconstruct.json"), &summary)?;
     let out = out.commit("reconstruct")?;
     println!(
-        "{} points, {} triangles, depth {zmin:.1}..{zmax:.1} {unit}; cloud.ply, mesh.ply, depth.png in {}",
-        cloud.len(),
-        mesh.faces.len(),
+        "{measured} points measured, {} filled; {} triangles in {} pieces, depth {zmin:.1}..{zmax:.1} {unit}; cloud.ply, mesh.ply, depth.png in {}",
+        surf.holes.filled_px(),
+        surf.surface.mesh.faces.len(),
+        surf.surface.stats.pieces,
         out.display()
     );
     Ok(())

@@ -1,7 +1,9 @@
 //! Geometry: device models, the calibrated rig, triangulation.
 
 pub mod camera;
+pub mod holes;
 pub mod keymap;
+pub mod mesh;
 pub mod opencv;
 pub mod rig;
 pub mod stereo_match;

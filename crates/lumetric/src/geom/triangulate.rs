@@ -331,7 +331,7 @@ pub enum TriangulateError {
 }
 
 #[inline]
-fn is_valid(p: &[f32; 3]) -> bool {
+pub(crate) fn is_valid(p: &[f32; 3]) -> bool {
     p.iter().all(|v| v.is_finite())
 }
 
@@ -485,6 +485,45 @@ pub fn triangulate(corr: &Correspondence, rig: &Rig, opts: &TriangulateOptions) 
         });
     }
     Ok(PointMap { points, ray_gap_mm: midpoint.then_some(gaps) })
+}
+
+/// How far a point moves along its camera ray when its projector column changes by one
+/// pixel (mm per projector column), per camera pixel: the depth resolution of the
+/// column code at that pixel, from the rig (two column triangulations half a column
+/// either side of the decoded one). NaN where `points` is invalid or `corr` has no
+/// projector x (rows only); an image of `points`' size.
+///
+/// Multiplied by a column uncertainty it gives σ along the ray; [`crate::geom::mesh`]
+/// uses it so that the staircase of an integer column code is not taken for depth jumps.
+#[must_use]
+pub fn column_step_mm(points: &PointMap, corr: &Correspondence, rig: &Rig) -> Image<f32> {
+    let (w, h) = points.points.size();
+    let mut out = Image::new(w, h, f32::NAN);
+    let Some(proj_x) = corr.proj_x.as_ref().filter(|m| m.size() == (w, h)) else {
+        return out;
+    };
+    if w == 0 {
+        return out;
+    }
+    let planes = ColumnPlanes::new(rig);
+    let pts = points.points.as_slice();
+    let px = proj_x.as_slice();
+    out.as_mut_slice().par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, o) in row.iter_mut().enumerate() {
+            let i = y * w + x;
+            let (Some(p), Some(&c)) = (pts.get(i), px.get(i)) else { continue };
+            if !is_valid(p) || !c.is_finite() {
+                continue;
+            }
+            let c = f64::from(c);
+            let Some(ray) = rig.camera.ray(x as f64, y as f64) else { continue };
+            let at = |col: f64| planes.at(rig, col).and_then(|pl| column_point(rig, &ray, &pl, col));
+            if let (Some(a), Some(b)) = (at(c - 0.5), at(c + 0.5)) {
+                *o = (a - b).norm() as f32;
+            }
+        }
+    });
+    out
 }
 
 /// The z of every point (mm), NaN where invalid.

@@ -1,0 +1,620 @@
+//! Surfaces that hold together: the camera-grid mesh with a depth-jump rule that knows
+//! the code's depth resolution, per-point normals, quality and σ, vertex-manifold
+//! clean-up, and the statistics that say whether a mesh is one surface or crumbs.
+//!
+//! [`build_surface`] turns a [`PointMap`] (measured points plus, optionally, the points
+//! [`crate::geom::holes`] filled) into a [`PointCloud`] and a [`Mesh`]:
+//!
+//! - **faces**: each 2×2 pixel cell gives the triangles `(x,y) (x,y+1) (x+1,y)` and
+//!   `(x+1,y) (x,y+1) (x+1,y+1)` whose corners are valid and whose edges pass the
+//!   [`EdgeRule`], counter-clockwise as seen from the camera (face normals towards it);
+//! - **the edge rule**: an edge of `d` pixels (1, or √2 for the diagonal) between
+//!   points `a` and `b` is a depth jump when it is longer than
+//!   `max_edge_ratio × footprint × d + column_steps × step`, where `footprint` is one
+//!   pixel on a fronto-parallel surface at the edge's depth (`z / f`, telecentric
+//!   `1 / f`) and `step` the mean distance the points move along their rays for one
+//!   projector column ([`crate::geom::triangulate::column_step_mm`]). Without the
+//!   second term an integer column code (Gray) makes a staircase whose risers are
+//!   longer than the footprint rule allows, and the mesh falls apart along every
+//!   column boundary;
+//! - **vertex-manifold**: a vertex whose faces form two or more fans meeting only at
+//!   the vertex is split into one vertex per fan (same position and pixel);
+//! - **no unreferenced vertex**: the mesh holds only vertices of some face (the cloud
+//!   keeps every point), so OBJ and PLY readers see the same vertex list.
+
+use serde::Serialize;
+
+use super::camera::{CameraModel, Projection};
+use super::holes::{fill_holes, HoleError, HoleOptions, HoleReport};
+use super::rig::Rig;
+use super::triangulate::{column_step_mm, is_valid, point_cloud, PointMap};
+use crate::cloud::{Mesh, PointCloud};
+use crate::codec::Correspondence;
+use crate::image::Image;
+
+/// An error of [`build_surface`]: an option out of range.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    /// An option is not a usable number.
+    #[error("{what} must be {expected}, got {got}")]
+    Option {
+        /// The option, in the caller's spelling.
+        what: &'static str,
+        /// What it must be.
+        expected: &'static str,
+        /// The value given.
+        got: f64,
+    },
+    /// An input image does not fit the point map.
+    #[error("{what} is {got_w}x{got_h}, the point map is {want_w}x{want_h}")]
+    Size {
+        /// Which input.
+        what: &'static str,
+        /// Its width.
+        got_w: usize,
+        /// Its height.
+        got_h: usize,
+        /// The point map's width.
+        want_w: usize,
+        /// The point map's height.
+        want_h: usize,
+    },
+    /// Hole filling refused its options.
+    #[error(transparent)]
+    Holes(#[from] HoleError),
+}
+
+/// Options of [`build_surface`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceOptions {
+    /// Pixel footprints an edge may span per pixel before it is a depth jump (default 4:
+    /// keeps surfaces tilted up to ~75° from the view direction).
+    pub max_edge_ratio: f64,
+    /// Projector columns of depth an edge may span on top of that (default 1.5: one
+    /// riser of an integer column code and half a column of noise).
+    pub column_steps: f64,
+}
+
+impl Default for SurfaceOptions {
+    fn default() -> Self {
+        Self { max_edge_ratio: 4.0, column_steps: 1.5 }
+    }
+}
+
+impl SurfaceOptions {
+    /// Refuses NaN, infinite, zero or negative `max_edge_ratio` and a NaN, infinite or
+    /// negative `column_steps`.
+    pub fn validate(&self) -> Result<(), MeshError> {
+        if !(self.max_edge_ratio.is_finite() && self.max_edge_ratio > 0.0) {
+            return Err(MeshError::Option {
+                what: "max_edge_ratio",
+                expected: "a positive number",
+                got: self.max_edge_ratio,
+            });
+        }
+        if !(self.column_steps.is_finite() && self.column_steps >= 0.0) {
+            return Err(MeshError::Option {
+                what: "column_steps",
+                expected: "a number >= 0",
+                got: self.column_steps,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The depth-jump rule between two grid points (see the module docs).
+#[derive(Debug, Clone, Copy)]
+pub struct EdgeRule<'a> {
+    f: f64,
+    telecentric: bool,
+    ratio: f64,
+    steps: f64,
+    step_mm: Option<&'a Image<f32>>,
+}
+
+impl<'a> EdgeRule<'a> {
+    /// The rule for `camera` with `opts`; `step_mm` per pixel from
+    /// [`crate::geom::triangulate::column_step_mm`] (`None`: the footprint term only).
+    #[must_use]
+    pub fn new(camera: &CameraModel, opts: &SurfaceOptions, step_mm: Option<&'a Image<f32>>) -> Self {
+        Self {
+            f: camera.fx.min(camera.fy),
+            telecentric: camera.projection == Projection::Telecentric,
+            ratio: opts.max_edge_ratio,
+            steps: opts.column_steps,
+            step_mm,
+        }
+    }
+
+    /// The longest edge (mm) allowed between `a` at pixel index `ia` and `b` at `ib`,
+    /// `pixels` apart on the grid.
+    #[must_use]
+    pub fn allowed_mm(&self, a: &[f32; 3], ia: usize, b: &[f32; 3], ib: usize, pixels: f64) -> f64 {
+        let footprint = if self.telecentric { 1.0 / self.f } else { 0.5 * f64::from(a[2] + b[2]) / self.f };
+        let step = self.step_mm.map_or(0.0, |s| {
+            let (sa, sb) = (s.as_slice().get(ia).copied(), s.as_slice().get(ib).copied());
+            let v: Vec<f64> = [sa, sb].into_iter().flatten().filter(|v| v.is_finite()).map(f64::from).collect();
+            if v.is_empty() {
+                0.0
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        });
+        self.ratio * footprint * pixels + self.steps * step
+    }
+
+    /// True when the edge between `a` (pixel index `ia`) and `b` (`ib`), `pixels` apart,
+    /// is no depth jump.
+    #[must_use]
+    pub fn ok(&self, a: &[f32; 3], ia: usize, b: &[f32; 3], ib: usize, pixels: f64) -> bool {
+        let len = f64::from(a[0] - b[0]).hypot(f64::from(a[1] - b[1])).hypot(f64::from(a[2] - b[2]));
+        len <= self.allowed_mm(a, ia, b, ib, pixels)
+    }
+}
+
+/// What a mesh is made of: the figures that tell a clean surface from crumbs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct MeshStats {
+    /// Vertices.
+    pub vertices: usize,
+    /// Triangles.
+    pub faces: usize,
+    /// Edge-connected pieces (faces sharing an edge are in one piece).
+    pub pieces: usize,
+    /// Faces of the largest piece.
+    pub largest_piece_faces: usize,
+    /// Edges of exactly one face.
+    pub boundary_edges: usize,
+    /// Edges of three or more faces.
+    pub non_manifold_edges: usize,
+    /// Vertices whose faces form more than one fan.
+    pub non_manifold_vertices: usize,
+    /// Vertices in no face.
+    pub unreferenced_vertices: usize,
+    /// Vertices made by hole filling.
+    pub filled_vertices: usize,
+    /// Faces with at least one filled vertex.
+    pub faces_touching_filled: usize,
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[i as usize];
+        parent[i as usize] = parent[p as usize];
+        i = p;
+    }
+    i
+}
+
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        parent[ra.max(rb) as usize] = ra.min(rb);
+    }
+}
+
+/// Faces per vertex in CSR form: `(start, faces)`, vertex `v`'s faces are
+/// `faces[start[v]..start[v + 1]]`. Face indices out of range are skipped.
+fn vertex_faces(n: usize, faces: &[[u32; 3]]) -> (Vec<usize>, Vec<u32>) {
+    let mut start = vec![0usize; n + 1];
+    for f in faces {
+        for &v in f {
+            if let Some(s) = start.get_mut(v as usize + 1) {
+                *s += 1;
+            }
+        }
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut out = vec![0u32; start[n]];
+    for (k, f) in faces.iter().enumerate() {
+        for &v in f {
+            if let Some(slot) = fill.get_mut(v as usize) {
+                out[*slot] = k as u32;
+                *slot += 1;
+            }
+        }
+    }
+    (start, out)
+}
+
+/// The fans of vertex `v`: for each of `local` (faces of `v`), the index of its fan
+/// (faces sharing an edge through `v` share a fan), and the number of fans.
+fn fans(v: u32, local: &[u32], faces: &[[u32; 3]]) -> (Vec<u32>, usize) {
+    let k = local.len();
+    let mut parent: Vec<u32> = (0..k as u32).collect();
+    let others = |f: u32| -> [u32; 2] {
+        let t = faces[f as usize];
+        let mut o = [u32::MAX; 2];
+        let mut j = 0;
+        for &x in &t {
+            if x != v && j < 2 {
+                o[j] = x;
+                j += 1;
+            }
+        }
+        o
+    };
+    for i in 0..k {
+        for j in i + 1..k {
+            let (a, b) = (others(local[i]), others(local[j]));
+            if a.iter().any(|x| *x != u32::MAX && b.contains(x)) {
+                union(&mut parent, i as u32, j as u32);
+            }
+        }
+    }
+    let mut label = vec![u32::MAX; k];
+    let mut roots: Vec<u32> = Vec::new();
+    for i in 0..k {
+        let r = find(&mut parent, i as u32);
+        let id = match roots.iter().position(|&x| x == r) {
+            Some(p) => p,
+            None => {
+                roots.push(r);
+                roots.len() - 1
+            }
+        };
+        label[i] = id as u32;
+    }
+    (label, roots.len())
+}
+
+/// The statistics of `mesh` (see [`MeshStats`]). Faces with an index out of range are
+/// counted but not followed.
+#[must_use]
+pub fn mesh_stats(mesh: &Mesh) -> MeshStats {
+    let n = mesh.vertices.len();
+    let faces = &mesh.faces;
+    let in_range = |f: &[u32; 3]| f.iter().all(|&v| (v as usize) < n);
+    let mut s = MeshStats { vertices: n, faces: faces.len(), ..MeshStats::default() };
+    // Edges as (low, high, face), sorted: runs of one key are the faces of one edge.
+    let mut edges: Vec<(u32, u32, u32)> = Vec::with_capacity(faces.len() * 3);
+    for (k, f) in faces.iter().enumerate().filter(|(_, f)| in_range(f)) {
+        for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+            edges.push((a.min(b), a.max(b), k as u32));
+        }
+    }
+    edges.sort_unstable();
+    let mut parent: Vec<u32> = (0..faces.len() as u32).collect();
+    let mut i = 0;
+    while i < edges.len() {
+        let mut j = i + 1;
+        while j < edges.len() && edges[j].0 == edges[i].0 && edges[j].1 == edges[i].1 {
+            union(&mut parent, edges[i].2, edges[j].2);
+            j += 1;
+        }
+        match j - i {
+            1 => s.boundary_edges += 1,
+            2 => {}
+            _ => s.non_manifold_edges += 1,
+        }
+        i = j;
+    }
+    let mut size = vec![0usize; faces.len()];
+    for k in 0..faces.len() {
+        if in_range(&faces[k]) {
+            let r = find(&mut parent, k as u32) as usize;
+            size[r] += 1;
+        }
+    }
+    s.pieces = size.iter().filter(|&&c| c > 0).count();
+    s.largest_piece_faces = size.iter().copied().max().unwrap_or(0);
+    let good: Vec<[u32; 3]> = faces.iter().copied().filter(in_range).collect();
+    let (start, vf) = vertex_faces(n, &good);
+    for v in 0..n {
+        let local = &vf[start[v]..start[v + 1]];
+        if local.is_empty() {
+            s.unreferenced_vertices += 1;
+        } else if local.len() > 1 && fans(v as u32, local, &good).1 > 1 {
+            s.non_manifold_vertices += 1;
+        }
+    }
+    let filled = |v: u32| mesh.filled.get(v as usize).copied().unwrap_or(false);
+    s.filled_vertices = mesh.filled.iter().filter(|&&f| f).count();
+    s.faces_touching_filled = good.iter().filter(|f| f.iter().any(|&v| filled(v))).count();
+    s
+}
+
+/// Splits every vertex whose faces form several fans into one vertex per fan. Returns
+/// the source vertex of each vertex after the split (the first `n` are `0..n`).
+fn split_non_manifold(n: usize, faces: &mut [[u32; 3]]) -> Vec<u32> {
+    let mut src: Vec<u32> = (0..n as u32).collect();
+    let (start, vf) = vertex_faces(n, faces);
+    for v in 0..n {
+        let local = &vf[start[v]..start[v + 1]];
+        if local.len() < 2 {
+            continue;
+        }
+        let (label, count) = fans(v as u32, local, faces);
+        if count < 2 {
+            continue;
+        }
+        let base = src.len() as u32;
+        for _ in 1..count {
+            src.push(v as u32);
+        }
+        for (&f, &l) in local.iter().zip(&label) {
+            if l > 0 {
+                for x in faces[f as usize].iter_mut() {
+                    if *x == v as u32 {
+                        *x = base + l - 1;
+                    }
+                }
+            }
+        }
+    }
+    src
+}
+
+/// 1 / the 99.5th percentile of the finite, positive values (0 when there is none).
+fn percentile_scale(values: impl Iterator<Item = f32>) -> f32 {
+    let mut v: Vec<f32> = values.filter(|t| t.is_finite() && *t > 0.0).collect();
+    if v.is_empty() {
+        return 0.0;
+    }
+    let k = ((v.len() - 1) as f64 * 0.995).round() as usize;
+    let (_, &mut p, _) = v.select_nth_unstable_by(k, f32::total_cmp);
+    if p > 0.0 {
+        1.0 / p
+    } else {
+        0.0
+    }
+}
+
+/// The unit normal at pixel `(x, y)` of the point grid from central differences
+/// (`±2` px where both ends are valid, else `±1`, else one-sided), oriented towards the
+/// camera: `n · (−p) > 0` for a pinhole camera, `n_z < 0` for a telecentric one.
+/// `None` where no difference exists along one axis or the two are parallel.
+fn grid_normal(pts: &Image<[f32; 3]>, x: usize, y: usize, telecentric: bool) -> Option<[f32; 3]> {
+    let (w, h) = pts.size();
+    let at = |xx: isize, yy: isize| -> Option<[f32; 3]> {
+        let (xx, yy) = (usize::try_from(xx).ok()?, usize::try_from(yy).ok()?);
+        if xx >= w || yy >= h {
+            return None;
+        }
+        let p = pts[(xx, yy)];
+        is_valid(&p).then_some(p)
+    };
+    let (xi, yi) = (isize::try_from(x).ok()?, isize::try_from(y).ok()?);
+    let diff = |dx: isize, dy: isize| -> Option<[f64; 3]> {
+        for k in [2isize, 1] {
+            if let (Some(a), Some(b)) = (at(xi - k * dx, yi - k * dy), at(xi + k * dx, yi + k * dy)) {
+                return Some([0, 1, 2].map(|i| f64::from(b[i] - a[i])));
+            }
+        }
+        let c = at(xi, yi)?;
+        if let Some(b) = at(xi + dx, yi + dy) {
+            return Some([0, 1, 2].map(|i| f64::from(b[i] - c[i])));
+        }
+        let a = at(xi - dx, yi - dy)?;
+        Some([0, 1, 2].map(|i| f64::from(c[i] - a[i])))
+    };
+    let (du, dv) = (diff(1, 0)?, diff(0, 1)?);
+    // dv × du points towards a camera looking along +z with image y down.
+    let mut n = [du[1] * dv[2] - du[2] * dv[1], du[2] * dv[0] - du[0] * dv[2], du[0] * dv[1] - du[1] * dv[0]];
+    n = [-n[0], -n[1], -n[2]];
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if !(len.is_finite() && len > 0.0) {
+        return None;
+    }
+    let p = pts[(x, y)];
+    let towards = if telecentric { -n[2] } else { -(n[0] * f64::from(p[0]) + n[1] * f64::from(p[1]) + n[2] * f64::from(p[2])) };
+    let sign = if towards < 0.0 { -1.0 } else { 1.0 };
+    Some([(sign * n[0] / len) as f32, (sign * n[1] / len) as f32, (sign * n[2] / len) as f32])
+}
+
+/// A cloud, the mesh over it, and the mesh's statistics.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Surface {
+    /// Every valid point of the map (measured and filled), row-major pixel order.
+    pub cloud: PointCloud,
+    /// The mesh: only referenced vertices, split to be vertex-manifold.
+    pub mesh: Mesh,
+    /// [`mesh_stats`] of `mesh`.
+    pub stats: MeshStats,
+}
+
+/// Per-pixel inputs of [`build_surface`] beside the points.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SurfaceInputs<'a> {
+    /// True at pixels whose point hole filling made ([`crate::geom::holes`]).
+    pub filled: Option<&'a Image<bool>>,
+    /// mm along the ray per projector column ([`crate::geom::triangulate::column_step_mm`]).
+    pub column_step_mm: Option<&'a Image<f32>>,
+    /// Standard uncertainty of the decoded projector column, in columns, when the codec
+    /// gives one (an integer Gray code: 1/√12). σ along the ray is `column_step_mm × this`.
+    pub sigma_column: Option<f32>,
+    /// The colour texture of a colour capture (the camera's size): colours the cloud
+    /// and the mesh ([`PointCloud::set_colour`]); another size leaves both grey.
+    pub colour: Option<&'a Image<[u8; 3]>>,
+}
+
+/// The cloud and mesh of `points` (see the module docs). Every valid point of `points`
+/// becomes a cloud point with its pixel, intensity (from `corr`'s texture), normal,
+/// quality (`corr.quality` over its 99.5th percentile at measured points, clamped to
+/// 0..=1; 0 for filled points), σ (NaN for filled points) and filled flag.
+pub fn build_surface(
+    points: &PointMap,
+    corr: &Correspondence,
+    camera: &CameraModel,
+    inputs: &SurfaceInputs<'_>,
+    opts: &SurfaceOptions,
+) -> Result<Surface, MeshError> {
+    opts.validate()?;
+    let (w, h) = points.points.size();
+    for (what, size) in [
+        ("the filled mask", inputs.filled.map(Image::size)),
+        ("the column step map", inputs.column_step_mm.map(Image::size)),
+    ] {
+        if let Some((gw, gh)) = size.filter(|s| *s != (w, h)) {
+            return Err(MeshError::Size { what, got_w: gw, got_h: gh, want_w: w, want_h: h });
+        }
+    }
+    if let Some(s) = inputs.sigma_column.filter(|s| !(s.is_finite() && *s >= 0.0)) {
+        return Err(MeshError::Option { what: "sigma_column", expected: "a number >= 0", got: f64::from(s) });
+    }
+    let telecentric = camera.projection == Projection::Telecentric;
+    let mut cloud = point_cloud(points, corr);
+    if let Some(rgb) = inputs.colour {
+        cloud.set_colour(rgb);
+    }
+    let idx = |p: &[u32; 2]| p[1] as usize * w + p[0] as usize;
+    let is_filled = |i: usize| inputs.filled.and_then(|m| m.as_slice().get(i).copied()).unwrap_or(false);
+    if inputs.filled.is_some() {
+        cloud.filled = cloud.pixel.iter().map(|p| is_filled(idx(p))).collect();
+        if !cloud.filled.iter().any(|&f| f) {
+            cloud.filled.clear();
+        }
+    }
+    cloud.normals = cloud
+        .pixel
+        .iter()
+        .map(|p| grid_normal(&points.points, p[0] as usize, p[1] as usize, telecentric).unwrap_or([f32::NAN; 3]))
+        .collect();
+    let quality_ok = corr.quality.size() == (w, h);
+    if quality_ok {
+        let q = corr.quality.as_slice();
+        let scale = percentile_scale(cloud.pixel.iter().map(idx).filter(|&i| !is_filled(i)).filter_map(|i| q.get(i).copied()));
+        cloud.quality = cloud
+            .pixel
+            .iter()
+            .map(|p| {
+                let i = idx(p);
+                let v = q.get(i).copied().unwrap_or(0.0);
+                if is_filled(i) || !v.is_finite() {
+                    0.0
+                } else {
+                    (v * scale).clamp(0.0, 1.0)
+                }
+            })
+            .collect();
+    }
+    if let (Some(step), Some(sc)) = (inputs.column_step_mm, inputs.sigma_column) {
+        cloud.sigma_mm = cloud
+            .pixel
+            .iter()
+            .map(|p| {
+                let i = idx(p);
+                if is_filled(i) {
+                    f32::NAN
+                } else {
+                    step.as_slice().get(i).copied().unwrap_or(f32::NAN) * sc
+                }
+            })
+            .collect();
+    }
+
+    // Faces over the grid.
+    let mut index = vec![u32::MAX; w * h];
+    for (k, p) in cloud.pixel.iter().enumerate() {
+        index[idx(p)] = k as u32;
+    }
+    let rule = EdgeRule::new(camera, opts, inputs.column_step_mm);
+    let v = &cloud.points;
+    let px = |k: u32| idx(&cloud.pixel[k as usize]);
+    let edge = |a: u32, b: u32, d: f64| rule.ok(&v[a as usize], px(a), &v[b as usize], px(b), d);
+    let tri_ok = |a: u32, b: u32, c: u32| {
+        a != u32::MAX
+            && b != u32::MAX
+            && c != u32::MAX
+            && edge(a, b, 1.0)
+            && edge(a, c, 1.0)
+            && edge(b, c, std::f64::consts::SQRT_2)
+    };
+    let mut faces = Vec::new();
+    for y in 0..h.saturating_sub(1) {
+        for x in 0..w.saturating_sub(1) {
+            let (a, b, c, d) = (index[y * w + x], index[y * w + x + 1], index[(y + 1) * w + x], index[(y + 1) * w + x + 1]);
+            if tri_ok(a, c, b) {
+                faces.push([a, c, b]);
+            }
+            if tri_ok(d, b, c) {
+                faces.push([b, c, d]);
+            }
+        }
+    }
+    let mut src = split_non_manifold(cloud.len(), &mut faces);
+    // Keep only referenced vertices, in order.
+    let mut used = vec![false; src.len()];
+    for f in &faces {
+        for &x in f {
+            used[x as usize] = true;
+        }
+    }
+    let mut remap = vec![u32::MAX; src.len()];
+    let mut kept = Vec::new();
+    for (i, &u) in used.iter().enumerate() {
+        if u {
+            remap[i] = kept.len() as u32;
+            kept.push(src[i]);
+        }
+    }
+    for f in &mut faces {
+        for x in f.iter_mut() {
+            *x = remap[*x as usize];
+        }
+    }
+    src = kept;
+    let gather = |from: &[f32]| -> Vec<f32> { src.iter().map(|&s| from[s as usize]).collect() };
+    let mesh = Mesh {
+        vertices: src.iter().map(|&s| cloud.points[s as usize]).collect(),
+        intensity: gather(&cloud.intensity),
+        colour: if cloud.colour.is_empty() { Vec::new() } else { src.iter().map(|&s| cloud.colour[s as usize]).collect() },
+        faces,
+        pixel: src.iter().map(|&s| cloud.pixel[s as usize]).collect(),
+        normals: src.iter().map(|&s| cloud.normals[s as usize]).collect(),
+        sigma_mm: if cloud.sigma_mm.is_empty() { Vec::new() } else { gather(&cloud.sigma_mm) },
+        quality: if cloud.quality.is_empty() { Vec::new() } else { gather(&cloud.quality) },
+        filled: if cloud.filled.is_empty() { Vec::new() } else { src.iter().map(|&s| cloud.filled[s as usize]).collect() },
+    };
+    let stats = mesh_stats(&mesh);
+    Ok(Surface { cloud, mesh, stats })
+}
+
+/// [`surface_from_rig`]'s result: the surface, what was filled, and the rig's column step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigSurface {
+    /// Cloud, mesh and statistics.
+    pub surface: Surface,
+    /// The point map with the filled points (the measured map when nothing was filled).
+    pub points: PointMap,
+    /// True at filled pixels.
+    pub filled: Image<bool>,
+    /// What hole filling did (all zero when it was off).
+    pub holes: HoleReport,
+    /// mm along the ray per projector column ([`column_step_mm`]).
+    pub column_step_mm: Image<f32>,
+}
+
+/// The whole surface of a structured-light scan: [`column_step_mm`] from the rig, hole
+/// filling with the mesh's depth-jump rule (`holes`: `None` = off), then
+/// [`build_surface`]. `measured` is not changed: figures of what was measured use it.
+pub fn surface_from_rig(
+    measured: &PointMap,
+    corr: &Correspondence,
+    rig: &Rig,
+    holes: Option<&HoleOptions>,
+    sigma_column: Option<f32>,
+    colour: Option<&Image<[u8; 3]>>,
+    opts: &SurfaceOptions,
+) -> Result<RigSurface, MeshError> {
+    opts.validate()?;
+    let step = column_step_mm(measured, corr, rig);
+    let rule = EdgeRule::new(&rig.camera, opts, Some(&step));
+    let (points, filled, report) = match holes {
+        Some(h) => {
+            let f = fill_holes(measured, &rig.camera, &rule, h)?;
+            (f.points, f.filled, f.report)
+        }
+        None => {
+            let (w, h) = measured.points.size();
+            (measured.clone(), Image::new(w, h, false), HoleReport::default())
+        }
+    };
+    let inputs = SurfaceInputs { filled: Some(&filled), column_step_mm: Some(&step), sigma_column, colour };
+    let surface = build_surface(&points, corr, &rig.camera, &inputs, opts)?;
+    Ok(RigSurface { surface, points, filled, holes: report, column_step_mm: step })
+}
