@@ -326,3 +326,162 @@ fn fill_one(
     }
     Ok(fill)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::mesh::SurfaceOptions;
+
+    /// The map of the plane `z = z0 + 0.2 x` seen by a 40×30 pinhole camera (f 80 px).
+    fn plane_map(step_at: Option<usize>) -> (CameraModel, PointMap) {
+        let cam = CameraModel::pinhole(40, 30, 80.0);
+        let points = Image::from_fn(40, 30, |x, y| {
+            let r = cam.ray(x as f64, y as f64).unwrap();
+            let z0 = if step_at.is_some_and(|s| x >= s) { 800.0 } else { 600.0 };
+            // Plane n·p = z0 with n = (-0.2, 0, 1): t = z0 / (n·d).
+            let t = z0 / (r.dir.z - 0.2 * r.dir.x);
+            let p = r.at(t);
+            [p.x as f32, p.y as f32, p.z as f32]
+        });
+        (cam, PointMap { points, ray_gap_mm: None })
+    }
+
+    fn punch(map: &mut PointMap, x0: usize, y0: usize, w: usize, h: usize) -> Vec<(usize, usize)> {
+        let mut px = Vec::new();
+        for y in y0..y0 + h {
+            for x in x0..x0 + w {
+                map.points[(x, y)] = [f32::NAN; 3];
+                px.push((x, y));
+            }
+        }
+        px
+    }
+
+    fn no_gaps() -> HoleOptions {
+        HoleOptions { bridge_gaps: false, ..HoleOptions::default() }
+    }
+
+    #[test]
+    fn every_hole_up_to_the_size_is_closed_on_the_surface_and_flagged() {
+        let (cam, truth) = plane_map(None);
+        let mut map = truth.clone();
+        let mut holes = Vec::new();
+        for (x, y, w, h) in [(3, 3, 1, 1), (8, 3, 2, 2), (14, 3, 4, 5), (22, 3, 8, 8)] {
+            holes.extend(punch(&mut map, x, y, w, h));
+        }
+        let big = punch(&mut map, 3, 14, 13, 5); // 65 px: one more than the default
+        let opts = SurfaceOptions::default();
+        let rule = EdgeRule::new(&cam, &opts, None);
+        let fill = fill_holes(&map, &cam, &rule, &no_gaps()).unwrap();
+        assert_eq!(fill.report.holes, 4);
+        assert_eq!(fill.report.holes_filled, 4);
+        assert_eq!(fill.report.hole_px, 1 + 4 + 20 + 64);
+        assert_eq!(fill.report.larger_regions, 1);
+        assert_eq!(fill.report.gap_px, 0);
+        for &(x, y) in &holes {
+            assert!(fill.filled[(x, y)], "({x}, {y}) not flagged");
+            let (got, want) = (fill.points.points[(x, y)], truth.points[(x, y)]);
+            for k in 0..3 {
+                assert!((got[k] - want[k]).abs() < 0.01, "({x}, {y}): {got:?} vs {want:?}");
+            }
+        }
+        for &(x, y) in &big {
+            assert!(!fill.filled[(x, y)] && !is_valid(&fill.points.points[(x, y)]));
+        }
+        // Measured points are untouched and not flagged.
+        let flagged = fill.filled.as_slice().iter().filter(|&&f| f).count();
+        assert_eq!(flagged, holes.len());
+        for (a, b) in map.points.as_slice().iter().zip(fill.points.points.as_slice()) {
+            if is_valid(a) {
+                assert_eq!(a, b);
+            }
+        }
+        // The size is the user's: 64 → 65 fills the big one too; 0 fills nothing.
+        let more = fill_holes(&map, &cam, &rule, &HoleOptions { max_hole_px: 65, ..no_gaps() }).unwrap();
+        assert_eq!(more.report.holes_filled, 5);
+        let off = fill_holes(&map, &cam, &rule, &HoleOptions { max_hole_px: 0, ..no_gaps() }).unwrap();
+        assert_eq!(off.report, HoleReport::default());
+        assert!(!off.filled.as_slice().iter().any(|&f| f));
+    }
+
+    #[test]
+    fn a_curved_surface_is_followed_along_the_rays() {
+        // A sphere of radius 400 mm whose cap faces the camera.
+        let cam = CameraModel::pinhole(40, 30, 80.0);
+        let c = nalgebra::Vector3::new(0.0, 0.0, 1000.0);
+        let hit = |x: usize, y: usize| {
+            let r = cam.ray(x as f64, y as f64).unwrap();
+            let b = r.dir.dot(&c);
+            let t = b - (b * b - c.norm_squared() + 400.0 * 400.0).sqrt();
+            r.at(t)
+        };
+        let truth = Image::from_fn(40, 30, |x, y| {
+            let p = hit(x, y);
+            [p.x as f32, p.y as f32, p.z as f32]
+        });
+        let mut map = PointMap { points: truth.clone(), ray_gap_mm: None };
+        let hole = punch(&mut map, 16, 10, 6, 6);
+        let rule = EdgeRule::new(&cam, &SurfaceOptions::default(), None);
+        let fill = fill_holes(&map, &cam, &rule, &no_gaps()).unwrap();
+        assert_eq!(fill.report.holes_filled, 1);
+        for (x, y) in hole {
+            let got = fill.points.points[(x, y)];
+            let want = truth[(x, y)];
+            let err: f32 = (0..3).map(|k| (got[k] - want[k]).powi(2)).sum::<f32>().sqrt();
+            assert!(err < 0.05, "({x}, {y}) {err} mm off the sphere");
+            // On its own pixel's ray.
+            let back = cam.project(&nalgebra::Vector3::new(got[0], got[1], got[2]).cast::<f64>()).unwrap();
+            assert!((back.x - x as f64).abs() < 1e-3 && (back.y - y as f64).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn a_hole_whose_rim_spans_a_depth_jump_is_refused() {
+        // 600 mm left of column 20, 800 mm from it on: a hole straddling the step.
+        let (cam, mut map) = plane_map(Some(20));
+        punch(&mut map, 18, 10, 4, 4);
+        let rule = EdgeRule::new(&cam, &SurfaceOptions::default(), None);
+        let fill = fill_holes(&map, &cam, &rule, &HoleOptions::default()).unwrap();
+        assert_eq!(fill.report.holes, 1);
+        assert_eq!(fill.report.refused_depth_jump, 1);
+        assert_eq!(fill.report.holes_filled, 0);
+        for y in 10..14 {
+            for x in 18..22 {
+                assert!(!is_valid(&fill.points.points[(x, y)]) && !fill.filled[(x, y)], "({x}, {y}) filled");
+            }
+        }
+        // A gap pixel between the two levels is not bridged either.
+        let (cam, mut map) = plane_map(Some(20));
+        map.points[(20, 5)] = [f32::NAN; 3];
+        map.points[(19, 20)] = [f32::NAN; 3];
+        let fill = fill_holes(&map, &cam, &rule, &HoleOptions { max_hole_px: 0, ..HoleOptions::default() }).unwrap();
+        // (20, 5): left 600, right 800: no horizontal bridge; up and down are 800: bridged.
+        assert!(fill.filled[(20, 5)]);
+        assert!((fill.points.points[(20, 5)][2] - map.points[(20, 4)][2]).abs() < 2.0);
+        assert!(fill.filled[(19, 20)]);
+        assert_eq!(fill.report.gap_px, 2);
+    }
+
+    #[test]
+    fn regions_at_the_border_are_not_holes() {
+        let (cam, mut map) = plane_map(None);
+        punch(&mut map, 0, 5, 3, 3);
+        punch(&mut map, 37, 20, 3, 3);
+        let rule = EdgeRule::new(&cam, &SurfaceOptions::default(), None);
+        let fill = fill_holes(&map, &cam, &rule, &no_gaps()).unwrap();
+        assert_eq!(fill.report.holes, 0);
+        assert!(!fill.filled.as_slice().iter().any(|&f| f));
+    }
+
+    #[test]
+    fn bad_options_are_refused_with_their_names() {
+        let (cam, map) = plane_map(None);
+        let rule = EdgeRule::new(&cam, &SurfaceOptions::default(), None);
+        let e = fill_holes(&map, &cam, &rule, &HoleOptions { rim_px: 0, ..HoleOptions::default() }).unwrap_err();
+        assert_eq!(e.to_string(), "rim_px must be at least 1, got 0");
+        let e = fill_holes(&map, &cam, &rule, &HoleOptions { rim_px: usize::MAX, ..HoleOptions::default() })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rim_px") && e.contains("kernel_taps"), "{e}");
+    }
+}

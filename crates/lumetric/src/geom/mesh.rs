@@ -22,6 +22,7 @@
 //! - **no unreferenced vertex**: the mesh holds only vertices of some face (the cloud
 //!   keeps every point), so OBJ and PLY readers see the same vertex list.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::camera::{CameraModel, Projection};
@@ -133,12 +134,11 @@ impl<'a> EdgeRule<'a> {
     pub fn allowed_mm(&self, a: &[f32; 3], ia: usize, b: &[f32; 3], ib: usize, pixels: f64) -> f64 {
         let footprint = if self.telecentric { 1.0 / self.f } else { 0.5 * f64::from(a[2] + b[2]) / self.f };
         let step = self.step_mm.map_or(0.0, |s| {
-            let (sa, sb) = (s.as_slice().get(ia).copied(), s.as_slice().get(ib).copied());
-            let v: Vec<f64> = [sa, sb].into_iter().flatten().filter(|v| v.is_finite()).map(f64::from).collect();
-            if v.is_empty() {
-                0.0
-            } else {
-                v.iter().sum::<f64>() / v.len() as f64
+            let get = |i: usize| s.as_slice().get(i).copied().filter(|v| v.is_finite()).map(f64::from);
+            match (get(ia), get(ib)) {
+                (Some(a), Some(b)) => 0.5 * (a + b),
+                (Some(a), None) | (None, Some(a)) => a,
+                (None, None) => 0.0,
             }
         });
         self.ratio * footprint * pixels + self.steps * step
@@ -277,7 +277,7 @@ pub fn mesh_stats(mesh: &Mesh) -> MeshStats {
             edges.push((a.min(b), a.max(b), k as u32));
         }
     }
-    edges.sort_unstable();
+    edges.par_sort_unstable();
     let mut parent: Vec<u32> = (0..faces.len() as u32).collect();
     let mut i = 0;
     while i < edges.len() {
@@ -304,14 +304,19 @@ pub fn mesh_stats(mesh: &Mesh) -> MeshStats {
     s.largest_piece_faces = size.iter().copied().max().unwrap_or(0);
     let good: Vec<[u32; 3]> = faces.iter().copied().filter(in_range).collect();
     let (start, vf) = vertex_faces(n, &good);
-    for v in 0..n {
-        let local = &vf[start[v]..start[v + 1]];
-        if local.is_empty() {
-            s.unreferenced_vertices += 1;
-        } else if local.len() > 1 && fans(v as u32, local, &good).1 > 1 {
-            s.non_manifold_vertices += 1;
-        }
-    }
+    let (unref, non_manifold) = (0..n)
+        .into_par_iter()
+        .map(|v| {
+            let local = &vf[start[v]..start[v + 1]];
+            if local.is_empty() {
+                (1usize, 0usize)
+            } else {
+                (0, usize::from(local.len() > 1 && fans(v as u32, local, &good).1 > 1))
+            }
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    s.unreferenced_vertices = unref;
+    s.non_manifold_vertices = non_manifold;
     let filled = |v: u32| mesh.filled.get(v as usize).copied().unwrap_or(false);
     s.filled_vertices = mesh.filled.iter().filter(|&&f| f).count();
     s.faces_touching_filled = good.iter().filter(|f| f.iter().any(|&v| filled(v))).count();
@@ -323,15 +328,20 @@ pub fn mesh_stats(mesh: &Mesh) -> MeshStats {
 fn split_non_manifold(n: usize, faces: &mut [[u32; 3]]) -> Vec<u32> {
     let mut src: Vec<u32> = (0..n as u32).collect();
     let (start, vf) = vertex_faces(n, faces);
-    for v in 0..n {
+    let shared: &[[u32; 3]] = faces;
+    let split: Vec<(usize, Vec<u32>, usize)> = (0..n)
+        .into_par_iter()
+        .filter_map(|v| {
+            let local = &vf[start[v]..start[v + 1]];
+            if local.len() < 2 {
+                return None;
+            }
+            let (label, count) = fans(v as u32, local, shared);
+            (count > 1).then_some((v, label, count))
+        })
+        .collect();
+    for (v, label, count) in split {
         let local = &vf[start[v]..start[v + 1]];
-        if local.len() < 2 {
-            continue;
-        }
-        let (label, count) = fans(v as u32, local, faces);
-        if count < 2 {
-            continue;
-        }
         let base = src.len() as u32;
         for _ in 1..count {
             src.push(v as u32);
