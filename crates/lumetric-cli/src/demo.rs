@@ -86,7 +86,8 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     pb.set_message("filling holes, meshing");
     let t_mesh = Instant::now();
     let calib = lumetric_sim::eval::true_rig(&rig);
-    let holes = (args.fill_holes_px > 0).then(|| HoleOptions { max_hole_px: args.fill_holes_px, ..HoleOptions::default() });
+    let holes =
+        (args.fill_holes_px > 0).then(|| HoleOptions { max_hole_px: args.fill_holes_px, ..HoleOptions::default() });
     // An integer Gray-code column is uniform within ±½ column: σ = 1/√12 column.
     let sigma_column = Some((1.0 / 12f64.sqrt()) as f32);
     let surf = surface_from_rig(

@@ -7,9 +7,9 @@ use clap::Args;
 use lumetric::capture::manifest::Manifest;
 use lumetric::codec::{Correspondence, Status};
 use lumetric::frames::Frame;
-use lumetric::geom::rig::{Rig, RigLoadOptions};
 use lumetric::geom::holes::HoleOptions;
 use lumetric::geom::mesh::{surface_from_rig, RigSurface, SurfaceOptions};
+use lumetric::geom::rig::{Rig, RigLoadOptions};
 use lumetric::geom::triangulate::{self, depth_image, Method, TriangulateOptions};
 use lumetric::geom::units::LengthUnit;
 use lumetric::image::Image;
@@ -285,7 +285,8 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     // carry no σ in the decoded folder.
     let integer_code = ["gray", "xor02", "xor04", "maxmin-gray", "ensemble"].contains(&codec_name.as_str());
     let sigma_column = integer_code.then_some((1.0 / 12f64.sqrt()) as f32);
-    let holes = (args.fill_holes_px > 0).then(|| HoleOptions { max_hole_px: args.fill_holes_px, ..HoleOptions::default() });
+    let holes =
+        (args.fill_holes_px > 0).then(|| HoleOptions { max_hole_px: args.fill_holes_px, ..HoleOptions::default() });
     let rgb = read_texture_rgb(&args.decoded)?;
     let surface_opts = SurfaceOptions { max_edge_ratio: args.max_edge_ratio, ..SurfaceOptions::default() };
     let surf = surface_from_rig(&points, &corr, &rig, holes.as_ref(), sigma_column, rgb.as_ref(), &surface_opts)?;

@@ -176,7 +176,11 @@ pub fn fill_holes(
     }
 
     if opts.max_hole_px == 0 || w < 3 || h < 3 {
-        return Ok(HoleFill { points: PointMap { points: out, ray_gap_mm: points.ray_gap_mm.clone() }, filled, report });
+        return Ok(HoleFill {
+            points: PointMap { points: out, ray_gap_mm: points.ray_gap_mm.clone() },
+            filled,
+            report,
+        });
     }
     // 4-connected components of what is still invalid.
     let mut seen = vec![false; w * h];

@@ -94,11 +94,7 @@ impl SurfaceOptions {
             });
         }
         if !(self.column_steps.is_finite() && self.column_steps >= 0.0) {
-            return Err(MeshError::Option {
-                what: "column_steps",
-                expected: "a number >= 0",
-                got: self.column_steps,
-            });
+            return Err(MeshError::Option { what: "column_steps", expected: "a number >= 0", got: self.column_steps });
         }
         Ok(())
     }
@@ -374,46 +370,69 @@ fn percentile_scale(values: impl Iterator<Item = f32>) -> f32 {
     }
 }
 
-/// The unit normal at pixel `(x, y)` of the point grid from central differences
-/// (`±2` px where both ends are valid, else `±1`, else one-sided), oriented towards the
-/// camera: `n · (−p) > 0` for a pinhole camera, `n_z < 0` for a telecentric one.
-/// `None` where no difference exists along one axis or the two are parallel.
+/// The unit normal at pixel `(x, y)` of the point grid: the direction of least spread of
+/// the valid points in the 5×5 pixel window (a local plane fit; central differences of
+/// an integer column code's staircase tilt every normal towards the risers), oriented
+/// towards the camera: `n · (−p) > 0` for a pinhole camera, `n_z < 0` for a telecentric
+/// one. `None` with fewer than 3 valid points or points on a line.
 fn grid_normal(pts: &Image<[f32; 3]>, x: usize, y: usize, telecentric: bool) -> Option<[f32; 3]> {
+    const R: usize = 2;
     let (w, h) = pts.size();
-    let at = |xx: isize, yy: isize| -> Option<[f32; 3]> {
-        let (xx, yy) = (usize::try_from(xx).ok()?, usize::try_from(yy).ok()?);
-        if xx >= w || yy >= h {
-            return None;
-        }
-        let p = pts[(xx, yy)];
-        is_valid(&p).then_some(p)
-    };
-    let (xi, yi) = (isize::try_from(x).ok()?, isize::try_from(y).ok()?);
-    let diff = |dx: isize, dy: isize| -> Option<[f64; 3]> {
-        for k in [2isize, 1] {
-            if let (Some(a), Some(b)) = (at(xi - k * dx, yi - k * dy), at(xi + k * dx, yi + k * dy)) {
-                return Some([0, 1, 2].map(|i| f64::from(b[i] - a[i])));
+    let mut n = 0.0f64;
+    let mut mean = nalgebra::Vector3::<f64>::zeros();
+    let mut sel: [nalgebra::Vector3<f64>; 25] = [nalgebra::Vector3::zeros(); 25];
+    for yy in y.saturating_sub(R)..=(y + R).min(h.checked_sub(1)?) {
+        for xx in x.saturating_sub(R)..=(x + R).min(w.checked_sub(1)?) {
+            let p = pts[(xx, yy)];
+            if is_valid(&p) {
+                let v = nalgebra::Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                if let Some(slot) = sel.get_mut(n as usize) {
+                    *slot = v;
+                    n += 1.0;
+                    mean += v;
+                }
             }
         }
-        let c = at(xi, yi)?;
-        if let Some(b) = at(xi + dx, yi + dy) {
-            return Some([0, 1, 2].map(|i| f64::from(b[i] - c[i])));
+    }
+    if n < 3.0 {
+        return None;
+    }
+    mean /= n;
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    for v in sel.iter().take(n as usize) {
+        let d = v - mean;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let (mut k, mut second) = (0usize, f64::INFINITY);
+    let vals = eig.eigenvalues;
+    for i in 1..3 {
+        if vals[i] < vals[k] {
+            k = i;
         }
-        let a = at(xi - dx, yi - dy)?;
-        Some([0, 1, 2].map(|i| f64::from(c[i] - a[i])))
-    };
-    let (du, dv) = (diff(1, 0)?, diff(0, 1)?);
-    // dv × du points towards a camera looking along +z with image y down.
-    let mut n = [du[1] * dv[2] - du[2] * dv[1], du[2] * dv[0] - du[0] * dv[2], du[0] * dv[1] - du[1] * dv[0]];
-    n = [-n[0], -n[1], -n[2]];
-    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    }
+    for i in 0..3 {
+        if i != k {
+            second = second.min(vals[i]);
+        }
+    }
+    // Points on a line: two vanishing spreads, no plane.
+    if !(second > 1e-12 * vals.max().max(1e-300)) {
+        return None;
+    }
+    let mut nv = eig.eigenvectors.column(k).into_owned();
+    let len = nv.norm();
     if !(len.is_finite() && len > 0.0) {
         return None;
     }
+    nv /= len;
     let p = pts[(x, y)];
-    let towards = if telecentric { -n[2] } else { -(n[0] * f64::from(p[0]) + n[1] * f64::from(p[1]) + n[2] * f64::from(p[2])) };
-    let sign = if towards < 0.0 { -1.0 } else { 1.0 };
-    Some([(sign * n[0] / len) as f32, (sign * n[1] / len) as f32, (sign * n[2] / len) as f32])
+    let towards =
+        if telecentric { -nv.z } else { -(nv.x * f64::from(p[0]) + nv.y * f64::from(p[1]) + nv.z * f64::from(p[2])) };
+    if towards < 0.0 {
+        nv = -nv;
+    }
+    Some([nv.x as f32, nv.y as f32, nv.z as f32])
 }
 
 /// A cloud, the mesh over it, and the mesh's statistics.
@@ -487,7 +506,8 @@ pub fn build_surface(
     let quality_ok = corr.quality.size() == (w, h);
     if quality_ok {
         let q = corr.quality.as_slice();
-        let scale = percentile_scale(cloud.pixel.iter().map(idx).filter(|&i| !is_filled(i)).filter_map(|i| q.get(i).copied()));
+        let scale =
+            percentile_scale(cloud.pixel.iter().map(idx).filter(|&i| !is_filled(i)).filter_map(|i| q.get(i).copied()));
         cloud.quality = cloud
             .pixel
             .iter()
@@ -537,7 +557,8 @@ pub fn build_surface(
     let mut faces = Vec::new();
     for y in 0..h.saturating_sub(1) {
         for x in 0..w.saturating_sub(1) {
-            let (a, b, c, d) = (index[y * w + x], index[y * w + x + 1], index[(y + 1) * w + x], index[(y + 1) * w + x + 1]);
+            let (a, b, c, d) =
+                (index[y * w + x], index[y * w + x + 1], index[(y + 1) * w + x], index[(y + 1) * w + x + 1]);
             if tri_ok(a, c, b) {
                 faces.push([a, c, b]);
             }
@@ -572,13 +593,21 @@ pub fn build_surface(
     let mesh = Mesh {
         vertices: src.iter().map(|&s| cloud.points[s as usize]).collect(),
         intensity: gather(&cloud.intensity),
-        colour: if cloud.colour.is_empty() { Vec::new() } else { src.iter().map(|&s| cloud.colour[s as usize]).collect() },
+        colour: if cloud.colour.is_empty() {
+            Vec::new()
+        } else {
+            src.iter().map(|&s| cloud.colour[s as usize]).collect()
+        },
         faces,
         pixel: src.iter().map(|&s| cloud.pixel[s as usize]).collect(),
         normals: src.iter().map(|&s| cloud.normals[s as usize]).collect(),
         sigma_mm: if cloud.sigma_mm.is_empty() { Vec::new() } else { gather(&cloud.sigma_mm) },
         quality: if cloud.quality.is_empty() { Vec::new() } else { gather(&cloud.quality) },
-        filled: if cloud.filled.is_empty() { Vec::new() } else { src.iter().map(|&s| cloud.filled[s as usize]).collect() },
+        filled: if cloud.filled.is_empty() {
+            Vec::new()
+        } else {
+            src.iter().map(|&s| cloud.filled[s as usize]).collect()
+        },
     };
     let stats = mesh_stats(&mesh);
     Ok(Surface { cloud, mesh, stats })
@@ -627,4 +656,152 @@ pub fn surface_from_rig(
     let inputs = SurfaceInputs { filled: Some(&filled), column_step_mm: Some(&step), sigma_column, colour };
     let surface = build_surface(&points, corr, &rig.camera, &inputs, opts)?;
     Ok(RigSurface { surface, points, filled, holes: report, column_step_mm: step })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::codec::Status;
+    use crate::geom::Pose;
+    use nalgebra::{Matrix3, Vector3};
+
+    /// A 60×40 camera (f 1800 px) beside a 800×600 projector (f 1000 px) 100 mm away:
+    /// one projector column is ~3.6 mm of depth at 600 mm, a pixel footprint 0.33 mm.
+    fn rig() -> Rig {
+        Rig {
+            camera: CameraModel::pinhole(60, 40, 1800.0),
+            projector: CameraModel::pinhole(800, 600, 1000.0),
+            projector_from_camera: Pose::new(Matrix3::identity(), Vector3::new(-100.0, 0.0, 0.0)),
+        }
+    }
+
+    /// The correspondence of the plane `z = 600 + 0.1 y`, columns rounded like a Gray code.
+    fn staircase(rig: &Rig, round: bool) -> Correspondence {
+        let (w, h) = (60, 40);
+        let mut px = Image::new(w, h, f32::NAN);
+        for y in 0..h {
+            for x in 0..w {
+                let r = rig.camera.ray(x as f64, y as f64).unwrap();
+                let t = 600.0 / (r.dir.z - 0.1 * r.dir.y);
+                let q = rig.projector.project(&rig.projector_from_camera.transform_point(&r.at(t))).unwrap();
+                px[(x, y)] = if round { q.x.round() as f32 } else { q.x as f32 };
+            }
+        }
+        Correspondence {
+            proj_x: Some(px),
+            proj_y: None,
+            status: Image::new(w, h, Status::Valid as u8),
+            quality: Image::from_fn(w, h, |x, _| x as f32),
+            texture: Image::new(w, h, 10.0),
+            projector_size: (800, 600),
+        }
+    }
+
+    #[test]
+    fn an_integer_column_staircase_is_one_piece_and_the_footprint_rule_alone_cuts_it() {
+        let rig = rig();
+        let corr = staircase(&rig, true);
+        let map = crate::geom::triangulate::triangulate(&corr, &rig, &Default::default()).unwrap();
+        assert_eq!(map.valid_count(), 60 * 40);
+        let s = surface_from_rig(&map, &corr, &rig, None, Some(0.288_675), None, &SurfaceOptions::default()).unwrap();
+        assert_eq!(s.surface.stats.pieces, 1);
+        assert_eq!(s.surface.mesh.faces.len(), 2 * 59 * 39);
+        assert_eq!(s.surface.stats.boundary_edges, 2 * (59 + 39));
+        // The cause of the crumbs: without the column step the risers are depth jumps.
+        let plain =
+            build_surface(&map, &corr, &rig.camera, &SurfaceInputs::default(), &SurfaceOptions::default()).unwrap();
+        assert!(plain.mesh.faces.len() < s.surface.mesh.faces.len() / 2, "{} faces", plain.mesh.faces.len());
+        // σ along the ray: column step × σ_column, ~1 mm here.
+        let sigma = &s.surface.cloud.sigma_mm;
+        assert_eq!(sigma.len(), 60 * 40);
+        assert!(sigma.iter().all(|v| (0.8..1.4).contains(v)), "{:?}", &sigma[..4]);
+        // Quality normalised to 0..=1 (quality = column index here, 99.5th percentile 59).
+        let q = &s.surface.cloud.quality;
+        assert!((q[59] - 1.0).abs() < 1e-6 && q[0] == 0.0 && q.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn normals_face_the_camera_and_follow_the_surface() {
+        let rig = rig();
+        // Sub-pixel columns: a smooth surface (an integer code's staircase is ~10
+        // footprints deep here, more than a 5×5 window can average out).
+        let corr = staircase(&rig, false);
+        let map = crate::geom::triangulate::triangulate(&corr, &rig, &Default::default()).unwrap();
+        let s = surface_from_rig(&map, &corr, &rig, None, None, None, &SurfaceOptions::default()).unwrap();
+        let want = Vector3::new(0.0, 0.1, -1.0).normalize();
+        let mut mean = Vector3::zeros();
+        for (n, p) in s.surface.cloud.normals.iter().zip(&s.surface.cloud.points) {
+            let (n, p) = (Vector3::from(*n).cast::<f64>(), Vector3::from(*p).cast::<f64>());
+            assert!(n.dot(&-p) > 0.0, "normal {n:?} faces away at {p:?}");
+            assert!((n.norm() - 1.0).abs() < 1e-5);
+            assert!(n.dot(&want) > 0.999, "normal {n:?} off the plane's {want:?}");
+            mean += n;
+        }
+        assert!(mean.normalize().dot(&want) > 0.999, "{mean:?}");
+        assert_eq!(s.surface.mesh.normals.len(), s.surface.mesh.vertices.len());
+        assert!(s.surface.cloud.sigma_mm.is_empty(), "no σ without a codec σ");
+    }
+
+    fn flat_map(valid: &[(usize, usize)], w: usize, h: usize) -> (CameraModel, PointMap, Correspondence) {
+        let cam = CameraModel::pinhole(w as u32, h as u32, 100.0);
+        let mut points = Image::new(w, h, [f32::NAN; 3]);
+        for &(x, y) in valid {
+            let r = cam.ray(x as f64, y as f64).unwrap();
+            let p = r.at(500.0 / r.dir.z);
+            points[(x, y)] = [p.x as f32, p.y as f32, p.z as f32];
+        }
+        let corr = Correspondence {
+            proj_x: None,
+            proj_y: None,
+            status: Image::new(w, h, Status::Valid as u8),
+            quality: Image::new(w, h, 1.0),
+            texture: Image::new(w, h, 1.0),
+            projector_size: (10, 10),
+        };
+        (cam, PointMap { points, ray_gap_mm: None }, corr)
+    }
+
+    #[test]
+    fn a_bow_tie_vertex_is_split_and_unreferenced_points_leave_the_mesh() {
+        // Two 2×2 blocks meeting at pixel (1, 1), and a lone point at (4, 4).
+        let valid = [(0, 0), (1, 0), (0, 1), (1, 1), (2, 1), (1, 2), (2, 2), (4, 4)];
+        let (cam, map, corr) = flat_map(&valid, 6, 6);
+        let s = build_surface(&map, &corr, &cam, &SurfaceInputs::default(), &SurfaceOptions::default()).unwrap();
+        assert_eq!(s.cloud.len(), 8, "the cloud keeps every point");
+        assert_eq!(s.mesh.faces.len(), 4);
+        assert_eq!(s.mesh.vertices.len(), 8, "7 referenced pixels, (1, 1) twice");
+        assert_eq!(s.mesh.pixel.iter().filter(|p| **p == [1, 1]).count(), 2);
+        assert!(!s.mesh.pixel.contains(&[4, 4]));
+        assert_eq!(s.stats.non_manifold_vertices, 0);
+        assert_eq!(s.stats.unreferenced_vertices, 0);
+        assert_eq!(s.stats.pieces, 2);
+        assert_eq!(s.stats.boundary_edges, 8);
+        // The same faces on one shared vertex: what mesh_stats calls non-manifold.
+        let mut joined = s.mesh.clone();
+        let copies: Vec<u32> = (0..joined.pixel.len() as u32).filter(|&i| joined.pixel[i as usize] == [1, 1]).collect();
+        for f in &mut joined.faces {
+            for v in f.iter_mut() {
+                if *v == copies[1] {
+                    *v = copies[0];
+                }
+            }
+        }
+        let st = mesh_stats(&joined);
+        assert_eq!((st.non_manifold_vertices, st.unreferenced_vertices), (1, 1));
+    }
+
+    #[test]
+    fn bad_options_are_refused_with_their_names() {
+        let (cam, map, corr) = flat_map(&[(0, 0)], 3, 3);
+        let bad = SurfaceOptions { max_edge_ratio: f64::NAN, ..SurfaceOptions::default() };
+        let e = build_surface(&map, &corr, &cam, &SurfaceInputs::default(), &bad).unwrap_err();
+        assert_eq!(e.to_string(), "max_edge_ratio must be a positive number, got NaN");
+        let bad = SurfaceOptions { column_steps: -1.0, ..SurfaceOptions::default() };
+        let e = build_surface(&map, &corr, &cam, &SurfaceInputs::default(), &bad).unwrap_err();
+        assert_eq!(e.to_string(), "column_steps must be a number >= 0, got -1");
+        let mask = Image::new(2, 3, false);
+        let inputs = SurfaceInputs { filled: Some(&mask), ..SurfaceInputs::default() };
+        let e = build_surface(&map, &corr, &cam, &inputs, &SurfaceOptions::default()).unwrap_err();
+        assert_eq!(e.to_string(), "the filled mask is 2x3, the point map is 3x3");
+    }
 }
