@@ -141,7 +141,7 @@ pub fn fill_holes(
     let mut filled = Image::new(w, h, false);
     let mut report = HoleReport::default();
 
-    if opts.bridge_gaps && w >= 3 || opts.bridge_gaps && h >= 3 {
+    if opts.bridge_gaps && (w >= 3 || h >= 3) {
         for y in 0..h {
             for x in 0..w {
                 if is_valid(&measured[(x, y)]) {
@@ -313,13 +313,13 @@ fn fill_one(
     // A rank-deficient rim (e.g. all on one line) has a tiny singular value: refuse.
     let sv = a.singular_values();
     let (smax, smin) = sv.iter().fold((0.0f64, f64::INFINITY), |(mx, mn), &s| (mx.max(s), mn.min(s)));
-    if !(smin > 1e-6 * smax) {
+    if smin.is_nan() || smin <= 1e-6 * smax {
         return Err(Refusal::Fit);
     }
     let eval = |x: usize, y: usize| -> f64 { basis(x, y).iter().zip(coef.iter()).map(|(p, c)| p * c).sum() };
     for &(j, t) in &samples {
         let r = (eval(j % w, j / w) - t).abs();
-        if !(r <= rule.allowed_mm(&pts[j], j, &pts[j], j, 1.0)) {
+        if r.is_nan() || r > rule.allowed_mm(&pts[j], j, &pts[j], j, 1.0) {
             return Err(Refusal::Fit);
         }
     }

@@ -244,7 +244,7 @@ fn fans(v: u32, local: &[u32], faces: &[[u32; 3]]) -> (Vec<u32>, usize) {
     }
     let mut label = vec![u32::MAX; k];
     let mut roots: Vec<u32> = Vec::new();
-    for i in 0..k {
+    for (i, slot) in label.iter_mut().enumerate() {
         let r = find(&mut parent, i as u32);
         let id = match roots.iter().position(|&x| x == r) {
             Some(p) => p,
@@ -253,7 +253,7 @@ fn fans(v: u32, local: &[u32], faces: &[[u32; 3]]) -> (Vec<u32>, usize) {
                 roots.len() - 1
             }
         };
-        label[i] = id as u32;
+        *slot = id as u32;
     }
     (label, roots.len())
 }
@@ -290,8 +290,8 @@ pub fn mesh_stats(mesh: &Mesh) -> MeshStats {
         i = j;
     }
     let mut size = vec![0usize; faces.len()];
-    for k in 0..faces.len() {
-        if in_range(&faces[k]) {
+    for (k, f) in faces.iter().enumerate() {
+        if in_range(f) {
             let r = find(&mut parent, k as u32) as usize;
             size[r] += 1;
         }
@@ -417,7 +417,7 @@ fn grid_normal(pts: &Image<[f32; 3]>, x: usize, y: usize, telecentric: bool) -> 
         }
     }
     // Points on a line: two vanishing spreads, no plane.
-    if !(second > 1e-12 * vals.max().max(1e-300)) {
+    if second.is_nan() || second <= 1e-12 * vals.max().max(1e-300) {
         return None;
     }
     let mut nv = eig.eigenvectors.column(k).into_owned();
