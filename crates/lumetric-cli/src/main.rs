@@ -13,6 +13,7 @@ mod outdir;
 mod patterns;
 mod reconstruct;
 mod reconstruct_stereo;
+mod report;
 mod simulate;
 mod util;
 // Codes that survive global light (issue 11).

@@ -210,9 +210,15 @@ impl OutDir {
     /// Moves every staged file into the target folder and writes its [`RECORD`].
     ///
     /// The previous run's recorded files are removed first, so no stale file of
-    /// an earlier run stays beside the new ones. Returns the target folder.
+    /// an earlier run stays beside the new ones. Before anything moves, a command that
+    /// writes results ([`crate::report::wanted`]) gets its `report.html`, written from the
+    /// staged files by [`crate::report::write`]. Returns the target folder.
     pub fn commit(mut self, command: &str) -> Result<PathBuf> {
         self.guard.check_dir(&self.target, self.flag)?;
+        if crate::report::wanted(command) {
+            let folder = self.target.file_name().map_or_else(|| ".".into(), |n| n.to_string_lossy().into_owned());
+            crate::report::write(&self.staging, &folder, command)?;
+        }
         let mut names: Vec<String> = Vec::new();
         for e in std::fs::read_dir(&self.staging).with_context(|| format!("{}: cannot list", self.staging.display()))? {
             let e = e?;
@@ -329,7 +335,7 @@ mod tests {
         let o = OutDir::new(&out, &[]).unwrap();
         std::fs::write(o.join("x.txt"), b"1").unwrap();
         o.commit("test").unwrap();
-        assert_eq!(names(&out), vec!["lumetric-files.json", "x.txt"]);
+        assert_eq!(names(&out), vec!["lumetric-files.json", "report.html", "x.txt"]);
         assert_eq!(names(&tmp.path().join("a/b")), vec!["out"]);
     }
 
@@ -345,7 +351,7 @@ mod tests {
         let o = OutDir::new(&out, &[]).unwrap();
         std::fs::write(o.join("proj_x.tiff"), b"2").unwrap();
         o.commit("decode").unwrap();
-        assert_eq!(names(&out), vec!["lumetric-files.json", "notes.txt", "proj_x.tiff"]);
+        assert_eq!(names(&out), vec!["lumetric-files.json", "notes.txt", "proj_x.tiff", "report.html"]);
         assert!(has_output(&out, "proj_x.tiff"));
         assert!(!has_output(&out, "proj_y.tiff"));
         assert!(!has_output(&out, "notes.txt"));
