@@ -2,7 +2,8 @@
 // Data comes from <script type="text/plain" id="..."> blocks holding base64 little-endian
 // arrays: pts-xyz (float32 x,y,z in mm, camera frame x right, y down, z forward),
 // pts-rgb (uint8 r,g,b), and optionally mesh-xyz, mesh-rgb, mesh-tri (uint32 indices).
-// Left-drag orbits, right-drag or shift-drag pans, the wheel zooms, double-click resets.
+// Left-drag orbits, right-drag or shift-drag pans, the wheel zooms, double-click resets;
+// the points are shown first (the surface is a choice in the 'show' menu).
 // After the first frame is drawn the page title ends with "drawn N points" and
 // document.body gets data-drawn="N" (what the headless-browser test waits for).
 (function () {
@@ -98,7 +99,6 @@
   var modeSel = document.getElementById('view-mode');
   if (modeSel) {
     if (!mesh) modeSel.style.display = 'none';
-    else { mode = 'surface'; modeSel.value = 'surface'; }
     modeSel.onchange = function () { mode = modeSel.value; draw(); };
   }
   var sizeIn = document.getElementById('view-size');
@@ -106,7 +106,12 @@
   if (sizeIn) sizeIn.oninput = function () { pointSize = +sizeIn.value; draw(); };
 
   var cam;
-  function reset() { cam = { yaw: 0, pitch: 0, dist: radius / Math.sin(fov / 2) * 1.05, target: centre.slice() }; }
+  // The first view: turned a little from the camera's so the relief shows.
+  function reset() {
+    var aspect = canvas.clientWidth / Math.max(1, canvas.clientHeight);
+    var fit = radius / Math.tan(fov / 2) * (aspect < 1 ? 1 / aspect : 1) * 0.9;
+    cam = { yaw: -0.4, pitch: 0.3, dist: fit, target: centre.slice() };
+  }
   reset();
 
   function mul(a, b) { // column-major 4x4

@@ -294,14 +294,7 @@ fn surface(data: &lumetric::io::ply::PlyData, max_vertices: usize) -> Option<Sur
             out_faces.push(t);
         }
     }
-    Some(Surface {
-        vertices,
-        rgb: vrgb,
-        faces: out_faces,
-        total_faces: data.faces.len(),
-        cell,
-        source: String::new(),
-    })
+    Some(Surface { vertices, rgb: vrgb, faces: out_faces, total_faces: data.faces.len(), cell, source: String::new() })
 }
 
 /// The cloud file to show and the mesh file for the surface, among the staged `*.ply`.
@@ -372,7 +365,11 @@ fn view_section(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<Str
         url(&view.source),
         esc(&view.source),
         if view.stride > 1 {
-            format!(" (every {} point: the page embeds at most {} so a browser stays responsive)", ordinal(view.stride), group(MAX_POINTS))
+            format!(
+                " (every {} point: the page embeds at most {} so a browser stays responsive)",
+                ordinal(view.stride),
+                group(MAX_POINTS)
+            )
         } else {
             String::new()
         },
@@ -390,12 +387,17 @@ fn view_section(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<Str
             ),
             None => format!("{} vertices and {} triangles, as in the file", group(s.vertices.len()), group(s.faces.len())),
         };
-        let _ = write!(h, "Surface: <a href=\"{}\">{}</a>, {how}, shaded by the angle to the view. ", url(&s.source), esc(&s.source));
+        let _ = write!(
+            h,
+            "Surface: <a href=\"{}\">{}</a>, {how}, shaded by the angle to the view. ",
+            url(&s.source),
+            esc(&s.source)
+        );
     }
     let _ = writeln!(
         h,
-        "Coordinates in {}, camera frame (x right, y down, z forward); the view starts from the camera. \
-         Drag to orbit, right-drag or shift-drag to pan, wheel to zoom, double-click to reset.</p>",
+        "Coordinates in {}, camera frame (x right, y down, z forward); the view starts turned a little from the camera's. \
+         Drag to orbit, right-drag or shift-drag to pan, wheel to zoom, double-click to return to the first view.</p>",
         esc(&view.unit)
     );
     let _ = writeln!(h, "<script type=\"text/plain\" id=\"pts-xyz\">{}</script>", base64(&f32_bytes(&view.points)));
@@ -451,7 +453,9 @@ fn render_json(v: &Value) -> String {
 }
 
 fn is_flat_object(v: &Value) -> bool {
-    v.as_object().is_some_and(|m| m.values().all(|x| !x.is_object() && !x.as_array().is_some_and(|a| a.iter().any(Value::is_object))))
+    v.as_object().is_some_and(|m| {
+        m.values().all(|x| !x.is_object() && !x.as_array().is_some_and(|a| a.iter().any(Value::is_object)))
+    })
 }
 
 fn heading(out: &mut String, depth: usize, text: &str) {
@@ -469,10 +473,15 @@ fn render_nested(out: &mut String, v: &Value, depth: usize) {
                 out.push_str("<table>\n");
                 for (k, x) in flat.iter().take(MAX_ROWS) {
                     let cls = if x.is_number() { " class=\"num\"" } else { "" };
-                    let _ = writeln!(out, "<tr><td class=\"key\">{}</td><td{cls}>{}</td></tr>", esc(k), esc(&inline(x)));
+                    let _ =
+                        writeln!(out, "<tr><td class=\"key\">{}</td><td{cls}>{}</td></tr>", esc(k), esc(&inline(x)));
                 }
                 if flat.len() > MAX_ROWS {
-                    let _ = writeln!(out, "<tr><td colspan=\"2\" class=\"note\">\u{2026} {} more entries not shown</td></tr>", flat.len() - MAX_ROWS);
+                    let _ = writeln!(
+                        out,
+                        "<tr><td colspan=\"2\" class=\"note\">\u{2026} {} more entries not shown</td></tr>",
+                        flat.len() - MAX_ROWS
+                    );
                 }
                 out.push_str("</table>\n");
             }
@@ -507,7 +516,12 @@ fn render_nested(out: &mut String, v: &Value, depth: usize) {
                 out.push_str("</tr>\n");
             }
             if items.len() > MAX_ROWS {
-                let _ = writeln!(out, "<tr><td colspan=\"{}\" class=\"note\">\u{2026} {} more rows not shown</td></tr>", cols.len() + 1, items.len() - MAX_ROWS);
+                let _ = writeln!(
+                    out,
+                    "<tr><td colspan=\"{}\" class=\"note\">\u{2026} {} more rows not shown</td></tr>",
+                    cols.len() + 1,
+                    items.len() - MAX_ROWS
+                );
             }
             out.push_str("</table>\n");
         }
@@ -523,7 +537,8 @@ fn render_nested(out: &mut String, v: &Value, depth: usize) {
                 out.push_str("</section>\n");
             }
             if items.len() > MAX_SECTIONS {
-                let _ = writeln!(out, "<p class=\"note\">\u{2026} {} more items not shown</p>", items.len() - MAX_SECTIONS);
+                let _ =
+                    writeln!(out, "<p class=\"note\">\u{2026} {} more items not shown</p>", items.len() - MAX_SECTIONS);
             }
         }
         other => {
@@ -570,7 +585,8 @@ fn inline_at(v: &Value, depth: usize) -> String {
             format!("[{head}, \u{2026}, {tail}]{range}")
         }
         Value::Object(m) => {
-            let items: Vec<String> = m.iter().take(12).map(|(k, x)| format!("{k}: {}", inline_at(x, depth + 1))).collect();
+            let items: Vec<String> =
+                m.iter().take(12).map(|(k, x)| format!("{k}: {}", inline_at(x, depth + 1))).collect();
             let more = if m.len() > 12 { format!(", \u{2026} ({} entries)", m.len()) } else { String::new() };
             format!("{{{}{more}}}", items.join(", "))
         }
@@ -648,7 +664,11 @@ fn preview_section(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<
         let left_out = if e.bytes > MAX_PNG_BYTES {
             Some(format!("{} is larger than the {} inlined per preview", size(e.bytes), size(MAX_PNG_BYTES)))
         } else if total.saturating_add(e.bytes) > MAX_PNG_TOTAL_BYTES {
-            Some(format!("the page already holds {} of previews, the most it inlines is {}", size(total), size(MAX_PNG_TOTAL_BYTES)))
+            Some(format!(
+                "the page already holds {} of previews, the most it inlines is {}",
+                size(total),
+                size(MAX_PNG_TOTAL_BYTES)
+            ))
         } else {
             None
         };
@@ -704,7 +724,11 @@ fn text_sections(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<St
         };
         let cut: String = text.chars().take(MAX_TEXT_CHARS).collect();
         let more = if cut.len() < text.len() {
-            format!("\n\u{2026} cut here: the page shows the first {} characters of {}", group(MAX_TEXT_CHARS), group(text.chars().count()))
+            format!(
+                "\n\u{2026} cut here: the page shows the first {} characters of {}",
+                group(MAX_TEXT_CHARS),
+                group(text.chars().count())
+            )
         } else {
             String::new()
         };
@@ -723,7 +747,13 @@ fn text_sections(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<St
 fn files_section(h: &mut String, files: &[Entry]) {
     h.push_str("<h2>Files in this folder</h2>\n<table>\n<tr><th>file</th><th>size</th></tr>\n");
     for e in files {
-        let _ = writeln!(h, "<tr><td><a href=\"{}\">{}</a></td><td class=\"num\">{}</td></tr>", url(&e.name), esc(&e.name), size(e.bytes));
+        let _ = writeln!(
+            h,
+            "<tr><td><a href=\"{}\">{}</a></td><td class=\"num\">{}</td></tr>",
+            url(&e.name),
+            esc(&e.name),
+            size(e.bytes)
+        );
     }
     h.push_str("</table>\n");
 }
@@ -813,7 +843,9 @@ mod tests {
 
     #[test]
     fn base64_matches_the_rfc_vectors() {
-        for (i, o) in [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foobar", "Zm9vYmFy"), ("fooba", "Zm9vYmE=")] {
+        for (i, o) in
+            [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foobar", "Zm9vYmFy"), ("fooba", "Zm9vYmE=")]
+        {
             assert_eq!(base64(i.as_bytes()), o);
         }
         assert_eq!(base64(&[0xff, 0xfe, 0xfd]), "//79");
@@ -956,8 +988,12 @@ mod tests {
             intensity: vec![0.5; 300_000],
             ..Default::default()
         };
-        lumetric::io::ply::write_cloud_ply(&d.join("cloud.ply"), &cloud, lumetric::io::ply::PlyFormat::BinaryLittleEndian)
-            .unwrap();
+        lumetric::io::ply::write_cloud_ply(
+            &d.join("cloud.ply"),
+            &cloud,
+            lumetric::io::ply::PlyFormat::BinaryLittleEndian,
+        )
+        .unwrap();
         std::fs::write(d.join("report.json"), r#"{"points": 300000, "rms_error_mm": 0.5}"#).unwrap();
         std::fs::write(d.join("broken.json"), "{ nope").unwrap();
         let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
@@ -969,7 +1005,11 @@ mod tests {
         write(d, "out", "demo").unwrap();
         let h = std::fs::read_to_string(d.join(REPORT_FILE)).unwrap();
         assert!(!h.contains("http:") && !h.contains("https:"), "the page must need no network");
-        assert!(h.contains("Points: 150,000 of the 300,000 points of <a href=\"cloud.ply\">cloud.ply</a> (every 2nd point"), "{}", &h[..3000.min(h.len())]);
+        assert!(
+            h.contains("Points: 150,000 of the 300,000 points of <a href=\"cloud.ply\">cloud.ply</a> (every 2nd point"),
+            "{}",
+            &h[..3000.min(h.len())]
+        );
         assert!(h.contains("Coordinates in mm"));
         assert!(h.contains("<td class=\"key\">rms_error_mm</td><td class=\"num\">0.5</td>"));
         assert!(h.contains("broken.json left out: not JSON"));
