@@ -105,9 +105,11 @@ fn page(dir: &Path, folder: &str, command: &str, when: &str) -> Result<String> {
     text_sections(&mut h, dir, &files, &mut notes);
     files_section(&mut h, &files);
     if !notes.is_empty() {
+        // Messages name the staging folder; the reader knows the files by their final folder.
+        let staging = format!("{}{}", dir.display(), std::path::MAIN_SEPARATOR);
         h.push_str("<h2>Notes</h2>\n<ul>\n");
         for n in &notes {
-            let _ = writeln!(h, "<li class=\"note\">{}</li>", esc(n));
+            let _ = writeln!(h, "<li class=\"note\">{}</li>", esc(&n.replace(&staging, "")));
         }
         h.push_str("</ul>\n");
     }
@@ -317,7 +319,7 @@ fn view_section(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<Str
     let cloud = match lumetric::io::ply::read_ply(&dir.join(cloud_name)) {
         Ok(d) => d,
         Err(e) => {
-            notes.push(format!("3D view left out: {e}"));
+            notes.push(format!("{e}; the 3D view is left out"));
             return;
         }
     };
@@ -344,7 +346,7 @@ fn view_section(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<Str
                 s
             }),
             Err(e) => {
-                notes.push(format!("surface left out of the 3D view: {e}"));
+                notes.push(format!("{e}; the surface is left out of the 3D view"));
                 None
             }
         }
@@ -425,7 +427,7 @@ fn json_sections(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<St
         let text = match lumetric::limits::read_text(&dir.join(name)) {
             Ok(t) => t,
             Err(e) => {
-                notes.push(format!("{name} left out: {e}"));
+                notes.push(format!("{e}; left out of the page"));
                 continue;
             }
         };
@@ -718,7 +720,7 @@ fn text_sections(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<St
         let text = match lumetric::limits::read_text(&dir.join(&e.name)) {
             Ok(t) => t,
             Err(err) => {
-                notes.push(format!("{} left out: {err}", e.name));
+                notes.push(format!("{err}; left out of the page"));
                 continue;
             }
         };
@@ -968,6 +970,30 @@ mod tests {
         bad.faces.push([0, 1, 99]);
         assert_eq!(surface(&bad, 2000).unwrap().faces.len(), 8);
         assert!(surface(&PlyData::default(), 10).is_none());
+    }
+
+    #[test]
+    fn unreadable_inputs_become_notes_naming_the_file_not_a_failed_run() {
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path();
+        std::fs::write(
+            d.join("cloud.ply"),
+            "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nend_header\n1\n",
+        )
+        .unwrap();
+        std::fs::write(d.join("bad.png"), "not a png").unwrap();
+        std::fs::write(d.join("x.json"), [0xffu8, 0xfe]).unwrap();
+        write(d, "scan", "reconstruct").unwrap();
+        let h = std::fs::read_to_string(d.join(REPORT_FILE)).unwrap();
+        let notes = &h[h.find("<h2>Notes</h2>").expect("a notes section")..];
+        assert!(
+            notes.contains("<li class=\"note\">cloud.ply: ") && notes.contains("; the 3D view is left out"),
+            "{notes}"
+        );
+        assert!(notes.contains("bad.png: not a PNG"), "{notes}");
+        assert!(notes.contains("<li class=\"note\">x.json: ") && notes.contains("; left out of the page"), "{notes}");
+        assert!(!h.contains(&d.display().to_string()), "the page names the staging folder: {notes}");
+        assert!(!h.contains("id=\"view\""), "a view without data");
     }
 
     #[test]
