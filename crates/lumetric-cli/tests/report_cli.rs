@@ -67,15 +67,21 @@ fn check_report(dir: &Path, command: &str) -> String {
     html
 }
 
-/// A 3-view integral set of 48×32 on a 1 cm rail; returns the manifest.
+/// A 5-view integral set of 96×64 on a 1 cm rail looking at a textured plane at 50 m
+/// (the texture of integral_cli.rs; 2 px of disparity per step); returns the manifest.
 fn integral_set(dir: &Path) -> PathBuf {
     std::fs::create_dir_all(dir).expect("mkdir");
-    let mut toml = "focal_mm = 50\npixel_pitch_um = 5\nreference = 1\n".to_string();
-    for k in 0..3 {
+    let tex = |x: f64, y: f64| {
+        0.5 + 0.25 * (0.21 * x + 0.6 * (0.033 * y).sin()).sin() * (0.17 * y + 0.4).cos()
+            + 0.2 * (0.047 * x - 0.061 * y).sin()
+    };
+    let mut toml = "focal_mm = 50\npixel_pitch_um = 5\nreference = 2\n".to_string();
+    for k in 0..5 {
+        let x_m = (k as f64 - 2.0) * 0.01;
         let name = format!("view_{k}.png");
-        let img = Image::from_fn(48, 32, |u, v| ((u * 7 + v * 13 + k * 2) % 256) as u8);
+        let img = Image::from_fn(96, 64, |u, v| (tex(u as f64 + x_m * 200.0, v as f64) * 255.0).round() as u8);
         lumetric::io::image_io::write_png_u8(&dir.join(&name), &img).expect("png");
-        toml.push_str(&format!("\n[[view]]\nimage = \"{name}\"\nx_m = {}\n", (k as f64 - 1.0) * 0.01));
+        toml.push_str(&format!("\n[[view]]\nimage = \"{name}\"\nx_m = {x_m}\n"));
     }
     let m = dir.join("manifest.toml");
     std::fs::write(&m, toml).expect("manifest");
@@ -122,6 +128,12 @@ fn every_result_command_writes_a_report() {
     ok(&lumetric(&["integral", "reconstruct", s(&m), "--range-m", "50", "--out", s(&p("irec"))]));
     let h = check_report(&p("irec"), "integral reconstruct");
     assert!(h.contains("<h2>Previews</h2>"), "integral: no previews");
+    ok(&lumetric(&["integral", "rangemap", s(&m), "--z-range", "30,100", "--out", s(&p("imap"))]));
+    let h = check_report(&p("imap"), "integral rangemap");
+    assert!(h.contains("points of <a href=\"rangemap.ply\">rangemap.ply</a>"), "rangemap: no 3D view");
+
+    ok(&lumetric(&["demo", "--hdr", "--out", s(&p("hdr"))]));
+    check_report(&p("hdr"), "demo --hdr");
 
     // A second run into the same folder replaces the page (and keeps it recorded).
     std::fs::write(p("dec").join("report.html"), "stale").expect("write");
@@ -130,7 +142,7 @@ fn every_result_command_writes_a_report() {
     check_report(&p("dec"), "decode");
 }
 
-/// The venv the checks use: `LUMETRIC_CHECKS_VENV`, else `$HOME/.cache/lumetric/checks-venv`.
+/// The browser: `LUMETRIC_CHROMIUM`, else `chromium` (Debian's, from `scripts/setup_checks.sh`) on PATH.
 fn chromium() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("LUMETRIC_CHROMIUM") {
         return Some(PathBuf::from(p));
