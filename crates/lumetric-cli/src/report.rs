@@ -380,7 +380,8 @@ fn view_section(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<Str
     if let Some(s) = &surf {
         let how = match s.cell {
             Some(c) => format!(
-                "simplified for display by vertex clustering ({} {} cells) to {} vertices and {} triangles; the file holds all {} triangles",
+                "simplified for display by vertex clustering ({} {} cells) to {} vertices and {} triangles (the file holds all {}; \
+                 gaps of the mesh show wider here, so the points are shown first)",
                 num(c),
                 esc(&view.unit),
                 group(s.vertices.len()),
