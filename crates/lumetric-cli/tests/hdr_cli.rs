@@ -89,7 +89,7 @@ fn bad_exposures_fail_before_anything_is_written() {
             vec!["simulate", "--scene", "hdr", "--hdr-ratio", "inf"],
             "--hdr-ratio: must be a number from 10 to 1e6, got inf",
         ),
-        (vec!["simulate", "--hdr-ratio", "1000"], "--hdr-ratio applies to --scene hdr only"),
+        (vec!["simulate", "--hdr-ratio", "1000"], "--hdr-ratio applies to --scene hdr and hdr-smiss only"),
         (vec!["patterns", "--exposures", "1,inf"], "--exposures: an exposure must be a positive number, got inf"),
         (
             vec!["patterns", "--exposures", "1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17"],

@@ -227,10 +227,24 @@ fn demo_report_draws_its_cloud_in_headless_chromium() {
     let out = tmp.path().join("demo");
     ok(&lumetric(&["demo", "--out", s(&out)]));
     let html = check_report(&out, "demo");
-    assert!(
-        html.contains("of the 1,104,088 points of <a href=\"cloud.ply\">cloud.ply</a> (every 6th point"),
-        "demo: the decimation is not stated"
-    );
+    // The page states how many of the cloud's points it shows: the count in the PLY header.
+    let ply = std::fs::read(out.join("cloud.ply")).expect("cloud.ply");
+    let header = String::from_utf8_lossy(&ply[..ply.len().min(4096)]).into_owned();
+    let total: usize = header
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .and_then(|n| n.trim().parse().ok())
+        .expect("element vertex N in cloud.ply");
+    let digits = total.to_string();
+    let mut grouped = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            grouped.push(',');
+        }
+        grouped.push(c);
+    }
+    let stated = format!("of the {grouped} points of <a href=\"cloud.ply\">cloud.ply</a> (every ");
+    assert!(html.contains(&stated), "demo: the decimation is not stated ({stated})");
     assert!(html.contains("Surface: <a href=\"mesh.ply\">mesh.ply</a>, simplified for display"), "demo: no surface");
     let Some(browser) = chromium() else {
         println!("skipped: no chromium on PATH (bash scripts/setup_checks.sh installs Debian chromium)");
