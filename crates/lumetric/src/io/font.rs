@@ -2,7 +2,8 @@
 //!
 //! Hand-written on purpose: every font-rendering crate that builds here
 //! (plotters' `ttf`, font-kit) needs fontconfig and a system font, which CI and
-//! headless rigs lack. Labels need only digits, a few signs and unit letters.
+//! headless rigs lack. Labels need only digits, letters, a few signs and the
+//! symbols of units and captions: µ (micro sign and Greek mu), σ, φ, Δ, ±, °, ², ³, ×, ≤, ≥.
 //! Each glyph is 7 rows of 5 columns above the baseline plus a descender row
 //! (g, j, p, q, y), `#` inked; glyphs advance 6 columns.
 
@@ -90,6 +91,28 @@ const GLYPHS: &[(char, Rows)] = &[
     ('?', [".###.", "#...#", "....#", "...#.", "..#..", ".....", "..#..", "....."]),
     ('°', [".##..", "#..#.", "#..#.", ".##..", ".....", ".....", ".....", "....."]),
     ('µ', [".....", ".....", "#...#", "#...#", "#...#", "##..#", "#.##.", "#...."]),
+    ('σ', [".....", ".....", ".####", "#..#.", "#...#", "#...#", ".###.", "....."]),
+    ('φ', ["..#..", "..#..", ".###.", "#.#.#", "#.#.#", ".###.", "..#..", "..#.."]),
+    ('Δ', ["..#..", "..#..", ".#.#.", ".#.#.", "#...#", "#...#", "#####", "....."]),
+    ('±', [".....", "..#..", "..#..", "#####", "..#..", "..#..", "#####", "....."]),
+    ('²', [".##..", "#..#.", "..#..", ".#...", "####.", ".....", ".....", "....."]),
+    ('³', ["###..", "...#.", ".##..", "...#.", "###..", ".....", ".....", "....."]),
+    ('×', [".....", "#...#", ".#.#.", "..#..", ".#.#.", "#...#", ".....", "....."]),
+    ('<', ["...#.", "..#..", ".#...", "#....", ".#...", "..#..", "...#.", "....."]),
+    ('>', [".#...", "..#..", "...#.", "....#", "...#.", "..#..", ".#...", "....."]),
+    ('≤', ["...#.", "..#..", ".#...", "..#..", "...#.", ".....", "#####", "....."]),
+    ('≥', [".#...", "..#..", "...#.", "..#..", ".#...", ".....", "#####", "....."]),
+    ('[', [".###.", ".#...", ".#...", ".#...", ".#...", ".#...", ".###.", "....."]),
+    (']', [".###.", "...#.", "...#.", "...#.", "...#.", "...#.", ".###.", "....."]),
+    ('|', ["..#..", "..#..", "..#..", "..#..", "..#..", "..#..", "..#..", "..#.."]),
+    ('\'', ["..#..", "..#..", ".#...", ".....", ".....", ".....", ".....", "....."]),
+    ('"', [".#.#.", ".#.#.", ".#.#.", ".....", ".....", ".....", ".....", "....."]),
+    ('*', [".....", "..#..", "#.#.#", ".###.", "#.#.#", "..#..", ".....", "....."]),
+    ('~', [".....", ".....", ".#...", "#.#.#", "...#.", ".....", ".....", "....."]),
+    ('!', ["..#..", "..#..", "..#..", "..#..", "..#..", ".....", "..#..", "....."]),
+    (';', [".....", ".##..", ".##..", ".....", ".##..", "..#..", ".#...", "....."]),
+    ('&', [".##..", "#..#.", "#.#..", ".#...", "#.#.#", "#..#.", ".##.#", "....."]),
+    ('#', [".#.#.", ".#.#.", "#####", ".#.#.", "#####", ".#.#.", ".#.#.", "....."]),
 ];
 
 /// Glyph height in font pixels, descender included.
@@ -97,8 +120,14 @@ pub(crate) const GLYPH_H: usize = 8;
 /// Horizontal advance per character in font pixels (5 columns + 1 gap).
 pub(crate) const ADVANCE: usize = 6;
 
-/// The rows of `c`, or of '?' for a character the font lacks.
+/// The rows of `c`, or of '?' for a character the font lacks. The micro sign and the
+/// Greek mu are one glyph, and the en and em dashes are drawn as '-'.
 fn glyph(c: char) -> &'static Rows {
+    let c = match c {
+        '\u{3bc}' => 'µ',
+        '\u{2013}' | '\u{2014}' | '\u{2212}' => '-',
+        c => c,
+    };
     GLYPHS
         .iter()
         .find(|(g, _)| *g == c)
@@ -163,5 +192,21 @@ mod tests {
         draw_text(&mut img, 18, 18, "8888", 3, [9; 3]); // clipped, must not panic
         assert_eq!(text_width("ab", 2), 22);
         assert_eq!(glyph('\u{263a}'), glyph('?'));
+    }
+
+    #[test]
+    fn unit_and_caption_symbols_have_glyphs() {
+        for c in "µσφΔ±°²³×<>≤≥[]|'\"*~!;&#%()=+-/:,._".chars() {
+            assert_ne!(glyph(c), glyph('?'), "{c:?} has no glyph");
+        }
+        // µ is not u: "µm" and "um" render differently; the Greek mu is the micro sign.
+        let render = |t: &str| {
+            let mut img = Image::new(12, 8, [0u8; 3]);
+            draw_text(&mut img, 0, 0, t, 1, [255; 3]);
+            img
+        };
+        assert_ne!(render("µm").as_slice(), render("um").as_slice());
+        assert_eq!(render("\u{3bc}m").as_slice(), render("µm").as_slice());
+        assert_eq!(glyph('\u{2212}'), glyph('-'));
     }
 }
