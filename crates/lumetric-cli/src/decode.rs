@@ -8,7 +8,7 @@ use lumetric::capture::load::{load_capture_with, Capture};
 use lumetric::capture::manifest::Layout;
 use lumetric::codec::phase::PhaseMaps;
 use lumetric::codec::{AnyCodec, Codec, Correspondence, Status};
-use lumetric::io::preview::{write_label_png, write_preview, Colormap, PreviewOptions, STATUS_PALETTE};
+use lumetric::io::preview::{status_legend, write_label_png_with_legend, write_preview, Colormap, PreviewOptions};
 use lumetric::io::{write_tiff_f32, ColorPolicy};
 use serde_json::json;
 
@@ -142,7 +142,14 @@ fn separate_and_classify(
         lumetric::io::write_png_u8(&out.join(name), &mask)?;
     }
     lumetric::io::write_png_u8(&out.join("rule.png"), &c.rule)?;
-    write_label_png(&out.join("rule_preview.png"), &c.rule, &RULE_PALETTE)?;
+    let rule_legend = Rule::ALL.map(|r| (RULE_PALETTE[r as usize], r.name()));
+    write_label_png_with_legend(
+        &out.join("rule_preview.png"),
+        &c.rule,
+        &RULE_PALETTE,
+        &rule_legend,
+        "rule deciding each pixel",
+    )?;
     let counts = c.rule_counts();
     let mut by_rule = serde_json::Map::new();
     let mut legend = serde_json::Map::new();
@@ -359,6 +366,8 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
                 colormap: Colormap::Turbo,
                 unit: "px".into(),
                 title: Some(format!("projector {}", &name[5..])),
+                invalid_label: Some("not decoded".into()),
+                ..PreviewOptions::default()
             };
             write_preview(&out.join(format!("{name}.png")), map, &opts)?;
         }
@@ -366,7 +375,14 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
     write_tiff_f32(&out.join("quality.tiff"), &corr.quality)?;
     write_tiff_f32(&out.join("texture.tiff"), &corr.texture)?;
     lumetric::io::write_png_u8(&out.join("status.png"), &corr.status)?;
-    write_label_png(&out.join("status_preview.png"), &corr.status, &STATUS_PALETTE)?;
+    let palette = lumetric::io::preview::STATUS_PALETTE;
+    write_label_png_with_legend(
+        &out.join("status_preview.png"),
+        &corr.status,
+        &palette,
+        &status_legend(),
+        "decode status",
+    )?;
     let (w, h) = corr.size();
     let counts = corr.status_counts();
     let mut by_status = serde_json::Map::new();

@@ -142,7 +142,12 @@ fn write_outputs(
     }
     let depth = depth_image(&scan.points);
     lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
-    let preview = PreviewOptions { unit: "mm".into(), title: Some("depth z".into()), ..PreviewOptions::default() };
+    let preview = PreviewOptions {
+        unit: "mm".into(),
+        title: Some("depth z".into()),
+        invalid_label: Some("not measured".into()),
+        ..PreviewOptions::default()
+    };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
     // Per-pixel distance to the true surface point: where the scan is wrong.
     let (w, h) = depth.size();
@@ -159,7 +164,9 @@ fn write_outputs(
         range: Some((0.0, 3.0 * scan.report.quantization_rms_mm as f32)),
         colormap: Colormap::Viridis,
         unit: "mm".into(),
-        title: Some("error vs truth".into()),
+        title: Some("distance to the true surface".into()),
+        invalid_label: Some("not measured or not lit".into()),
+        ..PreviewOptions::default()
     };
     write_preview(&out.join("error.png"), &err, &err_opts)?;
     files.push("error.png".into());

@@ -43,10 +43,22 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         (0..set.len()).map(|k| pearson(&registered(&set, k, vehicle.range_m, vehicle.bbox), &truth_chip)).collect();
     let (best_k, corr_single) =
         singles.iter().copied().enumerate().fold((0, f64::NEG_INFINITY), |a, (k, c)| if c > a.1 { (k, c) } else { a });
-    write_grey_png(&out.join("occlusion_reference_view.png"), &set.images()[set.reference()])?;
-    write_grey_png(&out.join("occlusion_recon_220m_trees.png"), &at_trees.image)?;
-    write_grey_png(&out.join(format!("occlusion_recon_{:.0}m_vehicle.png", vehicle.range_m)), &at_vehicle.image)?;
-    write_grey_png(&out.join("occlusion_truth_unoccluded.png"), &truth.unoccluded)?;
+    write_grey_png(&out.join("occlusion_reference_view.png"), &set.images()[set.reference()], "reference view")?;
+    write_grey_png(
+        &out.join("occlusion_recon_220m_trees.png"),
+        &at_trees.image,
+        "integral image focused at the trees, 220 m",
+    )?;
+    write_grey_png(
+        &out.join(format!("occlusion_recon_{:.0}m_vehicle.png", vehicle.range_m)),
+        &at_vehicle.image,
+        &format!("integral image focused at the vehicle, {:.0} m", vehicle.range_m),
+    )?;
+    write_grey_png(
+        &out.join("occlusion_truth_unoccluded.png"),
+        &truth.unoccluded,
+        "truth: the scene without the trees",
+    )?;
     pb.finish_and_clear();
 
     // Experiment 2: four targets between 200 m and 2 km, 15 views over 9 m, with
@@ -94,10 +106,14 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             "template": [t.bbox.x0 + 2, t.bbox.y0 + 2, t.bbox.width.saturating_sub(4), t.bbox.height.saturating_sub(4)],
         }));
         let r = reconstruct(&set, e.range_m, &ropts)?;
-        write_grey_png(&out.join(format!("ranging_recon_{}.png", t.name)), &r.image)?;
+        write_grey_png(
+            &out.join(format!("ranging_recon_{}.png", t.name)),
+            &r.image,
+            &format!("integral image focused at the estimated range of {}, {:.0} m", t.name, e.range_m),
+        )?;
     }
     let range_s = t_range.elapsed().as_secs_f64();
-    write_grey_png(&out.join("ranging_reference_view.png"), &set.images()[set.reference()])?;
+    write_grey_png(&out.join("ranging_reference_view.png"), &set.images()[set.reference()], "reference view")?;
     pb.finish_and_clear();
 
     let report = json!({

@@ -61,15 +61,16 @@ fn write_height(out: &Path, map: &HeightMap) -> Result<()> {
     write_tiff_f32(&out.join("sigma.tiff"), &map.sigma_mm)?;
     let um = |m: &Image<f32>| m.map(|&v| v * 1000.0);
     let h = PreviewOptions {
-        unit: "um".into(),
+        unit: "µm".into(),
         title: Some("height above the reference".into()),
         ..PreviewOptions::default()
     };
     write_preview(&out.join("height.png"), &um(&map.height_mm), &h)?;
     let s = PreviewOptions {
-        unit: "um".into(),
+        unit: "µm".into(),
         colormap: Colormap::Viridis,
-        title: Some("sigma of each height".into()),
+        title: Some("σ of each height, log scale".into()),
+        scale: lumetric::io::preview::Scale::Log,
         ..PreviewOptions::default()
     };
     write_preview(&out.join("sigma.png"), &um(&map.sigma_mm), &s)?;
@@ -411,7 +412,10 @@ pub fn sensitivity(args: &SensitivityArgs) -> Result<()> {
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
     write_tiff_f32(&out.join("sensitivity.tiff"), &fit.slope_mm_per_rad)?;
     write_tiff_f32(&out.join("residual.tiff"), &fit.residual_rms_mm)?;
-    let opts = PreviewOptions { unit: "um/rad".into(), title: Some("dz/dphi".into()), ..PreviewOptions::default() };
+    let opts =
+        PreviewOptions {
+            unit: "µm/rad".into(), title: Some("sensitivity dz/dφ".into()), ..PreviewOptions::default()
+        };
     write_preview(&out.join("sensitivity.png"), &fit.slope_mm_per_rad.map(|&v| v * 1000.0), &opts)?;
     let mut j = serde_json::to_value(&fit)?;
     j["description"] = json!(fit.describe());

@@ -15,7 +15,7 @@ use lumetric::integral::rangemap::{range_map, range_map_points, RangeMapOptions}
 use lumetric::integral::watershed::kernel_taps;
 use lumetric::integral::{manifest, reconstruct, ElementalSet, ReconstructOptions, Rect, ShiftRounding};
 use lumetric::io::ply::{write_cloud_ply, PlyFormat};
-use lumetric::io::preview::{write_label_png, write_preview, PreviewOptions};
+use lumetric::io::preview::{write_preview, PreviewOptions};
 use lumetric::io::{write_pfm, write_tiff_f32};
 use lumetric::limits::{self, Limit};
 use serde_json::json;
@@ -253,12 +253,16 @@ fn covers_nothing(r: &lumetric::integral::Reconstruction) -> bool {
     r.overlap.as_slice().iter().all(|&c| c == 0)
 }
 
-fn write_recon(out: &OutDir, stem: &str, r: &lumetric::integral::Reconstruction) -> Result<()> {
+/// Writes a reconstruction focused `at` (e.g. "range 228 m") as TIFF and previews.
+fn write_recon(out: &OutDir, stem: &str, at: &str, r: &lumetric::integral::Reconstruction) -> Result<()> {
     write_tiff_f32(&out.join(format!("{stem}.tiff")), &r.image)?;
-    write_grey_png(&out.join(format!("{stem}.png")), &r.image)?;
+    write_grey_png(&out.join(format!("{stem}.png")), &r.image, &format!("integral image focused at {at}"))?;
     let overlap = r.overlap.map(|&c| f32::from(c));
-    let opts =
-        PreviewOptions { unit: "views".into(), title: Some("overlap O(x,y)".into()), ..PreviewOptions::default() };
+    let opts = PreviewOptions {
+        unit: "views".into(),
+        title: Some(format!("views overlapping at {at}")),
+        ..PreviewOptions::default()
+    };
     write_preview(&out.join(format!("{stem}_overlap.png")), &overlap, &opts)?;
     Ok(())
 }
@@ -349,7 +353,7 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
             bail!("range {z} m: no view covers any pixel of the reference grid (are the views' corrections far outside the image?)");
         }
         let stem = recon_stem(z);
-        write_recon(&out, &stem, &r)?;
+        write_recon(&out, &stem, &format!("range {z} m"), &r)?;
         let max_shift = (0..set.len())
             .map(|k| {
                 let o = set.sample_offset_px(k, z);
@@ -360,7 +364,7 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
             "max_shift_px": max_shift}));
     }
     let secs = t.elapsed().as_secs_f64();
-    write_grey_png(&out.join("reference.png"), &set.images()[set.reference()])?;
+    write_grey_png(&out.join("reference.png"), &set.images()[set.reference()], "reference view")?;
     write_json(&out.join("reconstruct.json"), &json!({"views": set.len(), "ranges": rows, "seconds": secs}))?;
     let target = out.commit("integral reconstruct")?;
     println!(
@@ -404,10 +408,10 @@ fn reconstruct_aos(a: &ReconstructArgs, opts: &ReconstructOptions) -> Result<()>
             bail!("--plane-z {z}: no view sees the plane z = {z} m (is it behind the cameras?)");
         }
         let stem = plane_stem(z);
-        write_recon(&out, &stem, &r)?;
+        write_recon(&out, &stem, &format!("the plane z = {z} m"), &r)?;
         rows.push(json!({"plane_z_m": z, "png": format!("{stem}.png"), "rms_contrast": rms_contrast(&r.image)}));
     }
-    write_grey_png(&out.join("reference.png"), &set.images[set.reference])?;
+    write_grey_png(&out.join("reference.png"), &set.images[set.reference], "reference view")?;
     let report = json!({"frames": [first, last], "fov_deg": a.fov_deg, "planes": rows,
         "reference_rms_contrast": rms_contrast(&set.images[set.reference])});
     write_json(&out.join("reconstruct.json"), &report)?;
@@ -548,12 +552,17 @@ fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
     }
     write_tiff_f32(&out.join("range_m.tiff"), &map.range_m)?;
     write_pfm(&out.join("range_m.pfm"), &map.range_m)?;
-    let popts = PreviewOptions { unit: "m".into(), title: Some("range".into()), ..PreviewOptions::default() };
+    let popts = PreviewOptions {
+        unit: "m".into(),
+        title: Some("range of each segment".into()),
+        invalid_label: Some("not ranged".into()),
+        ..PreviewOptions::default()
+    };
     write_preview(&out.join("range_map.png"), &map.range_m, &popts)?;
     write_segments_png(&out.join("segments.png"), &map.segments.labels)?;
     let cloud = range_map_points(&set, &map, None);
     write_cloud_ply(&out.join("rangemap.ply"), &cloud, PlyFormat::BinaryLittleEndian)?;
-    write_grey_png(&out.join("reference.png"), &set.images()[set.reference()])?;
+    write_grey_png(&out.join("reference.png"), &set.images()[set.reference()], "reference view")?;
     let segs: Vec<serde_json::Value> = map
         .per_segment
         .iter()
@@ -591,7 +600,8 @@ fn write_segments_png(path: &Path, labels: &Image<u32>) -> Result<()> {
         })
         .collect();
     let l8 = labels.map(|&l| if l == 0 { 0u8 } else { (1 + (l - 1) % 255) as u8 });
-    write_label_png(path, &l8, &palette)?;
+    let title = "segments (one colour each)";
+    lumetric::io::preview::write_label_png_with_legend(path, &l8, &palette, &[([0, 0, 0], "no segment")], title)?;
     Ok(())
 }
 

@@ -260,7 +260,12 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     }
     let depth = depth_image(&points);
     lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
-    let preview = PreviewOptions { unit: unit.into(), title: Some("depth z".into()), ..PreviewOptions::default() };
+    let preview = PreviewOptions {
+        unit: unit.into(),
+        title: Some("depth z".into()),
+        invalid_label: Some("not measured".into()),
+        ..PreviewOptions::default()
+    };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
     let z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
     let (zmin, zmax) = z.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));

@@ -90,7 +90,12 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     }
     let depth = depth_image(&points);
     lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
-    let preview = PreviewOptions { unit: units.clone(), title: Some("depth z".into()), ..PreviewOptions::default() };
+    let preview = PreviewOptions {
+        unit: units.clone(),
+        title: Some("depth z".into()),
+        invalid_label: Some("not measured".into()),
+        ..PreviewOptions::default()
+    };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
     lumetric::io::write_tiff_f32(&out.join("camera2_u.tiff"), &matches.map(|m| m[0]))?;
     lumetric::io::write_tiff_f32(&out.join("camera2_v.tiff"), &matches.map(|m| m[1]))?;

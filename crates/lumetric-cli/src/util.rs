@@ -48,13 +48,9 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
     Ok(())
 }
 
-/// Writes a grey image scaled from its 0.5 % to 99.5 % percentiles (NaN black).
-pub fn write_grey_png(path: &Path, img: &lumetric::image::Image<f32>) -> Result<()> {
-    let mut v: Vec<f32> = img.as_slice().iter().copied().filter(|x| x.is_finite()).collect();
-    v.sort_by(f32::total_cmp);
-    let (lo, hi) = if v.is_empty() { (0.0, 1.0) } else { (v[v.len() / 200], v[(v.len() * 199) / 200]) };
-    let span = if hi > lo { hi - lo } else { 1.0 };
-    let out = img.map(|&x| if x.is_finite() { ((x - lo) / span * 255.0).clamp(0.0, 255.0).round() as u8 } else { 0 });
-    lumetric::io::write_png_u8(path, &out)?;
+/// Writes a grey image scaled from its 0.5 % to 99.5 % percentiles with `title` above
+/// (no data in the preview's no-data colour, with its swatch).
+pub fn write_grey_png(path: &Path, img: &lumetric::image::Image<f32>, title: &str) -> Result<()> {
+    lumetric::io::preview::write_grey_preview(path, img, title)?;
     Ok(())
 }

@@ -1086,6 +1086,9 @@ mod tests {
         // The map itself keeps the label colours.
         assert_eq!(img[(p.map_x + 3, p.map_y + 3)], STATUS_PALETTE[3]);
         assert_eq!(STATUS_NAMES.len(), STATUS_PALETTE.len());
+        for (name, st) in STATUS_NAMES.iter().zip(crate::codec::Status::ALL) {
+            assert!(name.replace(' ', "_").starts_with(st.name()), "{name} is not {}", st.name());
+        }
     }
 
     #[test]
