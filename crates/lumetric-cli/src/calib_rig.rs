@@ -607,7 +607,8 @@ fn draw_view(
             put(x + box_, y + d, [255, 0, 0]);
         }
     }
-    let legend = [([0, 255, 0], "detected corner"), ([255, 255, 0], "origin corner"), ([255, 0, 0], "reprojected")];
+    let legend =
+        [([0, 255, 0], "detected corner +"), ([255, 255, 0], "origin corner +"), ([255, 0, 0], "reprojected, box")];
     lumetric::io::preview::write_captioned_png(path, w, h, &rgb, "board corners: detected and reprojected", &legend)?;
     Ok(())
 }

@@ -71,6 +71,7 @@ fn write_height(out: &Path, map: &HeightMap) -> Result<()> {
         colormap: Colormap::Viridis,
         title: Some("σ of each height, log scale".into()),
         scale: lumetric::io::preview::Scale::Log,
+        tail_percent: Some(5.0),
         ..PreviewOptions::default()
     };
     write_preview(&out.join("sigma.png"), &um(&map.sigma_mm), &s)?;

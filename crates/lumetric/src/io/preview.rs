@@ -26,6 +26,8 @@
 //!   end colour is drawn beyond that end of the bar and the true extreme is printed
 //!   beside it ("max 1471 mm" / "min 611 mm"). No triangle means no value lies
 //!   beyond that end.
+//! - [`PreviewOptions::tail_percent`] moves the percentiles (e.g. 5–95 % for σ
+//!   maps, whose edge outliers are more than 1 % of the pixels).
 //! - [`Scale::Log`] maps log(value) (for σ maps and other positive quantities
 //!   spread over decades); the bar's middle tick is then the geometric mean.
 //!
@@ -111,6 +113,11 @@ pub struct PreviewOptions {
     pub scale: Scale,
     /// The legend text of the no-data swatch; `None`: "no data".
     pub invalid_label: Option<String>,
+    /// The percentiles of the range rule, as the percent of the values in each tail:
+    /// `None` is 1 (the 1st and 99th percentiles). Raise it for maps whose outliers are
+    /// more than 1 % of the pixels (σ maps, where every edge pixel is one). Values
+    /// outside 0..50 are taken as 1.
+    pub tail_percent: Option<f32>,
 }
 
 /// Colours for [`crate::codec::Status`] codes in order: valid, shadow, low contrast,
@@ -132,13 +139,14 @@ pub fn status_legend() -> Vec<([u8; 3], &'static str)> {
 #[must_use]
 pub fn percentile_range(map: &Image<f32>) -> Option<(f32, f32)> {
     let mut v: Vec<f32> = map.as_slice().iter().copied().filter(|x| x.is_finite()).collect();
-    percentiles(&mut v, 100)
+    percentiles(&mut v, 0.01)
 }
 
-/// The `1/den` and `1 - 1/den` quantiles of `v` (reordered), `None` if empty.
-fn percentiles(v: &mut [f32], den: usize) -> Option<(f32, f32)> {
+/// The `tail` and `1 - tail` quantiles of `v` (reordered; `tail` in 0..0.5), `None` if empty.
+fn percentiles(v: &mut [f32], tail: f64) -> Option<(f32, f32)> {
     let n = v.len().checked_sub(1)?;
-    let (lo_i, hi_i) = (n / den, n - n / den);
+    let k = ((n as f64 * tail.clamp(0.0, 0.5)).floor() as usize).min(n / 2);
+    let (lo_i, hi_i) = (k, n - k);
     let lo = *v.select_nth_unstable_by(lo_i, f32::total_cmp).1;
     let hi = *v.select_nth_unstable_by(hi_i, f32::total_cmp).1;
     Some((lo, hi))
@@ -192,19 +200,23 @@ fn resolve_range(map: &Image<f32>, opts: &PreviewOptions) -> Resolved {
             Some((a, _)) => a > 0.0,
             None => finite.iter().any(|&v| v > 0.0),
         };
+    let tail = match opts.tail_percent {
+        Some(p) if (0.0..50.0).contains(&p) => f64::from(p) / 100.0,
+        _ => 0.01,
+    };
     let (lo, hi) = match fixed {
         Some(r) => r,
         None if log => {
             // The rule in log space, over the positive values.
             let mut l: Vec<f32> = finite.iter().filter(|&&v| v > 0.0).map(|v| v.ln()).collect();
-            let (pl, ph) = percentiles(&mut l, 100).unwrap_or((0.0, 0.0));
+            let (pl, ph) = percentiles(&mut l, tail).unwrap_or((0.0, 0.0));
             let (lmin, lmax) = l.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
             let (a, b) = end_rule(pl, ph, lmin, lmax);
             (a.exp(), b.exp())
         }
         None => {
             let mut v = finite.clone();
-            match percentiles(&mut v, 100) {
+            match percentiles(&mut v, tail) {
                 Some((pl, ph)) => end_rule(pl, ph, min, max),
                 None => (0.0, 1.0),
             }
@@ -489,7 +501,7 @@ impl ColourBar {
     }
     /// Rows a triangle end takes: the triangle and a gap that keeps its label clear of the tick's.
     fn end_h(&self) -> usize {
-        self.tri_h() + 5 * self.s
+        self.tri_h() + 7 * self.s
     }
     fn swatch_h(&self) -> usize {
         self.text_h() + 6 * self.s
@@ -514,7 +526,7 @@ impl ColourBar {
         });
         let tri_bot = self.below.as_ref().map(|_| {
             bot = bot.saturating_sub(self.end_h());
-            bot + 5 * s
+            bot + 7 * s
         });
         let bar_w = self.bar_w();
         BarGeometry {
@@ -788,7 +800,7 @@ pub fn write_captioned_png(
 pub fn render_grey(img: &Image<f32>, title: &str) -> Image<[u8; 3]> {
     let mut v: Vec<f32> = img.as_slice().iter().copied().filter(|x| x.is_finite()).collect();
     let invalid = img.len() - v.len();
-    let (lo, hi) = percentiles(&mut v, 200).unwrap_or((0.0, 1.0));
+    let (lo, hi) = percentiles(&mut v, 0.005).unwrap_or((0.0, 1.0));
     let span = if hi > lo { f64::from(hi) - f64::from(lo) } else { 1.0 };
     let nan = Colormap::Grey.invalid_colour();
     let picture = img.map(|&x| {
@@ -961,6 +973,27 @@ mod tests {
         // Inside the fixed range only: no triangles.
         let inside = PreviewOptions { range: Some((-10.0, 2000.0)), ..opts };
         assert_eq!(bar_of(&map, &inside).1.tri_top, None);
+    }
+
+    #[test]
+    fn wider_tails_keep_a_large_outlier_share_out_of_the_range() {
+        // σ-like: 97 % of the pixels near 8 µm, 3 % of edge pixels at 200..800 µm.
+        let v: Vec<f32> = (0..10_000)
+            .map(|i| if i % 100 < 3 { 200.0 + (i % 7) as f32 * 100.0 } else { 7.5 + (i % 17) as f32 / 10.0 })
+            .collect();
+        let map = Image::from_vec(100, 100, v).unwrap();
+        let default = resolve_range(&map, &PreviewOptions { scale: Scale::Log, ..Default::default() });
+        assert!(default.hi > 100.0, "the 99th percentile is an edge pixel: {default:?}");
+        let sigma = PreviewOptions { scale: Scale::Log, tail_percent: Some(5.0), ..Default::default() };
+        let r = resolve_range(&map, &sigma);
+        assert!(r.hi < 10.0 && r.lo >= 7.5, "{r:?}");
+        assert_eq!(r.above, Some(800.0));
+        // Nonsense tails fall back to 1 %.
+        assert_eq!(
+            resolve_range(&map, &PreviewOptions { tail_percent: Some(f32::NAN), ..Default::default() }).hi,
+            resolve_range(&map, &PreviewOptions::default()).hi
+        );
+        assert_eq!(percentiles(&mut [1.0, 2.0, 3.0], 0.5), Some((2.0, 2.0)));
     }
 
     #[test]
