@@ -258,11 +258,8 @@ fn write_recon(out: &OutDir, stem: &str, at: &str, r: &lumetric::integral::Recon
     write_tiff_f32(&out.join(format!("{stem}.tiff")), &r.image)?;
     write_grey_png(&out.join(format!("{stem}.png")), &r.image, &format!("integral image focused at {at}"))?;
     let overlap = r.overlap.map(|&c| f32::from(c));
-    let opts = PreviewOptions {
-        unit: "views".into(),
-        title: Some(format!("views overlapping at {at}")),
-        ..PreviewOptions::default()
-    };
+    let opts =
+        PreviewOptions { unit: "views".into(), title: Some(format!("overlap at {at}")), ..PreviewOptions::default() };
     write_preview(&out.join(format!("{stem}_overlap.png")), &overlap, &opts)?;
     Ok(())
 }
