@@ -24,6 +24,7 @@ pub fn run(args: &crate::demo::DemoArgs) -> Result<()> {
             let opts = PreviewOptions {
                 range: Some((0.0, 1.0)),
                 title: Some(format!("projector weight map, {name}")),
+                caption: Some("1: full projector level, 0: dark".into()),
                 ..PreviewOptions::default()
             };
             write_preview(&out.join(format!("{name}_weights.png")), w, &opts)?;

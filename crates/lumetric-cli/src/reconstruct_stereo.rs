@@ -91,7 +91,7 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     let depth = depth_image(&points);
     lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
     let preview = PreviewOptions {
-        unit: units.clone(),
+        unit: if units == "um" { "µm".into() } else { units.clone() },
         title: Some("depth z".into()),
         invalid_label: Some("not measured".into()),
         ..PreviewOptions::default()
