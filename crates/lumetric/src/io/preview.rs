@@ -31,6 +31,11 @@
 //! - [`Scale::Log`] maps log(value) (for σ maps and other positive quantities
 //!   spread over decades); the bar's middle tick is then the geometric mean.
 //!
+//! # Which PNGs are previews
+//! Previews are for people: every one has a caption and its legend or colour bar.
+//! PNGs that programs read back (status.png, rule.png, the masks, patterns,
+//! textures) stay bare: one pixel per camera pixel, no canvas.
+//!
 //! # Label images
 //! [`write_label_png_with_legend`] draws a label image (status, rule, segments)
 //! with a legend: each colour's swatch, name and share of the pixels.
@@ -212,7 +217,8 @@ fn resolve_range(map: &Image<f32>, opts: &PreviewOptions) -> Resolved {
             let (pl, ph) = percentiles(&mut l, tail).unwrap_or((0.0, 0.0));
             let (lmin, lmax) = l.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
             let (a, b) = end_rule(pl, ph, lmin, lmax);
-            (a.exp(), b.exp())
+            let exp = |x: f32| f64::from(x).exp().clamp(f64::from(f32::MIN_POSITIVE), f64::from(f32::MAX)) as f32;
+            (exp(a), exp(b))
         }
         None => {
             let mut v = finite.clone();
@@ -242,11 +248,14 @@ fn widen(lo: f32, hi: f32, log: bool) -> (f32, f32) {
     if hi > lo && f64::from(hi) - f64::from(lo) > f64::from(f32::EPSILON) * f64::from(lo.abs().max(hi.abs())) {
         return (lo, hi);
     }
-    if log {
-        return (lo / 1.1, hi * 1.1);
-    }
-    let pad = if lo == 0.0 { 0.5 } else { lo.abs() * 0.01 };
-    (lo - pad, hi + pad)
+    let (lo, hi) = if log {
+        (lo / 1.1, hi * 1.1)
+    } else {
+        let pad = if lo == 0.0 { 0.5 } else { lo.abs() * 0.01 };
+        (lo - pad, hi + pad)
+    };
+    // Near the ends of f32 the padding must not make an end infinite.
+    (lo.max(if log { f32::MIN_POSITIVE } else { f32::MIN }), hi.min(f32::MAX))
 }
 
 /// `v` with `decimals` decimals, never "-0".
@@ -272,7 +281,7 @@ fn format_ticks(lo: f32, mid: f32, hi: f32) -> ([String; 3], Option<usize>) {
     if exponent_form(lo.abs().max(hi.abs())) {
         return (vals.map(|v| format!("{v:.2e}")), None);
     }
-    let span = f64::from(hi - lo).max(f64::MIN_POSITIVE);
+    let span = (f64::from(hi) - f64::from(lo)).max(f64::MIN_POSITIVE);
     let mut decimals = usize::try_from(((-span.log10()).ceil() + 1.0).clamp(0.0, 6.0) as i64).unwrap_or(0);
     loop {
         let s = vals.map(|v| fixed(v, decimals));
@@ -638,7 +647,7 @@ fn colour_bar(opts: &PreviewOptions, r: &Resolved, s: usize) -> ColourBar {
         let mid = (f64::from(r.lo) * f64::from(r.hi)).sqrt() as f32;
         ([r.lo, mid, r.hi].map(significant), None)
     } else {
-        format_ticks(r.lo, 0.5 * (r.lo + r.hi), r.hi)
+        format_ticks(r.lo, ((f64::from(r.lo) + f64::from(r.hi)) / 2.0) as f32, r.hi)
     };
     let unit = |l: String| if opts.unit.is_empty() { l } else { format!("{l} {}", opts.unit) };
     ColourBar {
@@ -1156,6 +1165,25 @@ mod tests {
         assert!(g.windows(2).all(|w| w[0] < w[1]) && g[0] == 0 && g[10] == 255);
         assert_ne!(Colormap::Viridis.colour(0.3), Colormap::Turbo.colour(0.3));
         assert_ne!(Colormap::Grey.invalid_colour(), Colormap::Grey.colour(0.0));
+    }
+
+    #[test]
+    fn extreme_values_render_with_finite_labels() {
+        for (v, scale) in [
+            (vec![f32::MAX; 4], Scale::Linear),
+            (vec![f32::MIN; 4], Scale::Linear),
+            (vec![f32::MIN, f32::MAX, 0.0, 1.0], Scale::Linear),
+            (vec![f32::MAX; 4], Scale::Log),
+            (vec![f32::MIN_POSITIVE, f32::MAX, 1e-45, 1.0], Scale::Log),
+        ] {
+            let map = Image::from_vec(2, 2, v).unwrap();
+            let opts = PreviewOptions { scale, ..Default::default() };
+            let r = resolve_range(&map, &opts);
+            assert!(r.lo.is_finite() && r.hi.is_finite() && r.lo < r.hi, "{r:?}");
+            let bar = colour_bar(&opts, &r, 1);
+            assert!(bar.ticks.iter().all(|t| !t.contains("inf") && !t.contains("NaN")), "{:?}", bar.ticks);
+            let _ = render_preview(&map, &opts);
+        }
     }
 
     #[test]
