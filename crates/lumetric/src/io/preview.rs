@@ -6,15 +6,15 @@
 //! e.g. "depth z (mm)"), the picture framed in grey, a panel to its right (the
 //! colour bar, or the legend of a label image), and an optional note below
 //! ([`PreviewOptions::caption`]), wrapped to the canvas width. Text uses the
-//! hand-written bitmap font of `io::font` (µ, σ, φ, ±, °, ² included), scaled with
+//! hand-written bitmap font of `io::font` (µ, σ, φ, Δ, ±, °, ², ³ included), scaled with
 //! the map so labels stay legible on large maps.
 //!
 //! # Colour maps, no data, and the range
-//! - **No data** (NaN, ±∞; on a log scale also values ≤ 0 are drawn as data below
-//!   the range, see below) is drawn in [`Colormap::invalid_colour`], a colour the
+//! - **No data** (NaN, ±∞) is drawn in [`Colormap::invalid_colour`], a colour the
 //!   map never produces: mid grey for Turbo and Viridis, magenta for Grey. When a
 //!   map has such pixels the panel shows its swatch, labelled "no data" (or
-//!   [`PreviewOptions::invalid_label`]).
+//!   [`PreviewOptions::invalid_label`], e.g. "not measured"). On a log scale values
+//!   ≤ 0 are data below the range (low end colour, end marked), not "no data".
 //! - **The range rule.** With [`PreviewOptions::range`] `None`, each end of the
 //!   colour range is decided on its own: it is the data's extreme (min or max) when
 //!   that lies within a quarter of the 1–99 % percentile span beyond the
