@@ -10,27 +10,148 @@ use std::io::{self, BufReader, Write};
 use std::path::Path;
 
 use tiff::decoder::{Decoder, DecodingResult};
-use tiff::encoder::{colortype, TiffEncoder};
+use tiff::encoder::{colortype, Compression, DeflateLevel, TiffEncoder};
+use tiff::tags::Tag;
 use tiff::{ColorType, TiffError};
 
 use super::{write_atomic, IoError};
 use crate::image::Image;
 
-/// Writes a 32-bit float grey TIFF (uncompressed, one strip per few rows), atomically.
+/// What a float map holds, written into each TIFF page's ImageDescription tag so that a
+/// reader (tifffile, ImageJ, `tiffinfo`) sees the unit and what NaN means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TiffMeta<'a> {
+    /// Unit of the values, e.g. `mm`, `px`, `rad`, `DN`, `m`.
+    pub unit: &'a str,
+    /// What each value is, e.g. `depth along the camera z axis`.
+    pub what: &'a str,
+    /// What a NaN pixel means, e.g. `not measured`.
+    pub nan: &'a str,
+}
+
+impl TiffMeta<'_> {
+    /// The ImageDescription text: `lumetric: WHAT; unit: UNIT; NaN: NAN` (one line, ASCII).
+    #[must_use]
+    pub fn description(&self) -> String {
+        let text = format!("lumetric: {}; unit: {}; NaN: {}", self.what, self.unit, self.nan);
+        ascii_line(&text)
+    }
+}
+
+/// TIFF ASCII tags hold 7-bit text without NUL: other characters become `?`, line breaks spaces.
+fn ascii_line(s: &str) -> String {
+    s.chars()
+        .map(|c| match c {
+            '\n' | '\r' | '\t' => ' ',
+            c if c.is_ascii() && !c.is_ascii_control() => c,
+            _ => '?',
+        })
+        .collect()
+}
+
+/// The TIFF size of a map, or an error naming the file.
+fn tiff_size(path: &Path, map: &Image<f32>) -> Result<(u32, u32), IoError> {
+    match (u32::try_from(map.width()), u32::try_from(map.height())) {
+        (Ok(w), Ok(h)) if w > 0 && h > 0 => Ok((w, h)),
+        _ => Err(IoError::bad_data(path, format!("a {}x{} map cannot be stored as TIFF", map.width(), map.height()))),
+    }
+}
+
+/// Writes one deflate-compressed float page with an optional description and page name.
+fn write_page<W: Write + io::Seek>(
+    enc: &mut TiffEncoder<W>,
+    (w, h): (u32, u32),
+    map: &Image<f32>,
+    description: Option<&str>,
+    page: Option<(&str, u16, u16)>,
+) -> io::Result<()> {
+    let mut img = enc.new_image::<colortype::Gray32Float>(w, h).map_err(io::Error::other)?;
+    if let Some(d) = description {
+        img.encoder().write_tag(Tag::ImageDescription, d).map_err(io::Error::other)?;
+    }
+    if let Some((name, k, n)) = page {
+        img.encoder().write_tag(Tag::Unknown(285), name).map_err(io::Error::other)?;
+        img.encoder().write_tag(Tag::Unknown(297), &[k, n][..]).map_err(io::Error::other)?;
+    }
+    img.write_data(map.as_slice()).map_err(io::Error::other)
+}
+
+/// A TIFF encoder that deflate-compresses (no predictor: the tiff crate has no float
+/// predictor). Uncompressed TIFFs with the crate's Predictor tag make libtiff (OpenCV)
+/// warn "Unknown field with tag 317"; deflate ones read cleanly.
+fn encoder<W: Write + io::Seek>(out: W) -> io::Result<TiffEncoder<W>> {
+    Ok(TiffEncoder::new(out).map_err(io::Error::other)?.with_compression(Compression::Deflate(DeflateLevel::Balanced)))
+}
+
+/// Writes a 32-bit float grey TIFF (deflate-compressed), atomically, without saying
+/// what it holds; [`write_tiff_f32_described`] names the unit and NaN's meaning.
 pub fn write_tiff_f32(path: &Path, map: &Image<f32>) -> Result<(), IoError> {
-    let (w, h) = match (u32::try_from(map.width()), u32::try_from(map.height())) {
-        (Ok(w), Ok(h)) if w > 0 && h > 0 => (w, h),
-        _ => {
-            return Err(IoError::bad_data(
-                path,
-                format!("a {}x{} map cannot be stored as TIFF", map.width(), map.height()),
-            ))
-        }
+    let size = tiff_size(path, map)?;
+    write_atomic(path, |out| write_page(&mut encoder(out)?, size, map, None, None))
+}
+
+/// [`write_tiff_f32`] with the unit, the meaning and NaN's meaning in the ImageDescription tag.
+pub fn write_tiff_f32_described(path: &Path, map: &Image<f32>, meta: &TiffMeta<'_>) -> Result<(), IoError> {
+    let size = tiff_size(path, map)?;
+    let d = meta.description();
+    write_atomic(path, |out| write_page(&mut encoder(out)?, size, map, Some(&d), None))
+}
+
+/// Writes a multi-page float TIFF (a focal stack: one page per plane), atomically.
+/// `page(k)` gives page `k` of `count` and its name (e.g. `range 1.25 m`), so only one
+/// page is in memory at a time; every page must have the first page's size. Each page's
+/// description is `meta`'s followed by `; page K of N: NAME`, its PageName tag the name.
+pub fn write_tiff_f32_pages(
+    path: &Path,
+    meta: &TiffMeta<'_>,
+    count: usize,
+    mut page: impl FnMut(usize) -> Result<(Image<f32>, String), IoError>,
+) -> Result<(), IoError> {
+    crate::limits::check_count(&format!("{}: pages", path.display()), count, crate::limits::Limit::Planes)?;
+    let Ok(n) = u16::try_from(count) else {
+        return Err(IoError::bad_data(path, format!("{count} pages, a TIFF page number holds at most 65535")));
     };
-    write_atomic(path, |out| {
-        let mut enc = TiffEncoder::new(out).map_err(io::Error::other)?;
-        enc.write_image::<colortype::Gray32Float>(w, h, map.as_slice()).map_err(io::Error::other)
-    })
+    if n == 0 {
+        return Err(IoError::bad_data(path, "no page to write, expected at least one"));
+    }
+    // Pages are made before the file is opened for each, so a page's own error is returned as it is.
+    let mut failed: Option<IoError> = None;
+    let base = meta.description();
+    let res = write_atomic(path, |out| {
+        let mut enc = encoder(out)?;
+        let mut first = None;
+        for k in 0..n {
+            let (map, name) = match page(usize::from(k)) {
+                Ok(p) => p,
+                Err(e) => {
+                    failed = Some(e);
+                    return Err(io::Error::other("page failed"));
+                }
+            };
+            let size = match tiff_size(path, &map) {
+                Ok(s) => s,
+                Err(e) => {
+                    failed = Some(e);
+                    return Err(io::Error::other("page failed"));
+                }
+            };
+            if *first.get_or_insert(size) != size {
+                failed = Some(IoError::bad_data(
+                    path,
+                    format!("page {k} is {}x{}, page 0 is {}x{}", size.0, size.1, first.map_or(0, |f| f.0), first.map_or(0, |f| f.1)),
+                ));
+                return Err(io::Error::other("page failed"));
+            }
+            let name = ascii_line(&name);
+            let d = format!("{base}; page {} of {n}: {name}", u32::from(k) + 1);
+            write_page(&mut enc, size, &map, Some(&d), Some((&name, k, n)))?;
+        }
+        Ok(())
+    });
+    match failed {
+        Some(e) => Err(e),
+        None => res,
+    }
 }
 
 fn tiff_err(path: &Path, e: TiffError) -> IoError {
@@ -59,9 +180,8 @@ fn describe_colour(ct: ColorType) -> String {
     }
 }
 
-/// Reads a one-channel TIFF into an `f32` map: 32/64-bit float samples as they are,
-/// 8/16-bit integer samples converted to their grey level.
-pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
+/// Opens a TIFF file (checking the magic first).
+fn open_tiff(path: &Path) -> Result<Decoder<BufReader<File>>, IoError> {
     let mut file = File::open(path).map_err(|e| IoError::read(path, e))?;
     let mut magic = [0u8; 4];
     let is_tiff = io::Read::read_exact(&mut file, &mut magic).is_ok() && (magic == *b"II*\0" || magic == *b"MM\0*");
@@ -73,15 +193,20 @@ pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
         });
     }
     io::Seek::rewind(&mut file).map_err(|e| IoError::read(path, e))?;
-    let mut dec = Decoder::new(BufReader::new(file)).map_err(|e| tiff_err(path, e))?;
-    let (w, h) = dec.dimensions().map_err(|e| tiff_err(path, e))?;
-    // The header's size is checked before any sample is read; the decoder's own
-    // buffer limit then follows the policy (8 bytes a sample at most: f64).
-    crate::limits::check_pixels(&path.display().to_string(), u64::from(w), u64::from(h))?;
+    // Each page's size is checked against the pixel limit before its samples are read;
+    // the decoder's own buffer limit follows the same policy (8 bytes a sample at most: f64).
+    let max = crate::limits::get().max(crate::limits::Limit::FramePixels).saturating_mul(8);
     let mut tl = tiff::decoder::Limits::default();
-    tl.decoding_buffer_size = usize::try_from(u64::from(w) * u64::from(h) * 8).unwrap_or(usize::MAX);
+    tl.decoding_buffer_size = usize::try_from(max).unwrap_or(usize::MAX);
     tl.intermediate_buffer_size = tl.decoding_buffer_size;
-    let mut dec = dec.with_limits(tl);
+    Ok(Decoder::new(BufReader::new(file)).map_err(|e| tiff_err(path, e))?.with_limits(tl))
+}
+
+/// Reads the decoder's current page as an `f32` map.
+fn read_page(path: &Path, dec: &mut Decoder<BufReader<File>>) -> Result<Image<f32>, IoError> {
+    let (w, h) = dec.dimensions().map_err(|e| tiff_err(path, e))?;
+    // The header's size is checked before any sample is read.
+    crate::limits::check_pixels(&path.display().to_string(), u64::from(w), u64::from(h))?;
     let ct = dec.colortype().map_err(|e| tiff_err(path, e))?;
     if !matches!(ct, ColorType::Gray(_)) {
         return Err(IoError::Unsupported {
@@ -104,6 +229,43 @@ pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
         }
     };
     Image::from_vec(w as usize, h as usize, data).map_err(|e| IoError::corrupt(path, "TIFF", e.to_string()))
+}
+
+/// Reads a one-channel TIFF into an `f32` map: 32/64-bit float samples as they are,
+/// 8/16-bit integer samples converted to their grey level. A multi-page TIFF gives its
+/// first page ([`read_tiff_f32_pages`] reads them all).
+pub fn read_tiff_f32(path: &Path) -> Result<Image<f32>, IoError> {
+    let mut dec = open_tiff(path)?;
+    read_page(path, &mut dec)
+}
+
+/// Reads every page of a one-channel TIFF (a focal stack), each as [`read_tiff_f32`] does;
+/// the page count is checked against the planes limit as the pages are met.
+pub fn read_tiff_f32_pages(path: &Path) -> Result<Vec<Image<f32>>, IoError> {
+    let mut dec = open_tiff(path)?;
+    let mut pages = Vec::new();
+    loop {
+        crate::limits::check_count(
+            &format!("{}: pages", path.display()),
+            pages.len() + 1,
+            crate::limits::Limit::Planes,
+        )?;
+        pages.push(read_page(path, &mut dec)?);
+        if !dec.more_images() {
+            return Ok(pages);
+        }
+        dec.next_image().map_err(|e| tiff_err(path, e))?;
+    }
+}
+
+/// The ImageDescription tag of a TIFF's first page (e.g. the unit and NaN's meaning a
+/// [`write_tiff_f32_described`] file names), or `None` when it has none.
+pub fn read_tiff_description(path: &Path) -> Result<Option<String>, IoError> {
+    let mut dec = open_tiff(path)?;
+    match dec.find_tag(Tag::ImageDescription).map_err(|e| tiff_err(path, e))? {
+        None => Ok(None),
+        Some(v) => v.into_string().map(Some).map_err(|e| tiff_err(path, e)),
+    }
 }
 
 /// Writes a grey PFM (`Pf`, little-endian, rows bottom to top as the format wants), atomically.
@@ -248,6 +410,69 @@ mod tests {
         };
         std::fs::write(&t, &bytes[..bytes.len() / 2]).unwrap();
         assert!(read_tiff_f32(&t).is_err());
+    }
+
+    const META: TiffMeta<'static> = TiffMeta { unit: "mm", what: "depth along the camera z axis", nan: "not measured" };
+
+    #[test]
+    fn tiff_is_deflated_and_described() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("d.tiff");
+        let flat = Image::new(200, 100, 1.5f32);
+        write_tiff_f32_described(&p, &flat, &META).unwrap();
+        assert!(same(&read_tiff_f32(&p).unwrap(), &flat));
+        // 80 000 bytes of samples, deflated to far less; compression tag 8 (deflate).
+        let len = std::fs::metadata(&p).unwrap().len();
+        assert!(len < 5_000, "{len} bytes: not compressed");
+        let mut dec = open_tiff(&p).unwrap();
+        assert_eq!(dec.get_tag_u32(Tag::Compression).unwrap(), 8);
+        assert_eq!(
+            read_tiff_description(&p).unwrap().as_deref(),
+            Some("lumetric: depth along the camera z axis; unit: mm; NaN: not measured")
+        );
+        write_tiff_f32(&p, &map()).unwrap();
+        assert_eq!(read_tiff_description(&p).unwrap(), None);
+        assert!(same(&read_tiff_f32(&p).unwrap(), &map()));
+        // Descriptions stay one ASCII line.
+        let m = TiffMeta { unit: "µm", what: "a\nb", nan: "x" };
+        assert_eq!(m.description(), "lumetric: a b; unit: ?m; NaN: x");
+    }
+
+    #[test]
+    fn tiff_pages_round_trip_and_page_errors_are_returned() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("stack.tiff");
+        let page = |k: usize| Image::from_fn(5, 3, move |x, y| if x == y { f32::NAN } else { (k * 100 + x + 10 * y) as f32 });
+        write_tiff_f32_pages(&p, &META, 3, |k| Ok((page(k), format!("range {k} m")))).unwrap();
+        let pages = read_tiff_f32_pages(&p).unwrap();
+        assert_eq!(pages.len(), 3);
+        for (k, got) in pages.iter().enumerate() {
+            assert!(same(got, &page(k)), "page {k}");
+        }
+        assert!(same(&read_tiff_f32(&p).unwrap(), &page(0)));
+        assert_eq!(
+            read_tiff_description(&p).unwrap().unwrap(),
+            "lumetric: depth along the camera z axis; unit: mm; NaN: not measured; page 1 of 3: range 0 m"
+        );
+        // A page of another size, a failing page and no page: errors, and no file left behind.
+        let q = dir.path().join("bad.tiff");
+        let e = write_tiff_f32_pages(&q, &META, 2, |k| Ok((Image::new(4 + k, 3, 0.0), String::new()))).unwrap_err();
+        assert!(e.to_string().contains("bad.tiff: cannot write: page 1 is 5x3, page 0 is 4x3"), "{e}");
+        let e = write_tiff_f32_pages(&q, &META, 2, |k| {
+            if k == 1 {
+                Err(IoError::bad_data(Path::new("plane.tiff"), "no plane"))
+            } else {
+                Ok((Image::new(4, 3, 0.0), String::new()))
+            }
+        })
+        .unwrap_err();
+        assert!(e.to_string().starts_with("plane.tiff"), "{e}");
+        let e = write_tiff_f32_pages(&q, &META, 0, |_| unreachable!()).unwrap_err();
+        assert!(e.to_string().contains("no page to write"), "{e}");
+        let e = write_tiff_f32_pages(&q, &META, usize::MAX, |_| unreachable!()).unwrap_err();
+        assert!(e.to_string().contains("pages") && e.to_string().contains("planes"), "{e}");
+        assert!(!q.exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "a temporary file was left");
     }
 
     #[test]
