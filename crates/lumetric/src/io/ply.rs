@@ -1,28 +1,40 @@
 //! PLY point clouds and meshes (binary little-endian or ASCII).
 //!
 //! The header follows the PLY standard exactly, so MeshLab, CloudCompare and
-//! Open3D open the files:
+//! Open3D open the files. Every per-point field the cloud or mesh has is written;
+//! the optional ones (marked *) only when the cloud or mesh has them:
 //!
 //! ```text
 //! ply
 //! format binary_little_endian 1.0
 //! comment lumetric: millimetres, camera frame (x right, y down, z forward)
+//! comment lumetric: sigma_mm is the standard uncertainty along the camera ray in millimetres (NaN: none) *
 //! element vertex N
 //! property float x
 //! property float y
 //! property float z
+//! property float nx                         * unit normal, towards the camera
+//! property float ny                         *
+//! property float nz                         *
 //! property uchar red
 //! property uchar green
 //! property uchar blue
 //! property float intensity
+//! property float sigma_mm                   * σ along the ray, in the length unit
+//! property float quality                    * decoding quality 0..=1
+//! property uint cam_x                       * camera pixel column
+//! property uint cam_y                       * camera pixel row
+//! property uchar filled                     * 1: made by hole filling, 0: measured
 //! element face M                            (meshes only)
 //! property list uchar int vertex_indices    (meshes only)
 //! end_header
 //! ```
 //!
-//! The colour is the intensity as grey (`round(255 * clamp(i, 0, 1))`). A
-//! non-finite intensity is written as 0; a non-finite coordinate is an error.
-//! [`read_ply`] reads back these files and most other vertex/face PLY files.
+//! Open3D reads `x y z`, `nx ny nz` and `red green blue`; CloudCompare shows the
+//! other properties as scalar fields. The colour is the cloud's colour, else the
+//! intensity as grey (`round(255 * clamp(i, 0, 1))`). A non-finite intensity is
+//! written as 0; a non-finite coordinate is an error. [`read_ply`] reads back these
+//! files and most other vertex/face PLY files.
 
 use std::io::{self, Write};
 use std::path::Path;
@@ -40,7 +52,8 @@ pub enum PlyFormat {
     Ascii,
 }
 
-/// What [`read_ply`] found: vertices with optional colour and intensity, and triangles.
+/// What [`read_ply`] found: vertices with their optional per-point fields, and triangles.
+/// Each optional field is empty when the file lacks it, else one per point.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PlyData {
     /// Vertex positions `x, y, z`.
@@ -49,6 +62,16 @@ pub struct PlyData {
     pub colours: Vec<[u8; 3]>,
     /// Vertex `intensity`; empty if the file has none.
     pub intensity: Vec<f32>,
+    /// Vertex normals `nx, ny, nz`.
+    pub normals: Vec<[f32; 3]>,
+    /// Vertex `sigma_mm` (σ along the camera ray, in the file's length unit).
+    pub sigma_mm: Vec<f32>,
+    /// Vertex `quality`.
+    pub quality: Vec<f32>,
+    /// Vertex camera pixel `cam_x, cam_y`.
+    pub pixel: Vec<[u32; 2]>,
+    /// Vertex `filled` (non-zero: true).
+    pub filled: Vec<bool>,
     /// Triangles (polygons are split into fans); empty for a point cloud.
     pub faces: Vec<[u32; 3]>,
 }
@@ -63,35 +86,106 @@ fn grey(i: f32) -> u8 {
     }
 }
 
-fn check_vertices(path: &Path, points: &[[f32; 3]], intensity: &[f32], colour: &[[u8; 3]]) -> Result<(), IoError> {
-    if !colour.is_empty() && colour.len() != points.len() {
-        return Err(IoError::bad_data(
-            path,
-            format!("{} colours for {} points, expected one per point or none", colour.len(), points.len()),
-        ));
-    }
-    if intensity.len() != points.len() {
-        return Err(IoError::bad_data(
-            path,
-            format!("{} intensities for {} points, expected one per point", intensity.len(), points.len()),
-        ));
-    }
-    if let Some(i) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-        return Err(IoError::bad_data(path, format!("point {i} is {:?}, expected finite coordinates", points[i])));
-    }
-    Ok(())
+/// The per-point fields of a cloud or a mesh, borrowed for writing.
+pub(crate) struct Fields<'a> {
+    pub points: &'a [[f32; 3]],
+    pub intensity: &'a [f32],
+    pub colour: &'a [[u8; 3]],
+    pub normals: &'a [[f32; 3]],
+    pub sigma_mm: &'a [f32],
+    pub quality: &'a [f32],
+    pub pixel: &'a [[u32; 2]],
+    pub filled: &'a [bool],
 }
 
-fn header(format: PlyFormat, n_vertices: usize, n_faces: Option<usize>, unit: &str) -> String {
+impl<'a> Fields<'a> {
+    pub(crate) fn of_cloud(c: &'a PointCloud) -> Self {
+        Fields {
+            points: &c.points,
+            intensity: &c.intensity,
+            colour: &c.colour,
+            normals: &c.normals,
+            sigma_mm: &c.sigma_mm,
+            quality: &c.quality,
+            pixel: &c.pixel,
+            filled: &c.filled,
+        }
+    }
+
+    pub(crate) fn of_mesh(m: &'a Mesh) -> Self {
+        Fields {
+            points: &m.vertices,
+            intensity: &m.intensity,
+            colour: &m.colour,
+            normals: &m.normals,
+            sigma_mm: &m.sigma_mm,
+            quality: &m.quality,
+            pixel: &m.pixel,
+            filled: &m.filled,
+        }
+    }
+
+    /// Checks that every field is empty or one per point (intensity: one per point),
+    /// and that every coordinate is finite.
+    pub(crate) fn check(&self, path: &Path) -> Result<(), IoError> {
+        let n = self.points.len();
+        if self.intensity.len() != n {
+            return Err(IoError::bad_data(
+                path,
+                format!("{} intensities for {n} points, expected one per point", self.intensity.len()),
+            ));
+        }
+        for (what, len) in [
+            ("colours", self.colour.len()),
+            ("normals", self.normals.len()),
+            ("sigma_mm values", self.sigma_mm.len()),
+            ("quality values", self.quality.len()),
+            ("camera pixels", self.pixel.len()),
+            ("filled flags", self.filled.len()),
+        ] {
+            if len != 0 && len != n {
+                return Err(IoError::bad_data(path, format!("{len} {what} for {n} points, expected one per point or none")));
+            }
+        }
+        if let Some(i) = self.points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+            let [x, y, z] = self.points[i];
+            return Err(IoError::bad_data(path, format!("point {i} is ({x}, {y}, {z}), expected finite coordinates")));
+        }
+        Ok(())
+    }
+}
+
+fn header(format: PlyFormat, f: &Fields<'_>, n_faces: Option<usize>, unit: &str) -> String {
     let fmt = match format {
         PlyFormat::BinaryLittleEndian => "binary_little_endian",
         PlyFormat::Ascii => "ascii",
     };
-    let mut h = format!(
-        "ply\nformat {fmt} 1.0\ncomment lumetric: {unit}, camera frame (x right, y down, z forward)\n\
-         element vertex {n_vertices}\nproperty float x\nproperty float y\nproperty float z\n\
-         property uchar red\nproperty uchar green\nproperty uchar blue\nproperty float intensity\n"
-    );
+    let mut h = format!("ply\nformat {fmt} 1.0\ncomment lumetric: {unit}, camera frame (x right, y down, z forward)\n");
+    if !f.sigma_mm.is_empty() {
+        h.push_str(&format!(
+            "comment lumetric: sigma_mm is the standard uncertainty along the camera ray in {unit} (NaN: none)\n"
+        ));
+    }
+    if !f.filled.is_empty() {
+        h.push_str("comment lumetric: filled is 1 for points made by hole filling, 0 for measured points\n");
+    }
+    h.push_str(&format!("element vertex {}\nproperty float x\nproperty float y\nproperty float z\n", f.points.len()));
+    if !f.normals.is_empty() {
+        h.push_str("property float nx\nproperty float ny\nproperty float nz\n");
+    }
+    h.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\nproperty float intensity\n");
+    if !f.sigma_mm.is_empty() {
+        h.push_str("property float sigma_mm\n");
+    }
+    if !f.quality.is_empty() {
+        h.push_str("property float quality\n");
+    }
+    if !f.pixel.is_empty() {
+        h.push_str("property uint cam_x\nproperty uint cam_y\n");
+    }
+    if !f.filled.is_empty() {
+        h.push_str("property uchar filled\n");
+    }
     if let Some(m) = n_faces {
         h.push_str(&format!("element face {m}\nproperty list uchar int vertex_indices\n"));
     }
@@ -104,61 +198,101 @@ fn one_line(s: &str) -> String {
     s.replace(['\n', '\r'], " ")
 }
 
-/// Writes the vertex records: red, green, blue from `colour` when given (one per point), else grey from `intensity`.
-fn write_vertices(
-    w: &mut impl Write,
-    format: PlyFormat,
-    points: &[[f32; 3]],
-    intensity: &[f32],
-    colour: &[[u8; 3]],
-) -> io::Result<()> {
-    for (k, (p, &i)) in points.iter().zip(intensity).enumerate() {
+/// Writes the vertex records in the header's order: red, green, blue from `colour`
+/// when given, else grey from `intensity`.
+fn write_vertices(w: &mut impl Write, format: PlyFormat, f: &Fields<'_>) -> io::Result<()> {
+    let mut rec: Vec<u8> = Vec::with_capacity(64);
+    let mut line = String::with_capacity(128);
+    for (k, (p, &i)) in f.points.iter().zip(f.intensity).enumerate() {
         let g = grey(i);
-        let [r, gr, b] = colour.get(k).copied().unwrap_or([g, g, g]);
+        let rgb = f.colour.get(k).copied().unwrap_or([g, g, g]);
         let i = if i.is_finite() { i } else { 0.0 };
+        let mut floats: [f32; 3] = *p;
         match format {
             PlyFormat::BinaryLittleEndian => {
-                let mut rec = [0u8; 19];
-                for (k, c) in p.iter().enumerate() {
-                    rec[4 * k..4 * k + 4].copy_from_slice(&c.to_le_bytes());
+                rec.clear();
+                let put = |rec: &mut Vec<u8>, v: &[f32]| v.iter().for_each(|x| rec.extend_from_slice(&x.to_le_bytes()));
+                put(&mut rec, &floats);
+                if let Some(n) = f.normals.get(k) {
+                    put(&mut rec, n);
                 }
-                rec[12..15].copy_from_slice(&[r, gr, b]);
-                rec[15..19].copy_from_slice(&i.to_le_bytes());
+                rec.extend_from_slice(&rgb);
+                put(&mut rec, &[i]);
+                if let Some(s) = f.sigma_mm.get(k) {
+                    put(&mut rec, &[*s]);
+                }
+                if let Some(q) = f.quality.get(k) {
+                    put(&mut rec, &[*q]);
+                }
+                if let Some(px) = f.pixel.get(k) {
+                    rec.extend_from_slice(&px[0].to_le_bytes());
+                    rec.extend_from_slice(&px[1].to_le_bytes());
+                }
+                if let Some(&b) = f.filled.get(k) {
+                    rec.push(u8::from(b));
+                }
                 w.write_all(&rec)?;
             }
             // `{}` on f32 prints the shortest text that parses back to the same value.
-            PlyFormat::Ascii => writeln!(w, "{} {} {} {r} {gr} {b} {i}", p[0], p[1], p[2])?,
+            PlyFormat::Ascii => {
+                use std::fmt::Write as _;
+                line.clear();
+                let [r, gr, b] = rgb;
+                let _ = write!(line, "{} {} {}", floats[0], floats[1], floats[2]);
+                if let Some(n) = f.normals.get(k) {
+                    floats = *n;
+                    let _ = write!(line, " {} {} {}", floats[0], floats[1], floats[2]);
+                }
+                let _ = write!(line, " {r} {gr} {b} {i}");
+                if let Some(s) = f.sigma_mm.get(k) {
+                    let _ = write!(line, " {s}");
+                }
+                if let Some(q) = f.quality.get(k) {
+                    let _ = write!(line, " {q}");
+                }
+                if let Some(px) = f.pixel.get(k) {
+                    let _ = write!(line, " {} {}", px[0], px[1]);
+                }
+                if let Some(&b) = f.filled.get(k) {
+                    let _ = write!(line, " {}", u8::from(b));
+                }
+                line.push('\n');
+                w.write_all(line.as_bytes())?;
+            }
         }
     }
     Ok(())
 }
 
-/// Writes a point cloud as PLY (atomically). `pixel` is not written.
+/// Writes a point cloud as PLY (atomically), with every per-point field it has.
 pub fn write_cloud_ply(path: &Path, cloud: &PointCloud, format: PlyFormat) -> Result<(), IoError> {
     write_cloud_ply_in(path, cloud, format, "millimetres")
 }
 
 /// [`write_cloud_ply`] with the length unit named in the header comment (e.g. `cm`).
 pub fn write_cloud_ply_in(path: &Path, cloud: &PointCloud, format: PlyFormat, unit: &str) -> Result<(), IoError> {
-    check_vertices(path, &cloud.points, &cloud.intensity, &cloud.colour)?;
+    let f = Fields::of_cloud(cloud);
+    f.check(path)?;
     write_atomic(path, |w| {
-        w.write_all(header(format, cloud.points.len(), None, &one_line(unit)).as_bytes())?;
-        write_vertices(w, format, &cloud.points, &cloud.intensity, &cloud.colour)
+        w.write_all(header(format, &f, None, &one_line(unit)).as_bytes())?;
+        write_vertices(w, format, &f)
     })
 }
 
-/// Writes a triangle mesh as PLY (atomically); face indices must be below the vertex count.
+/// Writes a triangle mesh as PLY (atomically), with every per-vertex field it has; face
+/// indices must be below the vertex count.
 pub fn write_mesh_ply(path: &Path, mesh: &Mesh, format: PlyFormat) -> Result<(), IoError> {
     write_mesh_ply_in(path, mesh, format, "millimetres")
 }
 
 /// [`write_mesh_ply`] with the length unit named in the header comment (e.g. `cm`).
 pub fn write_mesh_ply_in(path: &Path, mesh: &Mesh, format: PlyFormat, unit: &str) -> Result<(), IoError> {
-    check_vertices(path, &mesh.vertices, &mesh.intensity, &mesh.colour)?;
+    let f = Fields::of_mesh(mesh);
+    f.check(path)?;
     check_faces(path, mesh)?;
     write_atomic(path, |w| {
-        w.write_all(header(format, mesh.vertices.len(), Some(mesh.faces.len()), &one_line(unit)).as_bytes())?;
-        write_vertices(w, format, &mesh.vertices, &mesh.intensity, &mesh.colour)?;
+        w.write_all(header(format, &f, Some(mesh.faces.len()), &one_line(unit)).as_bytes())?;
+        write_vertices(w, format, &f)?;
         for f in &mesh.faces {
             match format {
                 PlyFormat::BinaryLittleEndian => {
@@ -345,8 +479,9 @@ fn parse_header(text: &str) -> Result<(Body, Vec<Element>), String> {
     Err("no 'end_header' line".into())
 }
 
-/// Reads a PLY file (ASCII or binary): vertex `x y z` (required), `red green blue` and
-/// `intensity` (optional), and `face` `vertex_indices`/`vertex_index` lists.
+/// Reads a PLY file (ASCII or binary): vertex `x y z` (required), `red green blue`,
+/// `intensity`, `nx ny nz`, `sigma_mm`, `quality`, `cam_x cam_y` and `filled` (optional),
+/// and `face` `vertex_indices`/`vertex_index` lists.
 ///
 /// The file size is checked against [`crate::limits::Limit::CaptureBytes`] before it is
 /// read, and every element count of the header against the body's size before anything
@@ -426,6 +561,11 @@ fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
         let rgb = [find("red"), find("green"), find("blue")];
         let has_rgb = rgb.iter().all(Option::is_some);
         let inten = find("intensity");
+        let nxyz = [find("nx"), find("ny"), find("nz")];
+        let has_normals = nxyz.iter().all(Option::is_some);
+        let (sigma, quality, filled) = (find("sigma_mm"), find("quality"), find("filled"));
+        let cam = [find("cam_x"), find("cam_y")];
+        let has_cam = cam.iter().all(Option::is_some);
         if el.props.is_empty() {
             // Rows of no properties take no bytes: nothing to read, whatever the count.
             continue;
@@ -491,6 +631,34 @@ fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
                 if inten.is_some() {
                     out.intensity.push(g(inten) as f32);
                 }
+                if has_normals {
+                    out.normals.push(nxyz.map(|i| g(i) as f32));
+                }
+                if sigma.is_some() {
+                    out.sigma_mm.push(g(sigma) as f32);
+                }
+                if quality.is_some() {
+                    out.quality.push(g(quality) as f32);
+                }
+                if has_cam {
+                    let mut px = [0u32; 2];
+                    for (k, slot) in px.iter_mut().enumerate() {
+                        let v = g(cam[k]);
+                        *slot = match u32::try_from(v as i64) {
+                            Ok(c) if v.fract() == 0.0 => c,
+                            _ => {
+                                return Err(format!(
+                                    "vertex {row}: camera pixel {}, expected a whole number 0..=4294967295",
+                                    crate::geom::opencv::num(v)
+                                ))
+                            }
+                        };
+                    }
+                    out.pixel.push(px);
+                }
+                if filled.is_some() {
+                    out.filled.push(g(filled) != 0.0);
+                }
             }
         }
     }
@@ -518,6 +686,103 @@ mod tests {
             faces: vec![[0, 2, 1], [1, 2, 3]],
             colour: Vec::new(),
             ..Default::default()
+        }
+    }
+
+    /// A cloud with every per-point field filled in.
+    pub(crate) fn full_cloud() -> PointCloud {
+        PointCloud {
+            points: vec![[1.5, -2.25, 300.0], [0.1, 0.2, 0.3], [-1e-7, 1e6, 123.456]],
+            intensity: vec![0.0, 0.5, 1.0],
+            pixel: vec![[0, 0], [7, 1], [4_000_000_000, 65_536]],
+            colour: vec![[200, 100, 50], [1, 2, 3], [255, 0, 255]],
+            normals: vec![[0.0, 0.0, -1.0], [0.6, 0.0, -0.8], [0.0, 0.28, -0.96]],
+            sigma_mm: vec![0.01, f32::NAN, 2.5e-4],
+            quality: vec![1.0, 0.25, 0.0],
+            filled: vec![false, true, false],
+        }
+    }
+
+    #[test]
+    fn every_per_point_field_round_trips_in_both_formats() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = full_cloud();
+        for format in [PlyFormat::BinaryLittleEndian, PlyFormat::Ascii] {
+            let p = dir.path().join(format!("{format:?}.ply"));
+            write_cloud_ply_in(&p, &c, format, "centimetres").unwrap();
+            let d = read_ply(&p).unwrap();
+            assert_eq!(d.points, c.points, "{format:?}");
+            assert_eq!(d.colours, c.colour);
+            assert_eq!(d.intensity, c.intensity);
+            assert_eq!(d.normals, c.normals);
+            assert_eq!(d.quality, c.quality);
+            assert_eq!(d.pixel, c.pixel);
+            assert_eq!(d.filled, c.filled);
+            assert_eq!(d.sigma_mm.len(), 3);
+            assert_eq!((d.sigma_mm[0], d.sigma_mm[2]), (0.01, 2.5e-4));
+            assert!(d.sigma_mm[1].is_nan());
+            let bytes = std::fs::read(&p).unwrap();
+            let head = String::from_utf8_lossy(&bytes[..bytes.windows(10).position(|w| w == b"end_header").unwrap()]);
+            assert!(head.contains("comment lumetric: centimetres, camera frame"), "{head}");
+            assert!(head.contains("standard uncertainty along the camera ray in centimetres (NaN: none)"), "{head}");
+            assert!(
+                head.contains(
+                    "property float z\nproperty float nx\nproperty float ny\nproperty float nz\nproperty uchar red\n"
+                ),
+                "{head}"
+            );
+            assert!(
+                head.contains("property float intensity\nproperty float sigma_mm\nproperty float quality\nproperty uint cam_x\nproperty uint cam_y\nproperty uchar filled\n"),
+                "{head}"
+            );
+        }
+        // A mesh carries the same fields (faces after them).
+        let m = Mesh {
+            vertices: c.points.clone(),
+            intensity: c.intensity.clone(),
+            colour: c.colour.clone(),
+            faces: vec![[0, 1, 2]],
+            pixel: c.pixel.clone(),
+            normals: c.normals.clone(),
+            sigma_mm: c.sigma_mm.clone(),
+            quality: c.quality.clone(),
+            filled: c.filled.clone(),
+        };
+        for format in [PlyFormat::BinaryLittleEndian, PlyFormat::Ascii] {
+            let p = dir.path().join(format!("m{format:?}.ply"));
+            write_mesh_ply(&p, &m, format).unwrap();
+            let d = read_ply(&p).unwrap();
+            assert_eq!((d.faces, d.normals, d.pixel, d.filled), (m.faces.clone(), m.normals.clone(), m.pixel.clone(), m.filled.clone()));
+        }
+    }
+
+    #[test]
+    fn fields_of_the_wrong_length_and_bad_pixels_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.ply");
+        let cases: [(fn(&mut PointCloud), &str); 5] = [
+            (|c| drop(c.normals.pop()), "c.ply: cannot write: 2 normals for 3 points, expected one per point or none"),
+            (|c| c.sigma_mm.push(1.0), "4 sigma_mm values for 3 points"),
+            (|c| drop(c.quality.pop()), "2 quality values for 3 points"),
+            (|c| drop(c.pixel.pop()), "2 camera pixels for 3 points"),
+            (|c| c.filled.push(true), "4 filled flags for 3 points"),
+        ];
+        for (spoil, want) in cases {
+            let mut c = full_cloud();
+            spoil(&mut c);
+            let e = write_cloud_ply(&p, &c, PlyFormat::Ascii).unwrap_err().to_string();
+            assert!(e.contains(want), "want {want:?}, got {e:?}");
+            assert!(!p.exists());
+        }
+        let mut c = full_cloud();
+        c.points[1][2] = f32::NAN;
+        let e = write_cloud_ply(&p, &c, PlyFormat::Ascii).unwrap_err().to_string();
+        assert!(e.contains("point 1 is (0.1, 0.2, NaN), expected finite coordinates"), "{e}");
+        let head = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n\
+            property float cam_x\nproperty float cam_y\nend_header\n";
+        for (row, want) in [("0 0 0 1.5 2", "camera pixel 1.5"), ("0 0 0 1 -2", "camera pixel -2"), ("0 0 0 1 5e9", "camera pixel 5000000000")] {
+            let e = parse_ply(format!("{head}{row}\n").as_bytes()).unwrap_err();
+            assert!(e.starts_with(&format!("vertex 0: {want}, expected a whole number")), "{e}");
         }
     }
 
@@ -609,12 +874,13 @@ mod tests {
         assert!(write_cloud_ply(&p, &c, PlyFormat::Ascii).unwrap_err().to_string().contains("point 1"));
         assert!(!p.exists());
 
+        // Rows of x y z r g b intensity cam_x cam_y: 27 bytes each.
         write_cloud_ply(&p, &cloud(), PlyFormat::BinaryLittleEndian).unwrap();
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 5]).unwrap();
         let e = read_ply(&p).unwrap_err().to_string();
         assert!(
-            e.contains("bad.ply: corrupt or truncated PLY file: element vertex of 3 rows needs at least 57 bytes of body, the file has 52"),
+            e.contains("bad.ply: corrupt or truncated PLY file: element vertex of 3 rows needs at least 81 bytes of body, the file has 76"),
             "{e}"
         );
         std::fs::write(&p, "hello\n").unwrap();
