@@ -341,7 +341,7 @@ mod tests {
         let p = dir.path().join("n.obj");
         write_mesh_obj(&p, &gridded()).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
-        assert_eq!(text.matches("\nvn 0 0 -1\n").count(), 4, "{text}");
+        assert_eq!(text.lines().filter(|l| *l == "vn 0 0 -1").count(), 4, "{text}");
         assert!(text.ends_with("f 1//1 3//3 2//2\nf 2//2 3//3 4//4\n"), "{text}");
         assert!(!text.contains("vt ") && !text.contains("mtllib"), "{text}");
         // The reader reads the same vertices and faces, whatever the slashes.
