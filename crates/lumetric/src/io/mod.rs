@@ -6,17 +6,20 @@
 //! - [`write_tiff_f32_described`] (unit and NaN's meaning in the TIFF), [`write_tiff_f32`],
 //!   [`write_tiff_f32_pages`] (focal stacks), [`read_tiff_f32`], [`read_tiff_f32_pages`],
 //!   [`write_pfm`], [`read_pfm`]: float maps.
-//! - [`ply`], [`obj`]: point clouds and meshes.
+//! - [`ply`], [`obj`]: point clouds and meshes; [`e57`], [`las`]: point clouds for
+//!   scanner and GIS software.
 //! - [`preview`]: colour-mapped previews with a scale bar, label images.
 //!
 //! Every writer goes through [`write_atomic`]: a temporary file beside the
 //! target, renamed when complete. Every error is an [`IoError`] naming the file.
 
 pub mod atomic;
+pub mod e57;
 mod error;
 pub mod float_map;
 mod font;
 pub mod image_io;
+pub mod las;
 pub mod obj;
 pub mod ply;
 pub mod preview;

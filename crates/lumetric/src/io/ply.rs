@@ -666,7 +666,7 @@ fn parse_ply(bytes: &[u8]) -> Result<PlyData, String> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn cloud() -> PointCloud {
@@ -761,10 +761,16 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.ply");
         let cases: [(fn(&mut PointCloud), &str); 5] = [
-            (|c| drop(c.normals.pop()), "c.ply: cannot write: 2 normals for 3 points, expected one per point or none"),
+            (|c| {
+                c.normals.pop();
+            }, "c.ply: cannot write: 2 normals for 3 points, expected one per point or none"),
             (|c| c.sigma_mm.push(1.0), "4 sigma_mm values for 3 points"),
-            (|c| drop(c.quality.pop()), "2 quality values for 3 points"),
-            (|c| drop(c.pixel.pop()), "2 camera pixels for 3 points"),
+            (|c| {
+                c.quality.pop();
+            }, "2 quality values for 3 points"),
+            (|c| {
+                c.pixel.pop();
+            }, "2 camera pixels for 3 points"),
             (|c| c.filled.push(true), "4 filled flags for 3 points"),
         ];
         for (spoil, want) in cases {
