@@ -3,7 +3,8 @@
 
 Used by crates/lumetric-cli/tests/formats_cli.rs (through the checks venv that
 scripts/setup_checks.sh makes). Each subcommand prints one JSON object on stdout and
-exits 0, or prints a one-line reason on stderr and exits 1. Sample values are
+exits 0, or prints a one-line reason on stderr and exits 1 (3: a reader package is
+not installed). Sample values are
 summarised (counts, sums, first rows) so that a Rust test compares them with what it
 wrote.
 
@@ -194,12 +195,14 @@ def main(argv):
     if len(argv) < 3:
         raise SystemExit(__doc__)
     cmd, files = argv[1], argv[2:]
-    if cmd == "tiff":
-        res = tiff(files)
-    elif cmd in ("ply", "obj", "e57", "las"):
-        res = globals()[cmd](files[0])
-    else:
+    if cmd not in ("tiff", "ply", "obj", "e57", "las"):
         raise SystemExit(f"unknown subcommand {cmd}; expected tiff, ply, obj, e57 or las")
+    try:
+        res = tiff(files) if cmd == "tiff" else globals()[cmd](files[0])
+    except ImportError as e:
+        # Exit 3: a reader is not installed (the tests skip with this line as the reason).
+        print(f"check_outputs.py: missing Python package {e.name}", file=sys.stderr)
+        sys.exit(3)
     print(json.dumps(res))
 
 

@@ -9,7 +9,7 @@ use lumetric::capture::manifest::Layout;
 use lumetric::codec::phase::PhaseMaps;
 use lumetric::codec::{AnyCodec, Codec, Correspondence, Status};
 use lumetric::io::preview::{write_label_png, write_preview, Colormap, PreviewOptions, STATUS_PALETTE};
-use lumetric::io::{write_tiff_f32, ColorPolicy};
+use lumetric::io::{write_tiff_f32_described, ColorPolicy, TiffMeta};
 use serde_json::json;
 
 use crate::outdir::OutDir;
@@ -126,7 +126,8 @@ fn separate_and_classify(
     for (name, map, title) in
         [("direct", &c.maps.direct, "direct light L_d"), ("global", &c.maps.global, "global light L_g")]
     {
-        write_tiff_f32(&out.join(format!("{name}.tiff")), map)?;
+        let meta = TiffMeta { unit: "DN", what: title, nan: "not measured" };
+        write_tiff_f32_described(&out.join(format!("{name}.tiff")), map, &meta)?;
         let opts = PreviewOptions {
             range: Some((0.0, hi)),
             unit: "DN".into(),
@@ -334,14 +335,17 @@ pub fn decode_folder_with(
 
 /// Writes a phase capture's own maps: unwrapped phase, modulation and unwrapping residual.
 fn write_phase_maps(out: &Path, maps: &PhaseMaps) -> Result<()> {
-    write_tiff_f32(&out.join("phase.tiff"), &maps.unwrapped)?;
+    let meta = TiffMeta { unit: "rad", what: "unwrapped phase", nan: "not decoded" };
+    write_tiff_f32_described(&out.join("phase.tiff"), &maps.unwrapped, &meta)?;
     if let Some(b) = maps.modulation.last() {
-        write_tiff_f32(&out.join("modulation.tiff"), b)?;
+        let meta = TiffMeta { unit: "DN", what: "modulation B of the finest frequency", nan: "not measured" };
+        write_tiff_f32_described(&out.join("modulation.tiff"), b, &meta)?;
         let opts =
             PreviewOptions { unit: "DN".into(), title: Some("modulation B".into()), ..PreviewOptions::default() };
         write_preview(&out.join("modulation.png"), b, &opts)?;
     }
-    write_tiff_f32(&out.join("unwrap_residual.tiff"), &maps.unwrap_residual)?;
+    let meta = TiffMeta { unit: "rad", what: "unwrapping residual", nan: "not decoded" };
+    write_tiff_f32_described(&out.join("unwrap_residual.tiff"), &maps.unwrap_residual, &meta)?;
     let opts =
         PreviewOptions { unit: "rad".into(), title: Some("unwrapped phase".into()), ..PreviewOptions::default() };
     write_preview(&out.join("phase.png"), &maps.unwrapped, &opts)?;
@@ -353,7 +357,9 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
     let (pw, ph) = corr.projector_size;
     for (name, map, size) in [("proj_x", &corr.proj_x, pw), ("proj_y", &corr.proj_y, ph)] {
         if let Some(map) = map {
-            write_tiff_f32(&out.join(format!("{name}.tiff")), map)?;
+            let what = if name == "proj_x" { "projector column" } else { "projector row" };
+            let meta = TiffMeta { unit: "projector px", what, nan: "not decoded" };
+            write_tiff_f32_described(&out.join(format!("{name}.tiff")), map, &meta)?;
             let opts = PreviewOptions {
                 range: Some((0.0, size as f32 - 1.0)),
                 colormap: Colormap::Turbo,
@@ -363,8 +369,10 @@ pub fn write_correspondence(out: &Path, corr: &Correspondence) -> Result<serde_j
             write_preview(&out.join(format!("{name}.png")), map, &opts)?;
         }
     }
-    write_tiff_f32(&out.join("quality.tiff"), &corr.quality)?;
-    write_tiff_f32(&out.join("texture.tiff"), &corr.texture)?;
+    let meta = TiffMeta { unit: "1 (0..1)", what: "decoding quality", nan: "not decoded" };
+    write_tiff_f32_described(&out.join("quality.tiff"), &corr.quality, &meta)?;
+    let meta = TiffMeta { unit: "DN", what: "texture, white minus black", nan: "not measured" };
+    write_tiff_f32_described(&out.join("texture.tiff"), &corr.texture, &meta)?;
     lumetric::io::write_png_u8(&out.join("status.png"), &corr.status)?;
     write_label_png(&out.join("status_preview.png"), &corr.status, &STATUS_PALETTE)?;
     let (w, h) = corr.size();

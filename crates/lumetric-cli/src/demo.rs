@@ -137,11 +137,14 @@ fn write_outputs(
     write_cloud_ply(&out.join("cloud.ply"), &scan.cloud, format)?;
     write_mesh_ply(&out.join("mesh.ply"), &scan.mesh, format)?;
     if args.obj {
-        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &scan.mesh)?;
-        files.push("mesh.obj".into());
+        let corr = &scan.correspondence;
+        files.extend(crate::formats::write_obj(&|n| out.join(n), &scan.mesh, None, &corr.texture, "millimetres")?);
     }
+    use crate::formats::CloudFormat::{Las, E57};
+    files.extend(crate::formats::write_clouds(&|n| out.join(n), &scan.cloud, &[E57, Las], Some(1e-3), "mm", "demo")?);
     let depth = depth_image(&scan.points);
-    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let meta = lumetric::io::TiffMeta { unit: "mm", what: "depth z along the camera axis", nan: "no point" };
+    lumetric::io::write_tiff_f32_described(&out.join("depth.tiff"), &depth, &meta)?;
     let preview = PreviewOptions { unit: "mm".into(), title: Some("depth z".into()), ..PreviewOptions::default() };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
     // Per-pixel distance to the true surface point: where the scan is wrong.

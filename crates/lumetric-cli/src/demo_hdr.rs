@@ -20,7 +20,8 @@ pub fn run(args: &crate::demo::DemoArgs) -> Result<()> {
         let c = hdr_comparison(ratio, pol, &WeightMapOptions::default(), args.seed)?;
         if let Some(scan) = &c.scan {
             let w = &scan.weight_map.weights;
-            lumetric::io::write_tiff_f32(&out.join(format!("{name}_weights.tiff")), w)?;
+            let meta = lumetric::io::TiffMeta { unit: "1 (0..1)", what: "projector weight", nan: "none" };
+            lumetric::io::write_tiff_f32_described(&out.join(format!("{name}_weights.tiff")), w, &meta)?;
             let opts = PreviewOptions {
                 range: Some((0.0, 1.0)),
                 title: Some(format!("projector weight map, {name}")),

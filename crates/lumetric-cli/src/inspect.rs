@@ -10,7 +10,7 @@ use lumetric::codec::phase::PhaseMaps;
 use lumetric::codec::{AnyCodec, Axis};
 use lumetric::image::Image;
 use lumetric::io::preview::{write_preview, Colormap, PreviewOptions};
-use lumetric::io::{read_tiff_f32, write_tiff_f32};
+use lumetric::io::{read_tiff_f32, write_tiff_f32_described, TiffMeta};
 use lumetric::limits::{self, Limit};
 use lumetric::metrology::{
     calibrate_sensitivity, check_sensitivity_map, height_from_phase, intensity_noise, sensitivity_from_json,
@@ -57,8 +57,10 @@ const MAX_SENSITIVITY_UM_PER_RAD: f64 = lumetric::metrology::MAX_SENSITIVITY_MM_
 
 /// Writes a height map and its σ map as float TIFF (mm) and previews (µm).
 fn write_height(out: &Path, map: &HeightMap) -> Result<()> {
-    write_tiff_f32(&out.join("height.tiff"), &map.height_mm)?;
-    write_tiff_f32(&out.join("sigma.tiff"), &map.sigma_mm)?;
+    let meta = TiffMeta { unit: "mm", what: "height above the reference plane", nan: "not measured" };
+    write_tiff_f32_described(&out.join("height.tiff"), &map.height_mm, &meta)?;
+    let meta = TiffMeta { unit: "mm", what: "standard uncertainty of the height", nan: "not measured" };
+    write_tiff_f32_described(&out.join("sigma.tiff"), &map.sigma_mm, &meta)?;
     let um = |m: &Image<f32>| m.map(|&v| v * 1000.0);
     let h = PreviewOptions {
         unit: "um".into(),
@@ -409,8 +411,10 @@ pub fn sensitivity(args: &SensitivityArgs) -> Result<()> {
     }
     let fit = calibrate_sensitivity(&phases, &args.heights_mm)?;
     let out = OutDir::with_guard(&args.out, guard, "--out")?;
-    write_tiff_f32(&out.join("sensitivity.tiff"), &fit.slope_mm_per_rad)?;
-    write_tiff_f32(&out.join("residual.tiff"), &fit.residual_rms_mm)?;
+    let meta = TiffMeta { unit: "mm/rad", what: "sensitivity dz/dphi", nan: "not fitted" };
+    write_tiff_f32_described(&out.join("sensitivity.tiff"), &fit.slope_mm_per_rad, &meta)?;
+    let meta = TiffMeta { unit: "mm", what: "RMS residual of the sensitivity fit", nan: "not fitted" };
+    write_tiff_f32_described(&out.join("residual.tiff"), &fit.residual_rms_mm, &meta)?;
     let opts = PreviewOptions { unit: "um/rad".into(), title: Some("dz/dphi".into()), ..PreviewOptions::default() };
     write_preview(&out.join("sensitivity.png"), &fit.slope_mm_per_rad.map(|&v| v * 1000.0), &opts)?;
     let mut j = serde_json::to_value(&fit)?;

@@ -16,7 +16,7 @@ use lumetric::integral::watershed::kernel_taps;
 use lumetric::integral::{manifest, reconstruct, ElementalSet, ReconstructOptions, Rect, ShiftRounding};
 use lumetric::io::ply::{write_cloud_ply, PlyFormat};
 use lumetric::io::preview::{write_label_png, write_preview, PreviewOptions};
-use lumetric::io::{write_pfm, write_tiff_f32};
+use lumetric::io::{write_pfm, write_tiff_f32_described, TiffMeta};
 use lumetric::limits::{self, Limit};
 use serde_json::json;
 
@@ -254,7 +254,8 @@ fn covers_nothing(r: &lumetric::integral::Reconstruction) -> bool {
 }
 
 fn write_recon(out: &OutDir, stem: &str, r: &lumetric::integral::Reconstruction) -> Result<()> {
-    write_tiff_f32(&out.join(format!("{stem}.tiff")), &r.image)?;
+    let meta = TiffMeta { unit: "grey level", what: "refocused image", nan: "no view covers the pixel" };
+    write_tiff_f32_described(&out.join(format!("{stem}.tiff")), &r.image, &meta)?;
     write_grey_png(&out.join(format!("{stem}.png")), &r.image)?;
     let overlap = r.overlap.map(|&c| f32::from(c));
     let opts =
@@ -360,6 +361,12 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
             "max_shift_px": max_shift}));
     }
     let secs = t.elapsed().as_secs_f64();
+    // The planes again as one multi-page TIFF (read back one at a time: memory stays one plane).
+    let meta = TiffMeta { unit: "grey level", what: "focal stack, one page per range", nan: "no view covers the pixel" };
+    lumetric::io::write_tiff_f32_pages(&out.join("stack.tiff"), &meta, ranges.len(), |k| {
+        let z = ranges.get(k).copied().unwrap_or(f64::NAN);
+        Ok((lumetric::io::read_tiff_f32(&out.join(format!("{}.tiff", recon_stem(z))))?, format!("range {z} m")))
+    })?;
     write_grey_png(&out.join("reference.png"), &set.images()[set.reference()])?;
     write_json(&out.join("reconstruct.json"), &json!({"views": set.len(), "ranges": rows, "seconds": secs}))?;
     let target = out.commit("integral reconstruct")?;
@@ -546,7 +553,8 @@ fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
             if more > 0 { format!("; and {more} more") } else { String::new() }
         );
     }
-    write_tiff_f32(&out.join("range_m.tiff"), &map.range_m)?;
+    let meta = TiffMeta { unit: "m", what: "range along the camera axis", nan: "not ranged" };
+    write_tiff_f32_described(&out.join("range_m.tiff"), &map.range_m, &meta)?;
     write_pfm(&out.join("range_m.pfm"), &map.range_m)?;
     let popts = PreviewOptions { unit: "m".into(), title: Some("range".into()), ..PreviewOptions::default() };
     write_preview(&out.join("range_map.png"), &map.range_m, &popts)?;

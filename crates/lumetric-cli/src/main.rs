@@ -7,6 +7,7 @@ mod decode;
 mod demo;
 mod demo_hdr;
 mod demo_integral;
+mod formats;
 mod inspect;
 mod integral;
 mod outdir;

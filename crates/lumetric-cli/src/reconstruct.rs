@@ -13,6 +13,7 @@ use lumetric::geom::units::LengthUnit;
 use lumetric::image::Image;
 use lumetric::io::ply::{write_cloud_ply_in, write_mesh_ply_in, PlyFormat};
 use lumetric::io::preview::{write_preview, PreviewOptions};
+use lumetric::io::TiffMeta;
 use serde_json::json;
 
 use crate::outdir::{has_output, OutDir};
@@ -78,6 +79,11 @@ pub struct ReconstructArgs {
     /// Also write the mesh as OBJ.
     #[arg(long)]
     pub obj: bool,
+    /// Also write these formats, comma-separated: obj (mesh.obj + mesh.mtl + mesh_texture.png,
+    /// the camera image as texture), e57 (cloud.e57), las (cloud.las), laz (cloud.laz); ply is
+    /// always written. E57, LAS and LAZ hold metres (converted from the rig's unit).
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "LIST")]
+    pub formats: Vec<crate::formats::CloudFormat>,
 }
 
 /// A map of the decode folder, when the run recorded in the folder wrote it (a stale
@@ -246,8 +252,9 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     let mut mesh =
         triangulate::grid_mesh(&points, &corr, &rig.camera, &MeshOptions { max_edge_ratio: args.max_edge_ratio });
     // A colour capture's texture colours the points; the mesh's vertices are the cloud's, in order.
-    if let Some(rgb) = read_texture_rgb(&args.decoded)? {
-        if cloud.set_colour(&rgb) {
+    let rgb = read_texture_rgb(&args.decoded)?;
+    if let Some(rgb) = &rgb {
+        if cloud.set_colour(rgb) {
             mesh.colour.clone_from(&cloud.colour);
         }
     }
@@ -255,11 +262,14 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     let unit_text = if units == LengthUnit::Mm { "millimetres".to_string() } else { units.describe() };
     write_cloud_ply_in(&out.join("cloud.ply"), &cloud, format, &unit_text)?;
     write_mesh_ply_in(&out.join("mesh.ply"), &mesh, format, &unit_text)?;
-    if args.obj {
-        lumetric::io::obj::write_mesh_obj_in(&out.join("mesh.obj"), &mesh, &unit_text)?;
+    if args.obj || args.formats.contains(&crate::formats::CloudFormat::Obj) {
+        crate::formats::write_obj(&|n| out.join(n), &mesh, rgb.as_ref(), &corr.texture, &unit_text)?;
     }
+    let m_per_unit = units.to_mm().map(|mm| mm / 1000.0);
+    crate::formats::write_clouds(&|n| out.join(n), &cloud, &args.formats, m_per_unit, unit, &rig_names)?;
     let depth = depth_image(&points);
-    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let meta = TiffMeta { unit, what: "depth z along the camera axis", nan: "no point" };
+    lumetric::io::write_tiff_f32_described(&out.join("depth.tiff"), &depth, &meta)?;
     let preview = PreviewOptions { unit: unit.into(), title: Some("depth z".into()), ..PreviewOptions::default() };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
     let z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();

@@ -89,13 +89,17 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
         lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &mesh)?;
     }
     let depth = depth_image(&points);
-    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let described = |name: &str, map: &lumetric::Image<f32>, unit: &str, what: &str| {
+        let meta = lumetric::io::TiffMeta { unit, what, nan: "no point" };
+        lumetric::io::write_tiff_f32_described(&out.join(name), map, &meta)
+    };
+    described("depth.tiff", &depth, &units, "depth z along camera 1's axis")?;
     let preview = PreviewOptions { unit: units.clone(), title: Some("depth z".into()), ..PreviewOptions::default() };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
-    lumetric::io::write_tiff_f32(&out.join("camera2_u.tiff"), &matches.map(|m| m[0]))?;
-    lumetric::io::write_tiff_f32(&out.join("camera2_v.tiff"), &matches.map(|m| m[1]))?;
+    described("camera2_u.tiff", &matches.map(|m| m[0]), "camera 2 px", "matching camera 2 column")?;
+    described("camera2_v.tiff", &matches.map(|m| m[1]), "camera 2 px", "matching camera 2 row")?;
     if let Some(gap) = &points.ray_gap_mm {
-        lumetric::io::write_tiff_f32(&out.join("ray_gap.tiff"), gap)?;
+        described("ray_gap.tiff", gap, &units, "gap between the two rays")?;
     }
     let z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
     let (zmin, zmax) = z.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));

@@ -212,9 +212,13 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     lumetric::io::write_atomic(&out.join("capture.toml"), |w| std::io::Write::write_all(w, text.as_bytes()))?;
     lumetric_sim::eval::true_rig(&rig).save_toml(&out.join("rig.toml"))?;
     let truth = rig.ground_truth();
-    lumetric::io::write_tiff_f32(&out.join("truth_proj_x.tiff"), &truth.proj_x)?;
-    lumetric::io::write_tiff_f32(&out.join("truth_proj_y.tiff"), &truth.proj_y)?;
-    lumetric::io::write_tiff_f32(&out.join("truth_depth.tiff"), &truth.depth)?;
+    let described = |name: &str, map: &lumetric::Image<f32>, unit: &str, what: &str| {
+        let meta = lumetric::io::TiffMeta { unit, what, nan: "not lit" };
+        lumetric::io::write_tiff_f32_described(&out.join(name), map, &meta)
+    };
+    described("truth_proj_x.tiff", &truth.proj_x, "projector px", "true projector column")?;
+    described("truth_proj_y.tiff", &truth.proj_y, "projector px", "true projector row")?;
+    described("truth_depth.tiff", &truth.depth, "mm", "true depth z along the camera axis")?;
     lumetric::io::write_png_u8(&out.join("truth_lit.png"), &truth.lit.map(|&l| if l { 255 } else { 0 }))?;
     pb.finish_and_clear();
     let out = out.commit("simulate")?;
