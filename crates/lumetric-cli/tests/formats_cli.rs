@@ -67,7 +67,18 @@ fn reconstructed() -> (tempfile::TempDir, PathBuf, PathBuf) {
 
 #[test]
 fn reconstruct_writes_every_format_and_the_crates_read_them_back() {
-    let (_tmp, _dec, rec) = reconstructed();
+    let (tmp, dec, rec) = reconstructed();
+    // A rig in units of no known size: E57 and LAS (metres) are refused, nothing is written.
+    let rig = std::fs::read_to_string(tmp.path().join("cap/rig.toml")).expect("rig");
+    let odd = tmp.path().join("odd.toml");
+    std::fs::write(&odd, rig.replace("units = \"mm\"", "units = \"board units\"")).expect("write rig");
+    let bad = tmp.path().join("bad");
+    let out = lumetric(&["reconstruct", s(&dec), "--rig", s(&odd), "--out", s(&bad), "--formats", "las"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("--formats las: the rig's unit") && err.contains("no known size in metres"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!bad.exists(), "an output folder was left");
     for name in ["cloud.ply", "mesh.ply", "mesh.obj", "mesh.mtl", "mesh_texture.png", "cloud.e57", "cloud.las", "cloud.laz"]
     {
         assert!(rec.join(name).is_file(), "{name} missing");
@@ -200,17 +211,29 @@ fn other_readers_read_the_reconstruction() {
         assert_eq!(rgb[0].as_u64(), Some(u64::from(ply.colours[0][0]) * 257), "{v}");
     }
 
-    // OBJ: trimesh reads the same vertices and faces, one UV per vertex and the texture.
+    // OBJ: trimesh reads the faces, one UV per vertex and the texture. (trimesh's OBJ loader
+    // keeps only the vertices faces use; the mesh still has unreferenced ones until slice
+    // "mesh" drops them, so compare with the referenced count.)
     if let Some(v) = check("obj", &[&rec.join("mesh.obj")]) {
         let mesh = lumetric::io::ply::read_ply(&rec.join("mesh.ply")).expect("mesh.ply");
-        assert_eq!(v["vertices"].as_u64(), Some(mesh.points.len() as u64), "{v}");
+        let used: std::collections::BTreeSet<u32> = mesh.faces.iter().flatten().copied().collect();
+        assert_eq!(v["vertices"].as_u64(), Some(used.len() as u64), "{v}");
         assert_eq!(v["faces"].as_u64(), Some(mesh.faces.len() as u64), "{v}");
-        assert_eq!(v["uv_count"].as_u64(), Some(mesh.points.len() as u64), "{v}");
+        assert_eq!(v["uv_count"].as_u64(), Some(used.len() as u64), "{v}");
         let texture = lumetric::io::read_tiff_f32(&dec.join("texture.tiff")).expect("texture");
         assert_eq!(v["texture_size"], serde_json::json!([texture.width(), texture.height()]), "{v}");
-        let f0 = &v["first_faces"][0];
-        assert_eq!(f0.as_array().map(Vec::len), Some(3));
-        assert_eq!(f0[0].as_u64(), Some(u64::from(mesh.faces[0][0])), "{v}");
+        // The first face's first vertex, its position and its UV (the pixel centre, v flipped).
+        let k = mesh.faces[0][0] as usize;
+        let p = mesh.points[k];
+        let first = &v["first_vertices"][0];
+        for a in 0..3 {
+            assert!((f(&first[a]) - f64::from(p[a])).abs() < 1e-3, "{v}");
+        }
+        let px = lumetric::io::ply::read_ply(&rec.join("mesh.ply")).expect("mesh").pixel[k];
+        let (w, h) = (texture.width() as f64, texture.height() as f64);
+        let uv = &v["uv"][0];
+        assert!((f(&uv[0]) - (f64::from(px[0]) + 0.5) / w).abs() < 1e-6, "{v}");
+        assert!((f(&uv[1]) - (1.0 - (f64::from(px[1]) + 0.5) / h)).abs() < 1e-6, "{v}");
     }
 }
 
@@ -285,12 +308,17 @@ fn focal_stack_is_one_multi_page_tiff() {
         assert!(page.as_slice().iter().zip(plane.as_slice()).all(|(a, b)| a.to_bits() == b.to_bits()), "page {k}");
     }
     let d = lumetric::io::read_tiff_description(&stack).expect("reads").expect("described");
-    assert!(d.starts_with("lumetric: focal stack, one page per range; unit: grey level; NaN: no view covers the pixel; page 1 of 3: range 30"), "{d}");
+    // Far to near (equal steps of disparity), as reconstruct.json lists them.
+    assert_eq!(j["ranges"][0]["range_m"].as_f64().map(f64::round), Some(60.0));
+    assert_eq!(
+        d,
+        "lumetric: focal stack, one page per range; unit: grey level; NaN: no view covers the pixel; page 1 of 3: range 60 m"
+    );
     if let Some(v) = check("tiff", &[&stack]) {
         let t = &v[0];
         assert_eq!(t["pages"].as_u64(), Some(3), "{t}");
         assert_eq!(t["cv2_stderr"].as_str(), Some(""), "{t}");
-        assert!(t["page_names"][2].as_str().is_some_and(|n| n.starts_with("range 60")), "{t}");
+        assert!(t["page_names"][2].as_str().is_some_and(|n| n == "range 30 m"), "{t}");
     }
 }
 
@@ -300,6 +328,6 @@ fn formats_need_a_unit_of_known_size_and_known_names() {
     let out = lumetric(&["reconstruct", "nowhere", "--rig", "r.toml", "--out", s(&tmp.path().join("o")), "--formats", "ply,xyz"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("xyz") && err.contains("e57") && err.contains("las"), "{err}");
+    assert!(err.contains("invalid value 'xyz' for '--formats <LIST>'"), "{err}");
     assert!(!tmp.path().join("o").exists());
 }

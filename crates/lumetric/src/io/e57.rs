@@ -129,6 +129,8 @@ pub fn write_cloud_e57(
         ));
         let mut pc = w.add_pointcloud(&format!("{guid}-scan"), proto).map_err(|e| e57_err(path, e))?;
         pc.set_name(Some("lumetric scan".into()));
+        // The camera frame is the data frame: an identity pose, written out (pye57 needs one).
+        pc.set_transform(Some(e57::Transform::default()));
         let d = description.replace(['\n', '\r'], " ");
         pc.set_description(Some(format!(
             "lumetric point cloud, camera frame (x right, y down, z forward), metres{}{d}",
@@ -315,6 +317,10 @@ mod tests {
         let xml = String::from_utf8_lossy(&E57Reader::raw_xml(std::fs::File::open(&p).unwrap()).unwrap()).into_owned();
         assert!(xml.contains("camera frame (x right, y down, z forward), metres; rig.toml"), "{xml}");
         assert!(xml.contains("xmlns:nor=\"http://www.libe57.org/E57_NOR_surface_normals.txt\""), "{xml}");
+        let mut r = E57Reader::from_file(&p).unwrap();
+        let pose = r.pointclouds()[0].transform.clone().expect("a pose");
+        assert_eq!((pose.rotation.w, pose.rotation.x, pose.translation.z), (1.0, 0.0, 0.0));
+        let _ = r.pointcloud_simple(&r.pointclouds()[0]).unwrap();
     }
 
     #[test]
