@@ -9,6 +9,7 @@ summarised (counts, sums, first rows) so that a Rust test compares them with wha
 wrote.
 
     check_outputs.py tiff FILE...     cv2.imread + tifffile: warnings, values, description, pages
+    check_outputs.py cv2 FILE...      cv2.imread alone: warnings (any venv with OpenCV)
     check_outputs.py ply FILE         Open3D: points, normals, colours (plus plyfile's properties)
     check_outputs.py obj FILE         trimesh: vertices, faces, normals, UVs, texture size
     check_outputs.py e57 FILE         pye57: points (metres), intensity, colours, pose
@@ -75,6 +76,17 @@ def tiff(paths):
                 "page_sums": [float(np.nansum(pg.astype(np.float64))) for pg in pages],
             }
         )
+    return out
+
+
+def cv2_only(paths):
+    """cv2.imread alone (for a venv without tifffile, e.g. the peers venv's OpenCV 5)."""
+    import cv2
+
+    out = []
+    for p in paths:
+        img, warnings = capture_stderr(lambda: cv2.imread(p, cv2.IMREAD_UNCHANGED))
+        out.append({"path": p, "cv2_version": cv2.__version__, "cv2_stderr": warnings.strip(), "read": img is not None})
     return out
 
 
@@ -195,10 +207,15 @@ def main(argv):
     if len(argv) < 3:
         raise SystemExit(__doc__)
     cmd, files = argv[1], argv[2:]
-    if cmd not in ("tiff", "ply", "obj", "e57", "las"):
-        raise SystemExit(f"unknown subcommand {cmd}; expected tiff, ply, obj, e57 or las")
+    if cmd not in ("tiff", "cv2", "ply", "obj", "e57", "las"):
+        raise SystemExit(f"unknown subcommand {cmd}; expected tiff, cv2, ply, obj, e57 or las")
     try:
-        res = tiff(files) if cmd == "tiff" else globals()[cmd](files[0])
+        if cmd == "tiff":
+            res = tiff(files)
+        elif cmd == "cv2":
+            res = cv2_only(files)
+        else:
+            res = globals()[cmd](files[0])
     except ImportError as e:
         # Exit 3: a reader is not installed (the tests skip with this line as the reason).
         print(f"check_outputs.py: missing Python package {e.name}", file=sys.stderr)

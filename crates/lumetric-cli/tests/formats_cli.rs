@@ -32,6 +32,14 @@ fn venv_python() -> Option<PathBuf> {
     py.is_file().then_some(py)
 }
 
+/// The reference peers' python (OpenCV 5, scripts/setup_peers.sh): `LUMETRIC_PEERS_VENV`,
+/// else `/tmp/peers`. Its OpenCV warns about the TIFF tag 317 that the checks venv's 4.11 lets pass.
+fn peers_python() -> Option<PathBuf> {
+    let venv = std::env::var_os("LUMETRIC_PEERS_VENV").map_or_else(|| PathBuf::from("/tmp/peers"), PathBuf::from);
+    let py = venv.join("bin/python");
+    py.is_file().then_some(py)
+}
+
 /// Runs `check_outputs.py SUB FILES…` and returns its JSON, or `None` (after printing why)
 /// when the venv or a package is missing. Any other failure fails the test.
 fn check(sub: &str, files: &[&Path]) -> Option<Value> {
@@ -39,6 +47,10 @@ fn check(sub: &str, files: &[&Path]) -> Option<Value> {
         eprintln!("skipping the {sub} reader check: no checks venv (run scripts/setup_checks.sh)");
         return None;
     };
+    run_check(&py, sub, files)
+}
+
+fn run_check(py: &Path, sub: &str, files: &[&Path]) -> Option<Value> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/check_outputs.py");
     let out = Command::new(py).arg(script).arg(sub).args(files).output().expect("python runs");
     if out.status.code() == Some(3) {
@@ -151,6 +163,22 @@ fn other_readers_read_the_reconstruction() {
             assert!((f(&t["finite_sum"]) - sum).abs() <= 1e-9 * sum.abs().max(1.0), "{t}");
             assert!(t["description"].as_str().is_some_and(|d| d.starts_with("lumetric: ") && d.contains("; NaN: ")), "{t}");
         }
+        let depth = &v[0];
+        assert!(depth["description"].is_string());
+    }
+    // OpenCV 5 (the peers venv) warned "Unknown field with tag 317" on the uncompressed TIFFs.
+    match peers_python() {
+        None => eprintln!("skipping the OpenCV 5 TIFF check: no peers venv (scripts/setup_peers.sh)"),
+        Some(py) => {
+            if let Some(v) = run_check(&py, "cv2", &refs) {
+                for t in v.as_array().expect("list") {
+                    assert_eq!(t["read"].as_bool(), Some(true), "{t}");
+                    assert_eq!(t["cv2_stderr"].as_str(), Some(""), "OpenCV {} warned: {t}", t["cv2_version"]);
+                }
+            }
+        }
+    }
+    if let Some(v) = check("tiff", &refs[..1]) {
         let depth = &v[0];
         assert_eq!(
             depth["description"].as_str(),
