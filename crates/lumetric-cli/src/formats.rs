@@ -74,7 +74,10 @@ pub fn write_obj(
     let path = join("mesh.obj");
     let fits = |(w, h): (usize, usize)| {
         mesh.pixel.len() == mesh.vertices.len()
-            && mesh.pixel.iter().all(|p| usize::try_from(p[0]).is_ok_and(|x| x < w) && usize::try_from(p[1]).is_ok_and(|y| y < h))
+            && mesh
+                .pixel
+                .iter()
+                .all(|p| usize::try_from(p[0]).is_ok_and(|x| x < w) && usize::try_from(p[1]).is_ok_and(|y| y < h))
     };
     let texture = match rgb {
         Some(c) if fits(c.size()) => Some(ObjTexture::Rgb(c)),

@@ -362,10 +362,14 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
     }
     let secs = t.elapsed().as_secs_f64();
     // The planes again as one multi-page TIFF (read back one at a time: memory stays one plane).
-    let meta = TiffMeta { unit: "grey level", what: "focal stack, one page per range", nan: "no view covers the pixel" };
+    let meta =
+        TiffMeta { unit: "grey level", what: "focal stack, one page per range", nan: "no view covers the pixel" };
     lumetric::io::write_tiff_f32_pages(&out.join("stack.tiff"), &meta, ranges.len(), |k| {
         let z = ranges.get(k).copied().unwrap_or(f64::NAN);
-        Ok((lumetric::io::read_tiff_f32(&out.join(format!("{}.tiff", recon_stem(z))))?, format!("range {} m", (z * 1e9).round() / 1e9)))
+        Ok((
+            lumetric::io::read_tiff_f32(&out.join(format!("{}.tiff", recon_stem(z))))?,
+            format!("range {} m", (z * 1e9).round() / 1e9),
+        ))
     })?;
     write_grey_png(&out.join("reference.png"), &set.images()[set.reference()])?;
     write_json(&out.join("reconstruct.json"), &json!({"views": set.len(), "ranges": rows, "seconds": secs}))?;

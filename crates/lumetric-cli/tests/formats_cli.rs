@@ -91,7 +91,8 @@ fn reconstruct_writes_every_format_and_the_crates_read_them_back() {
     assert!(err.contains("--formats las: the rig's unit") && err.contains("no known size in metres"), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(!bad.exists(), "an output folder was left");
-    for name in ["cloud.ply", "mesh.ply", "mesh.obj", "mesh.mtl", "mesh_texture.png", "cloud.e57", "cloud.las", "cloud.laz"]
+    for name in
+        ["cloud.ply", "mesh.ply", "mesh.obj", "mesh.mtl", "mesh_texture.png", "cloud.e57", "cloud.las", "cloud.laz"]
     {
         assert!(rec.join(name).is_file(), "{name} missing");
         assert!(lumetric_cli_recorded(&rec, name), "{name} is not in lumetric-files.json");
@@ -161,7 +162,10 @@ fn other_readers_read_the_reconstruction() {
             let sum: f64 = ours.as_slice().iter().filter(|v| v.is_finite()).map(|&v| f64::from(v)).sum();
             assert_eq!(t["nan"].as_u64(), Some(nan), "{t}");
             assert!((f(&t["finite_sum"]) - sum).abs() <= 1e-9 * sum.abs().max(1.0), "{t}");
-            assert!(t["description"].as_str().is_some_and(|d| d.starts_with("lumetric: ") && d.contains("; NaN: ")), "{t}");
+            assert!(
+                t["description"].as_str().is_some_and(|d| d.starts_with("lumetric: ") && d.contains("; NaN: ")),
+                "{t}"
+            );
         }
         let depth = &v[0];
         assert!(depth["description"].is_string());
@@ -195,7 +199,8 @@ fn other_readers_read_the_reconstruction() {
         for a in 0..3 {
             assert!((f(&first[a]) - f64::from(ply.points[0][a])).abs() < 1e-4, "{v}");
         }
-        let c0: Vec<u64> = v["first_colors_255"][0].as_array().expect("rgb").iter().map(|x| x.as_u64().expect("u8")).collect();
+        let c0: Vec<u64> =
+            v["first_colors_255"][0].as_array().expect("rgb").iter().map(|x| x.as_u64().expect("u8")).collect();
         assert_eq!(c0, ply.colours[0].map(u64::from).to_vec(), "{v}");
         let props: Vec<&str> = v["properties"].as_array().expect("props").iter().filter_map(Value::as_str).collect();
         assert!(props.contains(&"cam_x") && props.contains(&"cam_y") && props.contains(&"intensity"), "{props:?}");
@@ -215,7 +220,10 @@ fn other_readers_read_the_reconstruction() {
         assert!((f(&v["sum_m"][2]) - sum_z).abs() <= 1e-6 * sum_z, "{v}");
         assert_eq!(v["rotation"], serde_json::json!([1.0, 0.0, 0.0, 0.0]), "identity pose: {v}");
         let rc = &v["first_row_column"][0];
-        assert_eq!((rc[0].as_u64(), rc[1].as_u64()), (Some(u64::from(ply.pixel[0][1])), Some(u64::from(ply.pixel[0][0]))));
+        assert_eq!(
+            (rc[0].as_u64(), rc[1].as_u64()),
+            (Some(u64::from(ply.pixel[0][1])), Some(u64::from(ply.pixel[0][0])))
+        );
         assert!((f(&v["first_intensity"][0]) - f64::from(ply.intensity[0])).abs() < 1e-6, "{v}");
     }
 
@@ -232,7 +240,8 @@ fn other_readers_read_the_reconstruction() {
                 assert!((f(&row[a]) - want).abs() <= scale, "{v}");
             }
         }
-        let dims: Vec<&str> = v["extra_dimensions"].as_array().expect("dims").iter().filter_map(Value::as_str).collect();
+        let dims: Vec<&str> =
+            v["extra_dimensions"].as_array().expect("dims").iter().filter_map(Value::as_str).collect();
         assert_eq!(dims, ["cam_x", "cam_y"], "{v}");
         assert_eq!(f(&v["first_extra"]["cam_x"][0]), f64::from(ply.pixel[0][0]), "{v}");
         let rgb = &v["first_colors"][0];
@@ -329,9 +338,11 @@ fn focal_stack_is_one_multi_page_tiff() {
     let stack = out.join("stack.tiff");
     let pages = lumetric::io::read_tiff_f32_pages(&stack).expect("stack.tiff");
     assert_eq!(pages.len(), 3);
-    let j: Value = serde_json::from_str(&std::fs::read_to_string(out.join("reconstruct.json")).expect("json")).expect("json");
+    let j: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("reconstruct.json")).expect("json")).expect("json");
     for (k, page) in pages.iter().enumerate() {
-        let plane = lumetric::io::read_tiff_f32(&out.join(j["ranges"][k]["tiff"].as_str().expect("name"))).expect("plane");
+        let plane =
+            lumetric::io::read_tiff_f32(&out.join(j["ranges"][k]["tiff"].as_str().expect("name"))).expect("plane");
         assert_eq!(page.as_slice().len(), plane.as_slice().len());
         assert!(page.as_slice().iter().zip(plane.as_slice()).all(|(a, b)| a.to_bits() == b.to_bits()), "page {k}");
     }
@@ -353,7 +364,16 @@ fn focal_stack_is_one_multi_page_tiff() {
 #[test]
 fn formats_need_a_unit_of_known_size_and_known_names() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let out = lumetric(&["reconstruct", "nowhere", "--rig", "r.toml", "--out", s(&tmp.path().join("o")), "--formats", "ply,xyz"]);
+    let out = lumetric(&[
+        "reconstruct",
+        "nowhere",
+        "--rig",
+        "r.toml",
+        "--out",
+        s(&tmp.path().join("o")),
+        "--formats",
+        "ply,xyz",
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("invalid value 'xyz' for '--formats <LIST>'"), "{err}");

@@ -76,8 +76,7 @@ pub fn write_cloud_e57(
             proto.push(Record { name, data_type: colour_type.clone() });
         }
     }
-    let (max_col, max_row) =
-        f.pixel.iter().fold((0u32, 0u32), |(c, r), p| (c.max(p[0]), r.max(p[1])));
+    let (max_col, max_row) = f.pixel.iter().fold((0u32, 0u32), |(c, r), p| (c.max(p[0]), r.max(p[1])));
     if !f.pixel.is_empty() {
         proto.push(Record {
             name: RecordName::RowIndex,
@@ -242,7 +241,11 @@ pub fn read_cloud_e57(path: &Path, metres_per_unit: f64) -> Result<PointCloud, I
         let values = values.map_err(bad)?;
         let get = |i: usize| -> Result<f64, IoError> {
             let (v, (_, t)) = values.get(i).zip(proto.get(i)).ok_or_else(|| {
-                IoError::corrupt(path, "E57", format!("point {k} has {} values, expected {}", values.len(), proto.len()))
+                IoError::corrupt(
+                    path,
+                    "E57",
+                    format!("point {k} has {} values, expected {}", values.len(), proto.len()),
+                )
             })?;
             v.to_f64(t).map_err(bad)
         };

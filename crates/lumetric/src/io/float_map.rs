@@ -138,7 +138,13 @@ pub fn write_tiff_f32_pages(
             if *first.get_or_insert(size) != size {
                 failed = Some(IoError::bad_data(
                     path,
-                    format!("page {k} is {}x{}, page 0 is {}x{}", size.0, size.1, first.map_or(0, |f| f.0), first.map_or(0, |f| f.1)),
+                    format!(
+                        "page {k} is {}x{}, page 0 is {}x{}",
+                        size.0,
+                        size.1,
+                        first.map_or(0, |f| f.0),
+                        first.map_or(0, |f| f.1)
+                    ),
                 ));
                 return Err(io::Error::other("page failed"));
             }
@@ -442,7 +448,8 @@ mod tests {
     fn tiff_pages_round_trip_and_page_errors_are_returned() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("stack.tiff");
-        let page = |k: usize| Image::from_fn(5, 3, move |x, y| if x == y { f32::NAN } else { (k * 100 + x + 10 * y) as f32 });
+        let page =
+            |k: usize| Image::from_fn(5, 3, move |x, y| if x == y { f32::NAN } else { (k * 100 + x + 10 * y) as f32 });
         write_tiff_f32_pages(&p, &META, 3, |k| Ok((page(k), format!("range {k} m")))).unwrap();
         let pages = read_tiff_f32_pages(&p).unwrap();
         assert_eq!(pages.len(), 3);

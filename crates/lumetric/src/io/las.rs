@@ -210,7 +210,11 @@ pub fn read_cloud_las(path: &Path, metres_per_unit: f64) -> Result<PointCloud, I
     let header = r.header().clone();
     let n = header.number_of_points();
     let rec = u64::from(header.point_format().len());
-    crate::limits::check_product(&format!("{name}: points × record bytes"), &[n, rec], crate::limits::Limit::CaptureBytes)?;
+    crate::limits::check_product(
+        &format!("{name}: points × record bytes"),
+        &[n, rec],
+        crate::limits::Limit::CaptureBytes,
+    )?;
     // Where each named extra field sits in a point's extra bytes.
     let mut fields: Vec<(String, usize, u8)> = Vec::new();
     if let Some(v) = header.vlrs().iter().find(|v| v.user_id == "LASF_Spec" && v.record_id == 4) {
@@ -314,14 +318,19 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("b.las");
         // 2 km apart (seed 002's targets): written at 10 µm, read back within it.
-        let far = PointCloud { points: vec![[0.0, 0.0, 200_000.0], [0.0, 0.0, 2_000_000.0]], intensity: vec![0.5; 2], ..PointCloud::default() };
+        let far = PointCloud {
+            points: vec![[0.0, 0.0, 200_000.0], [0.0, 0.0, 2_000_000.0]],
+            intensity: vec![0.5; 2],
+            ..PointCloud::default()
+        };
         write_cloud_las(&p, &far, 0.001, false).unwrap();
         let back = read_cloud_las(&p, 1.0).unwrap();
         assert!((back.points[1][2] - 2000.0).abs() < 1e-5, "{:?}", back.points);
         assert!(back.colour.iter().all(|c| *c == [128; 3]), "grey from intensity: {:?}", back.colour);
         let e = write_cloud_las(&p, &far, -1.0, false).unwrap_err().to_string();
         assert!(e.contains("metres per length unit must be a positive number, got -1"), "{e}");
-        let huge = PointCloud { points: vec![[0.0; 3], [3e30, 0.0, 0.0]], intensity: vec![0.0; 2], ..PointCloud::default() };
+        let huge =
+            PointCloud { points: vec![[0.0; 3], [3e30, 0.0, 0.0]], intensity: vec![0.0; 2], ..PointCloud::default() };
         let e = write_cloud_las(&p, &huge, 1.0, false).unwrap_err().to_string();
         assert!(e.contains("more than LAS holds at 1 km resolution"), "{e}");
         std::fs::write(&p, b"LASF but not really").unwrap();

@@ -84,7 +84,9 @@ pub fn write_mesh_obj_textured(
         return Err(IoError::bad_data(path, format!("the texture is {w}x{h}, expected at least 1x1")));
     }
     if let Some((k, p)) =
-        mesh.pixel.iter().enumerate().find(|(_, p)| usize::try_from(p[0]).map_or(true, |x| x >= w) || usize::try_from(p[1]).map_or(true, |y| y >= h))
+        mesh.pixel.iter().enumerate().find(|(_, p)| {
+            usize::try_from(p[0]).map_or(true, |x| x >= w) || usize::try_from(p[1]).map_or(true, |y| y >= h)
+        })
     {
         return Err(IoError::bad_data(
             path,

@@ -144,7 +144,10 @@ impl<'a> Fields<'a> {
             ("filled flags", self.filled.len()),
         ] {
             if len != 0 && len != n {
-                return Err(IoError::bad_data(path, format!("{len} {what} for {n} points, expected one per point or none")));
+                return Err(IoError::bad_data(
+                    path,
+                    format!("{len} {what} for {n} points, expected one per point or none"),
+                ));
             }
         }
         if let Some(i) = self.points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
@@ -752,7 +755,10 @@ pub(crate) mod tests {
             let p = dir.path().join(format!("m{format:?}.ply"));
             write_mesh_ply(&p, &m, format).unwrap();
             let d = read_ply(&p).unwrap();
-            assert_eq!((d.faces, d.normals, d.pixel, d.filled), (m.faces.clone(), m.normals.clone(), m.pixel.clone(), m.filled.clone()));
+            assert_eq!(
+                (d.faces, d.normals, d.pixel, d.filled),
+                (m.faces.clone(), m.normals.clone(), m.pixel.clone(), m.filled.clone())
+            );
         }
     }
 
@@ -760,17 +766,27 @@ pub(crate) mod tests {
     fn fields_of_the_wrong_length_and_bad_pixels_are_refused() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.ply");
-        let cases: [(fn(&mut PointCloud), &str); 5] = [
-            (|c| {
-                c.normals.pop();
-            }, "c.ply: cannot write: 2 normals for 3 points, expected one per point or none"),
+        type Spoil = fn(&mut PointCloud);
+        let cases: [(Spoil, &str); 5] = [
+            (
+                |c| {
+                    c.normals.pop();
+                },
+                "c.ply: cannot write: 2 normals for 3 points, expected one per point or none",
+            ),
             (|c| c.sigma_mm.push(1.0), "4 sigma_mm values for 3 points"),
-            (|c| {
-                c.quality.pop();
-            }, "2 quality values for 3 points"),
-            (|c| {
-                c.pixel.pop();
-            }, "2 camera pixels for 3 points"),
+            (
+                |c| {
+                    c.quality.pop();
+                },
+                "2 quality values for 3 points",
+            ),
+            (
+                |c| {
+                    c.pixel.pop();
+                },
+                "2 camera pixels for 3 points",
+            ),
             (|c| c.filled.push(true), "4 filled flags for 3 points"),
         ];
         for (spoil, want) in cases {
@@ -786,7 +802,11 @@ pub(crate) mod tests {
         assert!(e.contains("point 1 is (0.1, 0.2, NaN), expected finite coordinates"), "{e}");
         let head = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n\
             property float cam_x\nproperty float cam_y\nend_header\n";
-        for (row, want) in [("0 0 0 1.5 2", "camera pixel 1.5"), ("0 0 0 1 -2", "camera pixel -2"), ("0 0 0 1 5e9", "camera pixel 5000000000")] {
+        for (row, want) in [
+            ("0 0 0 1.5 2", "camera pixel 1.5"),
+            ("0 0 0 1 -2", "camera pixel -2"),
+            ("0 0 0 1 5e9", "camera pixel 5000000000"),
+        ] {
             let e = parse_ply(format!("{head}{row}\n").as_bytes()).unwrap_err();
             assert!(e.starts_with(&format!("vertex 0: {want}, expected a whole number")), "{e}");
         }
