@@ -85,9 +85,18 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
     write_cloud_ply(&out.join("cloud.ply"), &cloud, format)?;
     write_mesh_ply(&out.join("mesh.ply"), &mesh, format)?;
-    if args.obj {
-        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &mesh)?;
+    if args.obj || args.formats.contains(&crate::formats::CloudFormat::Obj) {
+        crate::formats::write_obj(&|n| out.join(n), &mesh, None, &corr1.texture, &units)?;
     }
+    let m_per_unit = lumetric::geom::units::LengthUnit::parse(&units).ok().and_then(|u| u.to_mm()).map(|mm| mm / 1e3);
+    crate::formats::write_clouds(
+        &|n| out.join(n),
+        &cloud,
+        &args.formats,
+        m_per_unit,
+        &units,
+        &rig_path.display().to_string(),
+    )?;
     let depth = depth_image(&points);
     let described = |name: &str, map: &lumetric::Image<f32>, unit: &str, what: &str| {
         let meta = lumetric::io::TiffMeta { unit, what, nan: "no point" };
