@@ -205,11 +205,20 @@ fn write_outputs(
     write_cloud_ply(&out.join("cloud.ply"), &surf.surface.cloud, format)?;
     write_mesh_ply(&out.join("mesh.ply"), &surf.surface.mesh, format)?;
     if args.obj {
-        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &surf.surface.mesh)?;
-        files.push("mesh.obj".into());
+        let corr = &scan.correspondence;
+        files.extend(crate::formats::write_obj(
+            &|n| out.join(n),
+            &surf.surface.mesh,
+            None,
+            &corr.texture,
+            "millimetres",
+        )?);
     }
+    use crate::formats::CloudFormat::{Las, E57};
+    files.extend(crate::formats::write_clouds(&|n| out.join(n), &scan.cloud, &[E57, Las], Some(1e-3), "mm", "demo")?);
     let depth = depth_image(&scan.points);
-    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let meta = lumetric::io::TiffMeta { unit: "mm", what: "depth z along the camera axis", nan: "no point" };
+    lumetric::io::write_tiff_f32_described(&out.join("depth.tiff"), &depth, &meta)?;
     let preview = PreviewOptions {
         unit: "mm".into(),
         title: Some("depth z".into()),

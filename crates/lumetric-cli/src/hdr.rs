@@ -125,7 +125,12 @@ pub fn run(cmd: &HdrCommand) -> Result<()> {
 
 fn write_counts(out: &OutDir, map: &CoaxialMap) -> Result<()> {
     let counts = map.counts().map(|&c| c as f32);
-    lumetric::io::write_tiff_f32(&out.join("counts.tiff"), &counts)?;
+    let meta = lumetric::io::TiffMeta {
+        unit: "camera pixels",
+        what: "coaxial camera pixels pointing at each projector pixel",
+        nan: "not used",
+    };
+    lumetric::io::write_tiff_f32_described(&out.join("counts.tiff"), &counts, &meta)?;
     let opts =
         PreviewOptions { title: Some("coaxial camera pixels per projector pixel".into()), ..PreviewOptions::default() };
     write_preview(&out.join("counts.png"), &counts, &opts)?;
@@ -290,7 +295,12 @@ fn weightmap_cmd(args: &WeightmapArgs) -> Result<()> {
     };
     let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     let out = OutDir::new(&args.out, &inputs)?;
-    lumetric::io::write_tiff_f32(&out.join("weights.tiff"), &weights)?;
+    let meta = lumetric::io::TiffMeta {
+        unit: "fraction of the projector's full energy",
+        what: "projector weight map W, projected as g^-1(g(I) W)",
+        nan: "not used",
+    };
+    lumetric::io::write_tiff_f32_described(&out.join("weights.tiff"), &weights, &meta)?;
     let opts = PreviewOptions {
         range: Some((0.0, 1.0)),
         title: Some("projector weight map W (0..1)".into()),

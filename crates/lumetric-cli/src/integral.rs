@@ -16,7 +16,7 @@ use lumetric::integral::watershed::kernel_taps;
 use lumetric::integral::{manifest, reconstruct, ElementalSet, ReconstructOptions, Rect, ShiftRounding};
 use lumetric::io::ply::{write_cloud_ply, PlyFormat};
 use lumetric::io::preview::{write_preview, PreviewOptions};
-use lumetric::io::{write_pfm, write_tiff_f32};
+use lumetric::io::{write_pfm, write_tiff_f32_described, TiffMeta};
 use lumetric::limits::{self, Limit};
 use serde_json::json;
 
@@ -255,7 +255,8 @@ fn covers_nothing(r: &lumetric::integral::Reconstruction) -> bool {
 
 /// Writes a reconstruction focused `at` (e.g. "range 228 m") as TIFF and previews.
 fn write_recon(out: &OutDir, stem: &str, at: &str, r: &lumetric::integral::Reconstruction) -> Result<()> {
-    write_tiff_f32(&out.join(format!("{stem}.tiff")), &r.image)?;
+    let meta = TiffMeta { unit: "grey level", what: "refocused image", nan: "no view covers the pixel" };
+    write_tiff_f32_described(&out.join(format!("{stem}.tiff")), &r.image, &meta)?;
     write_grey_png(&out.join(format!("{stem}.png")), &r.image, &format!("integral image focused at {at}"))?;
     let overlap = r.overlap.map(|&c| f32::from(c));
     let opts =
@@ -361,6 +362,16 @@ fn reconstruct_cmd(a: &ReconstructArgs) -> Result<()> {
             "max_shift_px": max_shift}));
     }
     let secs = t.elapsed().as_secs_f64();
+    // The planes again as one multi-page TIFF (read back one at a time: memory stays one plane).
+    let meta =
+        TiffMeta { unit: "grey level", what: "focal stack, one page per range", nan: "no view covers the pixel" };
+    lumetric::io::write_tiff_f32_pages(&out.join("stack.tiff"), &meta, ranges.len(), |k| {
+        let z = ranges.get(k).copied().unwrap_or(f64::NAN);
+        Ok((
+            lumetric::io::read_tiff_f32(&out.join(format!("{}.tiff", recon_stem(z))))?,
+            format!("range {} m", (z * 1e9).round() / 1e9),
+        ))
+    })?;
     write_grey_png(&out.join("reference.png"), &set.images()[set.reference()], "reference view")?;
     write_json(&out.join("reconstruct.json"), &json!({"views": set.len(), "ranges": rows, "seconds": secs}))?;
     let target = out.commit("integral reconstruct")?;
@@ -547,7 +558,8 @@ fn rangemap_cmd(a: &RangeMapArgs) -> Result<()> {
             if more > 0 { format!("; and {more} more") } else { String::new() }
         );
     }
-    write_tiff_f32(&out.join("range_m.tiff"), &map.range_m)?;
+    let meta = TiffMeta { unit: "m", what: "range along the camera axis", nan: "not ranged" };
+    write_tiff_f32_described(&out.join("range_m.tiff"), &map.range_m, &meta)?;
     write_pfm(&out.join("range_m.pfm"), &map.range_m)?;
     let popts = PreviewOptions {
         unit: "m".into(),

@@ -15,6 +15,7 @@ use lumetric::geom::units::LengthUnit;
 use lumetric::image::Image;
 use lumetric::io::ply::{write_cloud_ply_in, write_mesh_ply_in, PlyFormat};
 use lumetric::io::preview::{write_preview, PreviewOptions};
+use lumetric::io::TiffMeta;
 use serde_json::json;
 
 use crate::outdir::{has_output, OutDir};
@@ -86,6 +87,11 @@ pub struct ReconstructArgs {
     /// Also write the mesh as OBJ.
     #[arg(long)]
     pub obj: bool,
+    /// Also write these formats, comma-separated: obj (mesh.obj + mesh.mtl + mesh_texture.png,
+    /// the camera image as texture), e57 (cloud.e57), las (cloud.las), laz (cloud.laz); ply is
+    /// always written. E57, LAS and LAZ hold metres (converted from the rig's unit).
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "LIST")]
+    pub formats: Vec<crate::formats::CloudFormat>,
 }
 
 /// A map of the decode folder, when the run recorded in the folder wrote it (a stale
@@ -295,12 +301,15 @@ pub fn run(args: &ReconstructArgs) -> Result<()> {
     let unit_text = if units == LengthUnit::Mm { "millimetres".to_string() } else { units.describe() };
     write_cloud_ply_in(&out.join("cloud.ply"), cloud, format, &unit_text)?;
     write_mesh_ply_in(&out.join("mesh.ply"), mesh, format, &unit_text)?;
-    if args.obj {
-        lumetric::io::obj::write_mesh_obj_in(&out.join("mesh.obj"), mesh, &unit_text)?;
+    if args.obj || args.formats.contains(&crate::formats::CloudFormat::Obj) {
+        crate::formats::write_obj(&|n| out.join(n), mesh, rgb.as_ref(), &corr.texture, &unit_text)?;
     }
+    let m_per_unit = units.to_mm().map(|mm| mm / 1000.0);
+    crate::formats::write_clouds(&|n| out.join(n), cloud, &args.formats, m_per_unit, unit, &rig_names)?;
     write_filled_mask(&out.join("filled.png"), &surf.filled)?;
     let depth = depth_image(&points);
-    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let meta = TiffMeta { unit, what: "depth z along the camera axis", nan: "no point" };
+    lumetric::io::write_tiff_f32_described(&out.join("depth.tiff"), &depth, &meta)?;
     let preview = PreviewOptions {
         unit: unit.into(),
         title: Some("depth z".into()),

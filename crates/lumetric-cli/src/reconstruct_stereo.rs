@@ -85,11 +85,24 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
     let format = if args.ascii { PlyFormat::Ascii } else { PlyFormat::BinaryLittleEndian };
     write_cloud_ply(&out.join("cloud.ply"), &cloud, format)?;
     write_mesh_ply(&out.join("mesh.ply"), &mesh, format)?;
-    if args.obj {
-        lumetric::io::obj::write_mesh_obj(&out.join("mesh.obj"), &mesh)?;
+    if args.obj || args.formats.contains(&crate::formats::CloudFormat::Obj) {
+        crate::formats::write_obj(&|n| out.join(n), &mesh, None, &corr1.texture, &units)?;
     }
+    let m_per_unit = lumetric::geom::units::LengthUnit::parse(&units).ok().and_then(|u| u.to_mm()).map(|mm| mm / 1e3);
+    crate::formats::write_clouds(
+        &|n| out.join(n),
+        &cloud,
+        &args.formats,
+        m_per_unit,
+        &units,
+        &rig_path.display().to_string(),
+    )?;
     let depth = depth_image(&points);
-    lumetric::io::write_tiff_f32(&out.join("depth.tiff"), &depth)?;
+    let described = |name: &str, map: &lumetric::Image<f32>, unit: &str, what: &str| {
+        let meta = lumetric::io::TiffMeta { unit, what, nan: "no point" };
+        lumetric::io::write_tiff_f32_described(&out.join(name), map, &meta)
+    };
+    described("depth.tiff", &depth, &units, "depth z along camera 1's axis")?;
     let preview = PreviewOptions {
         unit: if units == "um" { "µm".into() } else { units.clone() },
         title: Some("depth z".into()),
@@ -97,10 +110,10 @@ pub fn run(args: &ReconstructArgs, decoded2: &std::path::Path) -> Result<()> {
         ..PreviewOptions::default()
     };
     write_preview(&out.join("depth.png"), &depth, &preview)?;
-    lumetric::io::write_tiff_f32(&out.join("camera2_u.tiff"), &matches.map(|m| m[0]))?;
-    lumetric::io::write_tiff_f32(&out.join("camera2_v.tiff"), &matches.map(|m| m[1]))?;
+    described("camera2_u.tiff", &matches.map(|m| m[0]), "camera 2 px", "matching camera 2 column")?;
+    described("camera2_v.tiff", &matches.map(|m| m[1]), "camera 2 px", "matching camera 2 row")?;
     if let Some(gap) = &points.ray_gap_mm {
-        lumetric::io::write_tiff_f32(&out.join("ray_gap.tiff"), gap)?;
+        described("ray_gap.tiff", gap, &units, "gap between the two rays")?;
     }
     let z: Vec<f32> = depth.as_slice().iter().copied().filter(|v| v.is_finite()).collect();
     let (zmin, zmax) = z.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
