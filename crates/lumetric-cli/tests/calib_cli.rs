@@ -1,14 +1,13 @@
 //! `lumetric calibrate rig` / `calibrate camera` on the real kamino410 captures,
 //! and their bad-input errors. Skips (with a printed reason) without the data.
 
+mod support;
+use support::lumetric;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/procam-graycode-kamino410/sample_data");
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")

@@ -2,22 +2,17 @@
 //! the ChArUco flags' one-line refusals (for `calibrate camera` and
 //! `calibrate rig`, which share them), with no output left behind.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use lumetric::calib::charuco::ArucoDictionary;
 use lumetric::frames::Frame;
 use lumetric::geom::camera::{CameraModel, Distortion};
 use lumetric_sim::board::{coverage_poses, render_camera_view, BoardSpec};
 use lumetric_sim::rig::SimOptions;
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -1,15 +1,10 @@
 //! The `lumetric` binary end to end: simulate → decode → reconstruct, and bad input.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
+use std::process::Output;
 
 /// A small simulated capture (320×256 camera) in a fresh temp folder.
 fn small_capture() -> (tempfile::TempDir, PathBuf) {

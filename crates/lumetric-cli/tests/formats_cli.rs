@@ -4,19 +4,14 @@
 //! or without one of its packages, a test prints a one-line reason and returns; the Rust
 //! reader checks run regardless.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use lumetric::cloud::PointCloud;
 use serde_json::Value;
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn ok(out: &Output) {
     assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));
@@ -242,15 +237,17 @@ fn other_readers_read_the_reconstruction() {
         }
         let dims: Vec<&str> =
             v["extra_dimensions"].as_array().expect("dims").iter().filter_map(Value::as_str).collect();
-        assert_eq!(dims, ["cam_x", "cam_y"], "{v}");
+        // The reconstruction fills every per-point field: normals, σ, quality, pixel, filled flag.
+        assert_eq!(dims, ["nx", "ny", "nz", "sigma_m", "quality", "cam_x", "cam_y", "filled"], "{v}");
         assert_eq!(f(&v["first_extra"]["cam_x"][0]), f64::from(ply.pixel[0][0]), "{v}");
+        assert!((f(&v["first_extra"]["nx"][0]) - f64::from(ply.normals[0][0])).abs() < 1e-6, "{v}");
+        assert!((f(&v["first_extra"]["sigma_m"][0]) - f64::from(ply.sigma_mm[0]) * 1e-3).abs() < 1e-9, "{v}");
         let rgb = &v["first_colors"][0];
         assert_eq!(rgb[0].as_u64(), Some(u64::from(ply.colours[0][0]) * 257), "{v}");
     }
 
     // OBJ: trimesh reads the faces, one UV per vertex and the texture. (trimesh's OBJ loader
-    // keeps only the vertices faces use; the mesh still has unreferenced ones until slice
-    // "mesh" drops them, so compare with the referenced count.)
+    // keeps only the vertices faces use; the mesh has no other, so both counts agree.)
     if let Some(v) = check("obj", &[&rec.join("mesh.obj")]) {
         let mesh = lumetric::io::ply::read_ply(&rec.join("mesh.ply")).expect("mesh.ply");
         let used: std::collections::BTreeSet<u32> = mesh.faces.iter().flatten().copied().collect();

@@ -1,16 +1,11 @@
 //! Frames as users bring them: colour JPEG captures decode like their grey PNGs,
 //! and keep their colour for the texture and the cloud.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
+use std::process::Output;
 
 fn ok(out: Output) -> Output {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -1,16 +1,10 @@
 //! `patterns`, `simulate` and `decode` with the codes that survive global light:
 //! `--codec xor02 | xor04 | maxmin-gray | ensemble` (`--members`).
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod support;
+use support::{lumetric, s};
 
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
+use std::process::Output;
 
 fn one_line_error(out: &Output) -> String {
     assert!(!out.status.success(), "expected failure");

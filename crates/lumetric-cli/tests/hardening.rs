@@ -2,16 +2,11 @@
 //! outputs whole or absent, inputs never written, limits, numbers that make no sense,
 //! paths that leave their folder, one-line messages, and Ctrl-C.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

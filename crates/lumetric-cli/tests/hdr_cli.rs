@@ -2,42 +2,8 @@
 //! decode it (fused), compare with one exposure; bad exposure lists and bad
 //! `[hdr]` manifests fail on one line and write nothing.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
-
-fn ok(out: &Output) {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-}
-
-/// One error line mentioning every needle, and nothing at `out_dir`.
-fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
-    assert!(!out.status.success(), "expected failure, got success");
-    let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "expected one error line, got: {err}");
-    for n in needles {
-        assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
-    }
-    assert!(!out_dir.exists(), "{} was written", out_dir.display());
-}
-
-/// Lit pixels decoded to the exact true column, from the files on disk.
-fn exact_coverage(cap: &Path, dec: &Path) -> f64 {
-    let px = lumetric::io::read_tiff_f32(&dec.join("proj_x.tiff")).expect("proj_x");
-    let tx = lumetric::io::read_tiff_f32(&cap.join("truth_proj_x.tiff")).expect("truth");
-    let lit = tx.as_slice().iter().filter(|t| t.is_finite()).count();
-    let exact =
-        px.as_slice().iter().zip(tx.as_slice()).filter(|(a, t)| t.is_finite() && **a == (**t + 0.5).floor()).count();
-    exact as f64 / lit.max(1) as f64
-}
+mod support;
+use support::{assert_clean_failure, exact_coverage, lumetric, ok, s};
 
 #[test]
 fn simulate_and_decode_a_bracketed_hdr_capture() {

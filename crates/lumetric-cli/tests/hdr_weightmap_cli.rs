@@ -4,46 +4,8 @@
 //! and decoded; the offline step (`--frame FILE:EXPOSURE`) and `patterns
 //! --weights` on files; bad input fails on one line and writes nothing.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
-
-fn ok(out: &Output) {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-}
-
-fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).expect("json file")).expect("json")
-}
-
-/// One error line mentioning every needle, and nothing at `out_dir`.
-fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
-    assert!(!out.status.success(), "expected failure, got success");
-    let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "expected one error line, got: {err}");
-    for n in needles {
-        assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
-    }
-    assert!(!out_dir.exists(), "{} was written", out_dir.display());
-}
-
-/// Lit pixels decoded to the exact true column, from the files on disk.
-fn exact_coverage(cap: &Path, dec: &Path) -> f64 {
-    let px = lumetric::io::read_tiff_f32(&dec.join("proj_x.tiff")).expect("proj_x");
-    let tx = lumetric::io::read_tiff_f32(&cap.join("truth_proj_x.tiff")).expect("truth");
-    let lit = tx.as_slice().iter().filter(|t| t.is_finite()).count();
-    let exact =
-        px.as_slice().iter().zip(tx.as_slice()).filter(|(a, t)| t.is_finite() && **a == (**t + 0.5).floor()).count();
-    exact as f64 / lit.max(1) as f64
-}
+mod support;
+use support::{assert_clean_failure, exact_coverage, json, lumetric, ok, s};
 
 #[test]
 fn the_virtual_coaxial_loop_then_a_scan_through_the_weights() {

@@ -6,8 +6,11 @@
 //! point of reference pixel `u` at `u − X_k·f/(c·z)`, so its image is
 //! `tex(u + X_k·d, v)`, quantised to 8 bits.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use lumetric::image::Image;
 
@@ -20,14 +23,6 @@ const PIXEL_M: f64 = 5e-6;
 const PLANE_M: f64 = 50.0;
 /// c·z²/(f·P) at the plane, P = the 8 cm rail.
 const MLR_M: f64 = PIXEL_M * PLANE_M * PLANE_M / (FOCAL_M * STEP_M * (VIEWS - 1) as f64);
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn ok(out: &Output) -> String {
     assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));

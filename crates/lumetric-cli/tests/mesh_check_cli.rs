@@ -4,33 +4,10 @@
 //! count its pieces, unreferenced vertices and non-manifold vertices; the OBJ
 //! holds the same vertices as the PLY; lumetric's own statistics agree.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
+use support::{checks_python, lumetric, ok, repo_root, s};
 
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
-
-fn ok(out: &Output) {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-}
-
-/// The checks venv's python: `LUMETRIC_CHECKS_VENV`, else `$HOME/.cache/lumetric/checks-venv`.
-fn checks_python() -> Option<PathBuf> {
-    let venv = std::env::var_os("LUMETRIC_CHECKS_VENV")
-        .map(PathBuf::from)
-        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/lumetric/checks-venv")))?;
-    let py = venv.join("bin/python");
-    py.is_file().then_some(py)
-}
-
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use std::process::Command;
 
 #[test]
 fn the_small_rig_mesh_is_one_surface_per_shape_and_vertex_manifold() {

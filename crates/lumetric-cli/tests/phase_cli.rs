@@ -3,17 +3,12 @@
 //! naming the flag or file, inputs are never written, a failed run leaves no `--out` folder,
 //! and `measure` has exit codes for PASS, FAIL and INDETERMINATE.
 
+mod support;
+use support::{lumetric, s};
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
+use std::process::Output;
 
 /// Every file under `dir` with its bytes: to show that a run changed nothing.
 fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {

@@ -1,18 +1,12 @@
 //! The previews the binary writes: captions, legends, the no-data colour and
 //! clipped-end markers, read back from the PNGs on disk.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use lumetric::io::preview::{Colormap, STATUS_PALETTE};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn rgb(p: &Path) -> image::RgbImage {
     image::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).to_rgb8()

@@ -3,18 +3,13 @@
 //! `scripts/setup_checks.sh`; the browser test prints one line and returns where
 //! chromium is missing).
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use lumetric::image::Image;
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn ok(out: &Output) {
     assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));

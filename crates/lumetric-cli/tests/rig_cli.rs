@@ -1,16 +1,10 @@
 //! `lumetric reconstruct --rig` with impossible or malformed rigs: one-line errors in
 //! the file's own spelling (TOML `FILE:LINE:COL`, keys, mm), and no output.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 /// A small simulated capture, decoded: (temp dir, capture folder, decoded folder).
 fn decoded() -> (tempfile::TempDir, PathBuf, PathBuf) {

@@ -2,19 +2,14 @@
 //! outputs, labels and flags; rigs in OpenCV files with other key names (--keys) and in
 //! two files (--rig A --rig B).
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use lumetric::geom::rig::{OpenCvKeys, Rig, RigMetadata, SizeKey};
 use lumetric::geom::units::LengthUnit;
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -1,15 +1,10 @@
 //! `lumetric decode --separate` and the `--separation` frames of `patterns` / `simulate`.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
+use std::process::Output;
 
 fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
     assert!(!out.status.success(), "expected failure, got success");

@@ -1,8 +1,11 @@
 //! Two cameras from the command line: `calibrate stereo` on rendered board pairs,
 //! `reconstruct --camera2` on a virtual two-camera capture, and their bad input.
 
+mod support;
+use support::{lumetric, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use lumetric::capture::manifest::{CameraSection, Manifest};
 use lumetric::codec::gray::GrayCode;
@@ -12,14 +15,6 @@ use lumetric::geom::rig::RigMetadata;
 use lumetric::geom::stereo_rig::StereoRig;
 use lumetric_sim::stereo::{demo_stereo_rig, stereo_board_poses};
 use lumetric_sim::SimOptions;
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

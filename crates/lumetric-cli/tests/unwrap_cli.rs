@@ -2,20 +2,8 @@
 //! the written capture.toml decodes its own patterns, a simulated capture decodes
 //! to the true columns, and inconsistent fringe counts are refused in the flag's terms.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn lumetric(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lumetric")).args(args).output().expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
-
-fn ok(out: &Output) {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-}
+mod support;
+use support::{lumetric, ok, s};
 
 #[test]
 fn patterns_of_every_rule_decode_themselves() {
