@@ -189,13 +189,34 @@ fn colours(data: &lumetric::io::ply::PlyData) -> (Vec<[u8; 3]>, &'static str) {
     (data.points.iter().map(|p| ramp(p[2])).collect(), "its depth (z), near blue to far yellow")
 }
 
-/// Every `stride`-th point so that at most `max` remain.
+/// One point in `stride`, so that at most `max` remain, picked at random.
+/// Every `stride`-th point in file order would draw moiré: the points are in
+/// camera-row order, and any regular step walks a lattice through the image.
+/// So the points shown are the `⌈n/stride⌉` with the smallest hash of their index
+/// (SplitMix64, deterministic), in file order.
 fn decimate(data: &lumetric::io::ply::PlyData, max: usize) -> (Vec<[f32; 3]>, Vec<[u8; 3]>, usize, &'static str) {
     let n = data.points.len();
     let stride = n.div_ceil(max.max(1)).max(1);
     let (rgb, by) = colours(data);
-    let pts = data.points.iter().step_by(stride).copied().collect();
-    let rgb = rgb.into_iter().step_by(stride).collect();
+    if stride == 1 {
+        return (data.points.clone(), rgb, stride, by);
+    }
+    let hash = |i: usize| {
+        let mut z = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let m = n.div_ceil(stride);
+    let mut keyed: Vec<(u64, usize)> = (0..n).map(|i| (hash(i), i)).collect();
+    if m < n {
+        keyed.select_nth_unstable(m);
+        keyed.truncate(m);
+    }
+    let mut picked: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
+    picked.sort_unstable();
+    let pts = picked.iter().filter_map(|&i| data.points.get(i).copied()).collect();
+    let rgb = picked.iter().filter_map(|&i| rgb.get(i).copied()).collect();
     (pts, rgb, stride, by)
 }
 
@@ -368,8 +389,8 @@ fn view_section(h: &mut String, dir: &Path, files: &[Entry], notes: &mut Vec<Str
         esc(&view.source),
         if view.stride > 1 {
             format!(
-                " (every {} point: the page embeds at most {} so a browser stays responsive)",
-                ordinal(view.stride),
+                " (1 point in {}, picked at random: the page embeds at most {} so a browser stays responsive)",
+                view.stride,
                 group(MAX_POINTS)
             )
         } else {
@@ -628,18 +649,6 @@ fn num(x: f64) -> String {
     }
 }
 
-/// `2nd`, `3rd`, `11th`, `21st`.
-fn ordinal(n: usize) -> String {
-    let suffix = match (n % 10, n % 100) {
-        (_, 11..=13) => "th",
-        (1, _) => "st",
-        (2, _) => "nd",
-        (3, _) => "rd",
-        _ => "th",
-    };
-    format!("{n}{suffix}")
-}
-
 /// A count with comma thousands separators.
 fn group(n: usize) -> String {
     let s = n.to_string();
@@ -863,7 +872,6 @@ mod tests {
         assert_eq!(num(3.0), "3");
         assert_eq!(group(1_104_088), "1,104,088");
         assert_eq!(group(999), "999");
-        assert_eq!([2, 3, 11, 21, 112].map(ordinal), ["2nd", "3rd", "11th", "21st", "112th"]);
     }
 
     #[test]
@@ -910,7 +918,7 @@ mod tests {
     }
 
     #[test]
-    fn clouds_are_decimated_to_the_cap_by_stride() {
+    fn clouds_are_decimated_to_the_cap_evenly_at_random() {
         let n = 1001;
         let data = PlyData {
             points: (0..n).map(|i| [i as f32, 0.0, 1.0]).collect(),
@@ -921,7 +929,12 @@ mod tests {
         assert_eq!(stride, 11);
         assert_eq!(pts.len(), 91);
         assert!(pts.len() <= 100 && rgb.len() == pts.len());
-        assert_eq!(pts[1], [11.0, 0.0, 1.0]);
+        // Distinct points in file order, spread over the whole cloud (not the first 91).
+        assert!(pts.windows(2).all(|w| w[0][0] < w[1][0]), "sorted and distinct");
+        assert!(pts[0][0] < 60.0 && pts[90][0] > 940.0, "{:?} .. {:?}", pts[0], pts[90]);
+        // No lattice: the gaps between picks take many values.
+        let gaps: std::collections::BTreeSet<u32> = pts.windows(2).map(|w| (w[1][0] - w[0][0]) as u32).collect();
+        assert!(gaps.len() >= 8, "gaps {gaps:?}");
         assert_eq!(by, "its colour");
         let (pts, _, stride, _) = decimate(&data, 5000);
         assert_eq!((pts.len(), stride), (n, 1));
@@ -1033,7 +1046,7 @@ mod tests {
         let h = std::fs::read_to_string(d.join(REPORT_FILE)).unwrap();
         assert!(!h.contains("http:") && !h.contains("https:"), "the page must need no network");
         assert!(
-            h.contains("Points: 150,000 of the 300,000 points of <a href=\"cloud.ply\">cloud.ply</a> (every 2nd point"),
+            h.contains("Points: 150,000 of the 300,000 points of <a href=\"cloud.ply\">cloud.ply</a> (1 point in 2, picked at random"),
             "{}",
             &h[..3000.min(h.len())]
         );

@@ -238,7 +238,7 @@ fn demo_report_draws_its_cloud_in_headless_chromium() {
         }
         grouped.push(c);
     }
-    let stated = format!("of the {grouped} points of <a href=\"cloud.ply\">cloud.ply</a> (every ");
+    let stated = format!("of the {grouped} points of <a href=\"cloud.ply\">cloud.ply</a> (1 point in ");
     assert!(html.contains(&stated), "demo: the decimation is not stated ({stated})");
     assert!(html.contains("Surface: <a href=\"mesh.ply\">mesh.ply</a>, simplified for display"), "demo: no surface");
     let Some(browser) = chromium() else {
