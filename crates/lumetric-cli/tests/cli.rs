@@ -1,7 +1,7 @@
 //! The `lumetric` binary end to end: simulate → decode → reconstruct, and bad input.
 
 mod support;
-use support::{lumetric, s};
+use support::{assert_clean_failure_in, lumetric, s};
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
@@ -13,20 +13,6 @@ fn small_capture() -> (tempfile::TempDir, PathBuf) {
     let out = lumetric(&["simulate", "--scene", "small", "--out", s(&cap)]);
     assert!(out.status.success(), "simulate failed: {}", String::from_utf8_lossy(&out.stderr));
     (tmp, cap)
-}
-
-/// Asserts a failed run with a one-line error that mentions every `needle`, and
-/// that no output file was written.
-fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
-    assert!(!out.status.success(), "expected failure, got success");
-    let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "expected one error line, got: {err}");
-    for n in needles {
-        assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
-    }
-    let written: Vec<_> = std::fs::read_dir(out_dir).map(|d| d.filter_map(Result::ok).collect()).unwrap_or_default();
-    assert!(written.is_empty(), "outputs were written: {written:?}");
 }
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -91,21 +77,21 @@ fn bad_input_gives_one_line_errors_and_no_output() {
     copy_dir(&cap, &c1);
     std::fs::remove_file(c1.join("frame_07.png")).expect("rm");
     let out = lumetric(&["decode", s(&c1), "--out", s(&out_dir)]);
-    assert_clean_failure(&out, &["frame_07.png", "missing"], &out_dir);
+    assert_clean_failure_in(&out, &["frame_07.png", "missing"], &out_dir);
 
     // A frame of the wrong size.
     let c2 = tmp.path().join("size");
     copy_dir(&cap, &c2);
     lumetric::io::write_png_u8(&c2.join("frame_05.png"), &lumetric::Image::new(100, 80, 7u8)).expect("write");
     let out = lumetric(&["decode", s(&c2), "--out", s(&out_dir)]);
-    assert_clean_failure(&out, &["frame_05.png", "100x80", "320x256"], &out_dir);
+    assert_clean_failure_in(&out, &["frame_05.png", "100x80", "320x256"], &out_dir);
 
     // An unreadable file.
     let c3 = tmp.path().join("garbage");
     copy_dir(&cap, &c3);
     std::fs::write(c3.join("frame_03.png"), b"this is not a png").expect("write");
     let out = lumetric(&["decode", s(&c3), "--out", s(&out_dir)]);
-    assert_clean_failure(&out, &["frame_03.png", "not a PNG/BMP/TIFF image"], &out_dir);
+    assert_clean_failure_in(&out, &["frame_03.png", "not a PNG/BMP/TIFF image"], &out_dir);
 
     // A manifest with an unknown key.
     let c4 = tmp.path().join("key");
@@ -113,17 +99,17 @@ fn bad_input_gives_one_line_errors_and_no_output() {
     let text = std::fs::read_to_string(c4.join("capture.toml")).expect("read");
     std::fs::write(c4.join("capture.toml"), text.replace("version = 1", "version = 1\nexposure = 3")).expect("write");
     let out = lumetric(&["decode", s(&c4), "--out", s(&out_dir)]);
-    assert_clean_failure(&out, &["capture.toml", "unknown field `exposure`"], &out_dir);
+    assert_clean_failure_in(&out, &["capture.toml", "unknown field `exposure`"], &out_dir);
 
     // An empty folder.
     let c5 = tmp.path().join("empty");
     std::fs::create_dir_all(&c5).expect("mkdir");
     let out = lumetric(&["decode", s(&c5), "--out", s(&out_dir)]);
-    assert_clean_failure(&out, &["empty", "no image files"], &out_dir);
+    assert_clean_failure_in(&out, &["empty", "no image files"], &out_dir);
 
     // A layout without the projector size.
     let out = lumetric(&["decode", s(&cap), "--layout", "opencv-graycode", "--out", s(&out_dir)]);
-    assert_clean_failure(&out, &["--projector"], &out_dir);
+    assert_clean_failure_in(&out, &["--projector"], &out_dir);
 }
 
 #[test]

@@ -1,21 +1,7 @@
 //! `lumetric decode --separate` and the `--separation` frames of `patterns` / `simulate`.
 
 mod support;
-use support::{lumetric, s};
-
-use std::path::Path;
-use std::process::Output;
-
-fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
-    assert!(!out.status.success(), "expected failure, got success");
-    let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "expected one error line, got: {err}");
-    for n in needles {
-        assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
-    }
-    assert!(!out_dir.exists() || std::fs::read_dir(out_dir).unwrap().next().is_none(), "outputs were written");
-}
+use support::{assert_clean_failure_in, lumetric, s};
 
 #[test]
 fn corner_capture_with_separation_frames_decodes_with_maps_masks_and_rules() {
@@ -73,7 +59,7 @@ fn separation_flags_are_checked_before_anything_is_written() {
     ] {
         let mut a = vec!["patterns", "--out", s(&pat)];
         a.extend(args);
-        assert_clean_failure(&lumetric(&a), &needles, &pat);
+        assert_clean_failure_in(&lumetric(&a), &needles, &pat);
     }
     let out = lumetric(&["patterns", "--projector", "64x32", "--separation", "checker", "--out", s(&pat)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -105,9 +91,9 @@ fn decode_separate_refuses_bad_numbers_and_other_codecs() {
     ] {
         let mut a = vec!["decode", s(&cap), "--out", s(&dec)];
         a.extend(args);
-        assert_clean_failure(&lumetric(&a), &needles, &dec);
+        assert_clean_failure_in(&lumetric(&a), &needles, &dec);
     }
     let out =
         lumetric(&["simulate", "--scene", "small", "--codec", "phase", "--separation", "stripes", "--out", s(&dec)]);
-    assert_clean_failure(&out, &["--separation applies to --codec gray"], &dec);
+    assert_clean_failure_in(&out, &["--separation applies to --codec gray"], &dec);
 }

@@ -26,8 +26,15 @@ pub fn json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).expect("json file")).expect("json")
 }
 
-/// One error line mentioning every needle, and nothing at `out_dir`.
+/// One error line mentioning every needle, and nothing at `out_dir` (not even the folder).
 pub fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
+    assert_clean_failure_in(out, needles, out_dir);
+    assert!(!out_dir.exists(), "{} was written", out_dir.display());
+}
+
+/// One error line mentioning every needle, and nothing in `out_dir`, which may
+/// exist beforehand (then it must still be empty).
+pub fn assert_clean_failure_in(out: &Output, needles: &[&str], out_dir: &Path) {
     assert!(!out.status.success(), "expected failure, got success");
     let err = String::from_utf8_lossy(&out.stderr);
     let lines: Vec<&str> = err.lines().collect();
@@ -35,7 +42,8 @@ pub fn assert_clean_failure(out: &Output, needles: &[&str], out_dir: &Path) {
     for n in needles {
         assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
     }
-    assert!(!out_dir.exists(), "{} was written", out_dir.display());
+    let written: Vec<_> = std::fs::read_dir(out_dir).map(|d| d.filter_map(Result::ok).collect()).unwrap_or_default();
+    assert!(written.is_empty(), "outputs were written: {written:?}");
 }
 
 /// Lit pixels decoded to the exact true column, from the files on disk.
