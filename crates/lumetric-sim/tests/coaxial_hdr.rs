@@ -6,10 +6,11 @@
 //! `cargo test --release -p lumetric-sim --test coaxial_hdr -- --nocapture`.
 //!
 //! The bars are NOT all met yet (see the asserts): at 400:1 the map
-//! decodes ≈ 0.906 of lit pixels against multi-exposure's ≈ 0.945 (with 24
-//! frames against 90); at 10⁴:1 with polarisers ≈ 0.889 (bar: 0.99). The
-//! losses are low-contrast bits at stripe edges (the 5 DN contrast threshold
-//! at σ = 5 noise) and saturated metal pixels along material edges.
+//! decodes ≈ 0.906 of lit pixels against multi-exposure's ≈ 0.935 like for like
+//! (with 24 frames against 90); at 10⁴:1 with polarisers ≈ 0.889 (bar: 0.99).
+//! The losses are low-contrast bits at stripe edges (the 5 DN contrast
+//! threshold at σ = 5 noise) and metal pixels along material edges saturated by
+//! the projector's blur (BENCHMARKS.md, "HDR and global light").
 
 use lumetric::photometry::weightmap::WeightMapOptions;
 use lumetric_sim::coaxial::{hdr_comparison, HdrComparison};
@@ -27,7 +28,7 @@ fn weight_map_at_400_to_1_with_a_third_of_the_frames_of_multi_exposure() {
     assert!(c.coverage_single < 0.6, "single exposure {}", c.coverage_single);
     assert!(c.coverage_weightmap > 0.9, "weight map {}", c.coverage_weightmap);
     assert!(c.coverage_weightmap > c.coverage_single + 0.35);
-    // The bar is coverage_weightmap ≥ coverage_multi; today it is ≈ 4 points short.
+    // The bar is coverage_weightmap ≥ coverage_multi; today it is ≈ 3 points short.
     assert!(
         c.coverage_weightmap > c.coverage_multi - 0.06,
         "weight map {} vs multi {}",
