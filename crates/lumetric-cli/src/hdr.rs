@@ -330,19 +330,3 @@ fn weightmap_cmd(args: &WeightmapArgs) -> Result<()> {
     );
     Ok(())
 }
-
-/// `--weights FILE` of `lumetric patterns`/`simulate`: reads the map for a projector
-/// of `size` and the response to project through.
-pub fn weights_for(
-    path: &Path,
-    size: (u32, u32),
-    gamma: Option<&Path>,
-    power: f64,
-) -> Result<(lumetric::Image<f32>, ProjectorGamma)> {
-    let w = weightmap::load_weights(path, size)?;
-    let g = match gamma {
-        Some(p) => ProjectorGamma::load(p)?,
-        None => ProjectorGamma::power(power)?,
-    };
-    Ok((w, g))
-}

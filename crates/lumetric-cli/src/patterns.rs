@@ -150,7 +150,41 @@ pub struct Shaping {
 }
 
 impl Shaping {
-    fn apply(&self, pattern: lumetric::Image<u8>) -> Result<lumetric::Image<u8>> {
+    /// Refuses `--lut` with `--weights` (checked before anything is made).
+    pub fn check_one(lut: Option<&Path>, weights: Option<&Path>) -> Result<()> {
+        if lut.is_some() && weights.is_some() {
+            bail!("--lut and --weights: give one (the weight map's projector response g already linearises the projector)");
+        }
+        Ok(())
+    }
+
+    /// Loads `--lut` or `--weights` (for a projector of `size`, projected through
+    /// `--projector-gamma`, else the power law `power`).
+    pub fn load(
+        lut: Option<&Path>,
+        weights: Option<&Path>,
+        size: (u32, u32),
+        projector_gamma: Option<&Path>,
+        power: f64,
+    ) -> Result<Self> {
+        use lumetric::photometry::weightmap::{load_weights, ProjectorGamma};
+        Self::check_one(lut, weights)?;
+        let lut = lut.map(Lut::load).transpose()?;
+        let weights = match weights {
+            Some(p) => {
+                let g = match projector_gamma {
+                    Some(g) => ProjectorGamma::load(g)?,
+                    None => ProjectorGamma::power(power)?,
+                };
+                Some((load_weights(p, size)?, g))
+            }
+            None => None,
+        };
+        Ok(Self { lut, weights })
+    }
+
+    /// `pattern` through the LUT or the weight map (unchanged without either).
+    pub fn apply(&self, pattern: lumetric::Image<u8>) -> Result<lumetric::Image<u8>> {
         Ok(match (&self.lut, &self.weights) {
             (Some(l), _) => l.apply(&pattern),
             (None, Some((w, g))) => lumetric::photometry::weightmap::apply_weights(&pattern, w, g)?,
@@ -228,15 +262,14 @@ fn prepare(args: &PatternsArgs, patterns: usize) -> Result<(Shaping, InputGuard)
         &[n, u64::from(w), u64::from(h)],
         Limit::CaptureBytes,
     )?;
-    let lut = args.lut.as_deref().map(Lut::load).transpose()?;
-    if lut.is_some() && args.weights.is_some() {
-        bail!("--lut and --weights: give one (the weight map's projector response g already linearises the projector)");
-    }
-    let weights = match &args.weights {
-        Some(p) => Some(crate::hdr::weights_for(p, args.projector, args.projector_gamma.as_deref(), args.gamma)?),
-        None => None,
-    };
-    Ok((Shaping { lut, weights }, guard))
+    let shaping = Shaping::load(
+        args.lut.as_deref(),
+        args.weights.as_deref(),
+        args.projector,
+        args.projector_gamma.as_deref(),
+        args.gamma,
+    )?;
+    Ok((shaping, guard))
 }
 
 /// Runs `lumetric patterns`.

@@ -137,11 +137,7 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             anyhow::bail!("--polarisers: must be a diffuse transmission in (0, 1], got {p}");
         }
     }
-    if args.lut.is_some() && args.weights.is_some() {
-        anyhow::bail!(
-            "--lut and --weights: give one (the weight map's projector response g already linearises the projector)"
-        );
-    }
+    crate::patterns::Shaping::check_one(args.lut.as_deref(), args.weights.as_deref())?;
     let inputs: Vec<&std::path::Path> =
         args.lut.iter().chain(&args.weights).chain(&args.projector_gamma).map(PathBuf::as_path).collect();
     let out = OutDir::new(&args.out, &inputs)?;
@@ -228,19 +224,16 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             (codec, m)
         }
     };
-    let lut = args.lut.as_deref().map(lumetric::photometry::Lut::load).transpose()?;
-    let weights = match &args.weights {
-        Some(p) => Some(crate::hdr::weights_for(p, (pw, ph), args.projector_gamma.as_deref(), rig.options().gamma)?),
-        None => None,
-    };
+    let shaping = crate::patterns::Shaping::load(
+        args.lut.as_deref(),
+        args.weights.as_deref(),
+        (pw, ph),
+        args.projector_gamma.as_deref(),
+        rig.options().gamma,
+    )?;
     let mut patterns = Vec::new();
     for k in manifest.kinds()? {
-        let p = codec.pattern(&k);
-        patterns.push(match (&lut, &weights) {
-            (Some(l), _) => l.apply(&p),
-            (None, Some((w, g))) => lumetric::photometry::weightmap::apply_weights(&p, w, g)?,
-            (None, None) => p,
-        });
+        patterns.push(shaping.apply(codec.pattern(&k))?);
     }
     // One set of frames per exposure (one set at the rig's own exposure without --exposures).
     let sets = match &args.exposures {

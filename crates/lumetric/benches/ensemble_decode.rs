@@ -8,38 +8,16 @@
 //! (0.7 projector px per camera px) with a fixed pseudo-random noise of a few
 //! grey levels, as in the `gray_decode` bench.
 
+mod common;
+
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use lumetric::codec::bitplane::BitPlaneCode;
 use lumetric::codec::ensemble::{EnsembleCode, MEMBER_NAMES};
 use lumetric::codec::Codec;
-use lumetric::frames::FrameStack;
-use lumetric::image::Image;
-
-fn synthetic_capture(codec: &dyn Codec) -> FrameStack {
-    let (w, h) = (1280usize, 1024usize);
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let frames = codec
-        .frames()
-        .iter()
-        .map(|k| {
-            let pat = codec.pattern(k);
-            Image::from_fn(w, h, |x, y| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                let px = ((x as f64 * 0.7 + 60.0) as usize).min(1023);
-                let py = ((y as f64 * 0.7 + 25.0) as usize).min(767);
-                let v = 20.0 + 0.8 * f64::from(pat[(px, py)]) + (state % 7) as f64;
-                v.min(255.0) as u8
-            })
-        })
-        .collect();
-    FrameStack::U8(frames)
-}
 
 fn bench(c: &mut Criterion) {
     let ensemble = EnsembleCode::new(1024, 768, &MEMBER_NAMES, 1).expect("valid");
-    let frames = synthetic_capture(&ensemble);
+    let frames = common::camera_view(ensemble.frames().iter().map(|k| ensemble.pattern(k)), 7);
     let kinds = ensemble.frames();
     let mut group = c.benchmark_group("ensemble_decode");
     group.throughput(Throughput::Elements(1280 * 1024));
@@ -50,7 +28,7 @@ fn bench(c: &mut Criterion) {
         BitPlaneCode::xor04(1024, 768).expect("valid"),
         BitPlaneCode::maxmin_gray(1024, 768).expect("valid"),
     ] {
-        let f = synthetic_capture(&codec);
+        let f = common::camera_view(codec.frames().iter().map(|k| codec.pattern(k)), 7);
         let k = codec.frames();
         group.bench_function(codec.name(), |b| b.iter(|| codec.decode(&f, &k).expect("decodes")));
     }

@@ -8,32 +8,12 @@
 //! `../shared/data/procam-graycode-kamino410/sample_data/capture_0` is present
 //! it is benchmarked too.
 
+mod common;
+
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use lumetric::codec::gray::GrayCode;
-use lumetric::codec::{Codec, FrameKind};
+use lumetric::codec::Codec;
 use lumetric::frames::FrameStack;
-use lumetric::image::Image;
-
-fn synthetic_capture(codec: &GrayCode, kinds: &[FrameKind]) -> FrameStack {
-    let (w, h) = (1280usize, 1024usize);
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let frames = kinds
-        .iter()
-        .map(|k| {
-            let pat = codec.pattern(k);
-            Image::from_fn(w, h, |x, y| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                let px = ((x as f64 * 0.7 + 60.0) as usize).min(1023);
-                let py = ((y as f64 * 0.7 + 25.0) as usize).min(767);
-                let v = 20.0 + 0.8 * f64::from(pat[(px, py)]) + (state % 7) as f64;
-                v.min(255.0) as u8
-            })
-        })
-        .collect();
-    FrameStack::U8(frames)
-}
 
 fn real_capture() -> Option<FrameStack> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -45,7 +25,7 @@ fn real_capture() -> Option<FrameStack> {
 fn bench(c: &mut Criterion) {
     let codec = GrayCode::new(1024, 768).expect("valid size");
     let kinds = GrayCode::opencv_layout(1024, 768);
-    let frames = synthetic_capture(&codec, &kinds);
+    let frames = common::camera_view(kinds.iter().map(|k| codec.pattern(k)), 7);
     let mut group = c.benchmark_group("gray_decode");
     group.throughput(Throughput::Elements(1280 * 1024));
     group.bench_function("fresh_output", |b| b.iter(|| codec.decode(&frames, &kinds).expect("decodes")));

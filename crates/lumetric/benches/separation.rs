@@ -7,34 +7,13 @@
 //! code of a 1024×768 projector seen through an affine map (0.7 projector px per
 //! camera px) with a little fixed pseudo-random noise.
 
+mod common;
+
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use lumetric::codec::classify::{decode_classified, RobustRules};
 use lumetric::codec::gray::GrayCode;
 use lumetric::codec::{render_pattern, Codec, FrameKind};
-use lumetric::frames::FrameStack;
-use lumetric::image::Image;
 use lumetric::photometry::separation::{separate, SeparationOptions, SeparationShape};
-
-fn capture(kinds: &[FrameKind]) -> FrameStack {
-    let (w, h) = (1280usize, 1024usize);
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    FrameStack::U8(
-        kinds
-            .iter()
-            .map(|k| {
-                let pat = render_pattern(k, 1024, 768);
-                Image::from_fn(w, h, |x, y| {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    let px = ((x as f64 * 0.7 + 60.0) as usize).min(1023);
-                    let py = ((y as f64 * 0.7 + 25.0) as usize).min(767);
-                    (20.0 + 0.8 * f64::from(pat[(px, py)]) + (state % 5) as f64).min(255.0) as u8
-                })
-            })
-            .collect(),
-    )
-}
 
 fn bench(c: &mut Criterion) {
     let codec = GrayCode::new(1024, 768).expect("codec");
@@ -46,7 +25,7 @@ fn bench(c: &mut Criterion) {
         shift,
         shifts: 8,
     }));
-    let frames = capture(&kinds);
+    let frames = common::camera_view(kinds.iter().map(|k| render_pattern(k, 1024, 768)), 5);
     let sep: Vec<usize> = (gray_len..kinds.len()).collect();
     let black = kinds.iter().position(|k| *k == FrameKind::Black);
     let mut g = c.benchmark_group("separation_1280x1024");

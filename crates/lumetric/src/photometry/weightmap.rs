@@ -748,25 +748,6 @@ pub fn build_weight_map_with<R: ProCam + ?Sized>(
     let n = map.target.len();
     let white = Image::new(pwu, phu, 255u8);
     let mut w = vec![1f32; pwu * phu];
-    let mapped: Vec<bool> = map.target.iter().map(|&t| t != UNMAPPED).collect();
-    let summarise = |iteration: u32, r: &Radiance, w: &[f32]| {
-        let (mut over, mut max) = (0usize, 0f64);
-        for (i, &m) in mapped.iter().enumerate() {
-            if m {
-                over += usize::from(r.over_default.get(i).copied().unwrap_or(false));
-                max = max.max(f64::from(r.value[i]));
-            }
-        }
-        let lo = w.iter().copied().fold(f32::INFINITY, f32::min);
-        let hi = w.iter().copied().fold(0f32, f32::max);
-        IterationReport {
-            iteration,
-            frames: r.frames,
-            over_exposed: over,
-            weight_range: [f64::from(lo), f64::from(hi)],
-            max_radiance: max,
-        }
-    };
     let shown = apply_weights(
         &white,
         &Image::from_vec(pwu, phu, w.clone()).unwrap_or_else(|_| Image::new(pwu, phu, 1.0)),
@@ -774,7 +755,7 @@ pub fn build_weight_map_with<R: ProCam + ?Sized>(
     )?;
     let mut p = capture_hdr(rig, &mut set_exposure, &shown, &options.exposures, n)?;
     let mut frames = p.frames;
-    let mut reports = vec![summarise(0, &p, &w)];
+    let mut reports = vec![summarise(map, 0, &p, &w)];
     let kernel = blur_kernel(options.blur_sigma_px)?;
     let floor = options.noise_floor as f32;
     let target = options.target as f32;
@@ -795,12 +776,33 @@ pub fn build_weight_map_with<R: ProCam + ?Sized>(
         frame_radiance(&frame, 1.0, rig.saturation_level(), &mut p.value, &mut p.saturated, None);
         p.over_default = p.saturated.clone();
         frames += 1;
-        let r = summarise(iteration, &p, &w);
+        let r = summarise(map, iteration, &p, &w);
         converged = r.over_exposed == 0;
         reports.push(r);
     }
     let weights = Image::from_vec(pwu, phu, w).unwrap_or_else(|_| Image::new(pwu, phu, 1.0));
     Ok(WeightMap { weights, iterations: reports, frames, converged })
+}
+
+/// A capture of the loop, summarised: over-exposed mapped pixels, the largest
+/// mapped radiance, and the range of the weights `w` it was taken under.
+fn summarise(map: &CoaxialMap, iteration: u32, r: &Radiance, w: &[f32]) -> IterationReport {
+    let (mut over, mut max) = (0usize, 0f64);
+    for (i, &t) in map.target.iter().enumerate() {
+        if t != UNMAPPED {
+            over += usize::from(r.over_default.get(i).copied().unwrap_or(false));
+            max = max.max(f64::from(r.value.get(i).copied().unwrap_or(0.0)));
+        }
+    }
+    let lo = w.iter().copied().fold(f32::INFINITY, f32::min);
+    let hi = w.iter().copied().fold(0f32, f32::max);
+    IterationReport {
+        iteration,
+        frames: r.frames,
+        over_exposed: over,
+        weight_range: [f64::from(lo), f64::from(hi)],
+        max_radiance: max,
+    }
 }
 
 /// One update of the loop: `W'[corr(p)] += (target / P[p]) · 1/count`, capped at
@@ -907,19 +909,8 @@ pub fn weight_map_step(
         None => r.value.iter().zip(&r.saturated).map(|(&v, &s)| s || v >= 1.0).collect(),
     };
     let mut w: Vec<f32> = previous.map_or_else(|| vec![1f32; pwu * phu], |p| p.as_slice().to_vec());
-    let mapped: Vec<bool> = map.target.iter().map(|&t| t != UNMAPPED).collect();
-    let over = mapped.iter().zip(&r.over_default).filter(|(&m, &o)| m && o).count();
-    let max = mapped.iter().zip(&r.value).filter(|(&m, _)| m).map(|(_, &v)| f64::from(v)).fold(0.0, f64::max);
-    let lo = w.iter().copied().fold(f32::INFINITY, f32::min);
-    let hi = w.iter().copied().fold(0f32, f32::max);
-    let report = IterationReport {
-        iteration: u32::from(previous.is_some()),
-        frames: frames.len(),
-        over_exposed: over,
-        weight_range: [f64::from(lo), f64::from(hi)],
-        max_radiance: max,
-    };
-    let converged = over == 0;
+    let report = summarise(map, u32::from(previous.is_some()), &r, &w);
+    let converged = report.over_exposed == 0;
     if !converged {
         let kernel = blur_kernel(options.blur_sigma_px)?;
         update_weights(&mut w, map, &r.value, &kernel, options.noise_floor as f32, options.target as f32);
