@@ -110,6 +110,7 @@ fn run() -> anyhow::Result<()> {
         limits.apply(setting)?;
     }
     lumetric::limits::set(limits);
+    lumetric::io::atomic::set_sync(outdir::sync_from_env()?);
     outdir::install_signal_cleanup();
     util::start(cli.json);
     util::install_progress_sink();

@@ -15,6 +15,11 @@
 //! through symlinks and `..`); an output that is an input, or a folder that
 //! holds an input file directly, is refused before anything is written.
 //!
+//! Files are not flushed to the device one by one unless `LUMETRIC_SYNC=1`
+//! ([`sync_from_env`]): the commit's renames already make a run's outputs appear
+//! whole or not at all to every reader; with `LUMETRIC_SYNC=1` every file is synced
+//! before the commit and the folders after it, so they also survive a power cut.
+//!
 //! On SIGINT, SIGTERM or SIGHUP, [`install_signal_cleanup`]'s handler removes the
 //! staging folders and pending temporary files and exits with status 130.
 
@@ -54,6 +59,28 @@ fn cleanup_and_exit() -> ! {
 pub fn install_signal_cleanup() {
     // A second installation (only in tests) is harmless to ignore.
     let _ = ctrlc::set_handler(|| cleanup_and_exit());
+}
+
+/// Whether outputs are flushed to the device (`fsync`): `LUMETRIC_SYNC=1` yes, unset,
+/// empty or `0` no.
+///
+/// # Errors
+/// Any other value, as one line naming the variable.
+pub fn sync_from_env() -> Result<bool> {
+    match std::env::var("LUMETRIC_SYNC") {
+        Err(std::env::VarError::NotPresent) => Ok(false),
+        Ok(v) if v.is_empty() || v == "0" => Ok(false),
+        Ok(v) if v == "1" => Ok(true),
+        Ok(v) => bail!("LUMETRIC_SYNC={v}: expected 1 (flush every output to the device) or 0"),
+        Err(std::env::VarError::NotUnicode(_)) => bail!("LUMETRIC_SYNC: not valid UTF-8, expected 1 or 0"),
+    }
+}
+
+/// Flushes folder `dir`'s entries (names added, renamed or removed) to the device.
+fn sync_dir(dir: &Path) -> Result<()> {
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("{}: cannot flush the folder to the device", dir.display()))
 }
 
 /// Resolves `p` as far as it exists (symlinks and `..`), then appends the rest lexically.
@@ -258,6 +285,9 @@ impl OutDir {
                     .with_context(|| format!("{}: cannot move into place", to.display()))?;
             }
             let _ = std::fs::remove_dir(&self.staging);
+            if lumetric::io::atomic::syncs() {
+                sync_dir(&self.target)?;
+            }
         } else {
             if let Some(parent) = self.target.parent() {
                 std::fs::create_dir_all(parent).with_context(|| format!("{}: cannot create", parent.display()))?;
@@ -266,6 +296,10 @@ impl OutDir {
             let _ = std::fs::remove_dir(&self.target);
             std::fs::rename(&self.staging, &self.target)
                 .with_context(|| format!("{}: cannot move the output into place", self.target.display()))?;
+            if lumetric::io::atomic::syncs() {
+                sync_dir(&self.target)?;
+                sync_dir(self.target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")))?;
+            }
         }
         list.retain(|p| p != &self.staging);
         self.committed = true;

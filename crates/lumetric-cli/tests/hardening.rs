@@ -321,3 +321,36 @@ fn command_line_errors_are_one_line_with_exit_2() {
     let o = lumetric(&["decode", "--help"]);
     assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).lines().count() > 5);
 }
+
+#[test]
+fn flushing_to_the_device_is_asked_by_lumetric_sync_and_changes_no_byte() {
+    let (tmp, cap) = small_capture();
+    let decode = |sync: Option<&str>, out: &Path| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_lumetric"));
+        c.env_remove("LUMETRIC_SYNC");
+        if let Some(v) = sync {
+            c.env("LUMETRIC_SYNC", v);
+        }
+        c.args(["decode", s(&cap), "--out", s(out)]).output().unwrap()
+    };
+    let out = tmp.path().join("out");
+    assert_refused(&decode(Some("yes"), &out), &["LUMETRIC_SYNC=yes: expected 1", "or 0"], &out);
+    // Unsynced (the default) and synced runs, into a new folder and over an old one, write
+    // the same maps byte for byte (the summary JSON differs only in its timings).
+    let plain = tmp.path().join("plain");
+    let o = decode(None, &plain);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for sync in ["1", "0", ""] {
+        for _ in 0..2 {
+            let o = decode(Some(sync), &out);
+            assert!(o.status.success(), "LUMETRIC_SYNC={sync}: {}", stderr(&o));
+            assert_eq!(names(&out), names(&plain), "LUMETRIC_SYNC={sync}");
+            for n in names(&plain).iter().filter(|n| n.ends_with(".tiff") || n.ends_with(".png")) {
+                let (a, b) = (std::fs::read(plain.join(n)).unwrap(), std::fs::read(out.join(n)).unwrap());
+                assert!(a == b, "LUMETRIC_SYNC={sync}: {n} differs");
+            }
+        }
+    }
+    let hidden: Vec<String> = names(tmp.path()).into_iter().filter(|n| n.starts_with('.')).collect();
+    assert!(hidden.is_empty(), "leftovers: {hidden:?}");
+}

@@ -548,22 +548,28 @@ fn window_fit(
     gate: f64,
 ) -> Option<WindowFit> {
     let (w, h) = pts.size();
+    let (x0, x1) = (cx.saturating_sub(r), (cx + r).min(w.checked_sub(1)?));
+    // The six distinct moments summed in scalars, rows as slices: the same sums, in the
+    // same order, as accumulating `d·dᵀ` matrices (bit for bit: `window_fit_by_matrices`
+    // in the tests), at a fraction of the cost; this loop is most of the normals' time.
     let mut n = 0usize;
-    let mut sum = nalgebra::Vector3::<f64>::zeros();
-    let mut cov = nalgebra::Matrix3::<f64>::zeros();
-    for yy in cy.saturating_sub(r)..=(cy + r).min(h.checked_sub(1)?) {
-        for xx in cx.saturating_sub(r)..=(cx + r).min(w.checked_sub(1)?) {
-            let p = pts[(xx, yy)];
-            if is_valid(&p) {
-                let d = nalgebra::Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])) - centre;
-                if d.z.abs() <= gate {
+    let [mut sx, mut sy, mut sz] = [0f64; 3];
+    let [mut xx, mut xy, mut xz, mut yy, mut yz, mut zz] = [0f64; 6];
+    for row_y in cy.saturating_sub(r)..=(cy + r).min(h.checked_sub(1)?) {
+        for p in &pts.row(row_y)[x0..=x1] {
+            if is_valid(p) {
+                let (dx, dy, dz) = (f64::from(p[0]) - centre.x, f64::from(p[1]) - centre.y, f64::from(p[2]) - centre.z);
+                if dz.abs() <= gate {
                     n += 1;
-                    sum += d;
-                    cov += d * d.transpose();
+                    (sx, sy, sz) = (sx + dx, sy + dy, sz + dz);
+                    (xx, xy, xz) = (xx + dx * dx, xy + dx * dy, xz + dx * dz);
+                    (yy, yz, zz) = (yy + dy * dy, yz + dy * dz, zz + dz * dz);
                 }
             }
         }
     }
+    let sum = nalgebra::Vector3::new(sx, sy, sz);
+    let mut cov = nalgebra::Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     if n < 3 {
         return None;
     }
@@ -924,6 +930,82 @@ mod tests {
     use crate::codec::Status;
     use crate::geom::Pose;
     use nalgebra::{Matrix3, Vector3};
+
+    /// [`window_fit`] as first written: `d·dᵀ` matrices accumulated point by point.
+    fn window_fit_by_matrices(
+        pts: &Image<[f32; 3]>,
+        (cx, cy): (usize, usize),
+        centre: &Vector3<f64>,
+        r: usize,
+        gate: f64,
+    ) -> Option<WindowFit> {
+        let (w, h) = pts.size();
+        let mut n = 0usize;
+        let mut sum = Vector3::<f64>::zeros();
+        let mut cov = Matrix3::<f64>::zeros();
+        for yy in cy.saturating_sub(r)..=(cy + r).min(h.checked_sub(1)?) {
+            for xx in cx.saturating_sub(r)..=(cx + r).min(w.checked_sub(1)?) {
+                let p = pts[(xx, yy)];
+                if is_valid(&p) {
+                    let d = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])) - centre;
+                    if d.z.abs() <= gate {
+                        n += 1;
+                        sum += d;
+                        cov += d * d.transpose();
+                    }
+                }
+            }
+        }
+        if n < 3 {
+            return None;
+        }
+        cov -= sum * sum.transpose() / n as f64;
+        let normal = least_spread_direction(&cov)?;
+        let residual = (normal.transpose() * cov * normal)[(0, 0)].max(0.0) / n as f64;
+        Some(WindowFit { normal, residual, count: n })
+    }
+
+    #[test]
+    fn window_fits_equal_the_matrix_oracle_bit_for_bit() {
+        // A staircase with noise, holes and a jump: every branch of the fit.
+        let (w, h) = (37, 29);
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let pts = Image::from_fn(w, h, |x, y| {
+            let z = 600.0 + 0.3 * (x / 3) as f64 + 0.1 * y as f64 + if x > 25 { 12.0 } else { 0.0 };
+            [x as f32 * 0.4, y as f32 * 0.4, (z + 0.05 * rnd()) as f32]
+        });
+        let mut holed = pts.clone();
+        for (i, p) in holed.as_mut_slice().iter_mut().enumerate() {
+            if i % 7 == 3 {
+                *p = [f32::NAN; 3];
+            }
+        }
+        let mut compared = 0;
+        for img in [&pts, &holed] {
+            for (x, y) in [(0, 0), (5, 5), (24, 14), (26, 14), (36, 28), (18, 0), (0, 20)] {
+                let p = img[(x, y)];
+                let c = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                for (r, gate) in [(2, 1.0), (4, 3.0), (8, 0.5), (8, 100.0)] {
+                    let (a, b) =
+                        (window_fit(img, (x, y), &c, r, gate), window_fit_by_matrices(img, (x, y), &c, r, gate));
+                    assert_eq!(a.is_some(), b.is_some(), "{x},{y} r {r}");
+                    if let (Some(a), Some(b)) = (a, b) {
+                        assert_eq!(a.count, b.count);
+                        assert_eq!(a.residual.to_bits(), b.residual.to_bits(), "{x},{y} r {r}");
+                        for k in 0..3 {
+                            assert_eq!(a.normal[k].to_bits(), b.normal[k].to_bits(), "{x},{y} r {r}");
+                        }
+                        compared += 1;
+                    }
+                }
+            }
+        }
+        assert!(compared > 40, "{compared}");
+    }
 
     /// The sort-based statistics [`mesh_stats`] replaced: every edge sorted globally.
     fn mesh_stats_sorted(mesh: &Mesh) -> MeshStats {

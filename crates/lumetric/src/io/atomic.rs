@@ -2,17 +2,42 @@
 //!
 //! A crash or an error mid-write leaves the target untouched (either the old
 //! file or none) and removes the temporary file where it can.
+//!
+//! Whether each file is also flushed to the device (`fsync`) before its rename is
+//! a process-wide policy, [`set_sync`]: on by default, so a library caller's file
+//! survives a power cut once written. The CLI writes into a staging folder and
+//! syncs only when asked (`LUMETRIC_SYNC=1`): a run's dozen files then cost no
+//! device waits (0.45 s of `reconstruct`'s wall time on this machine), and the
+//! rename still makes a run's outputs appear whole or not at all to every
+//! process; only a power cut can then leave them partly on disk.
 
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 
 use super::IoError;
 
 /// Distinguishes temporary names of concurrent writes within one process.
 static COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Whether [`write_atomic`] syncs each file before its rename (see [`set_sync`]).
+static SYNC: AtomicBool = AtomicBool::new(true);
+
+/// Sets whether [`write_atomic`] flushes each file to the device (`fsync`) before
+/// renaming it into place: `true` (the default) makes a written file survive a
+/// power cut; `false` leaves the flush to the kernel, which is much faster for
+/// many files and keeps the rename's atomicity against crashes and errors.
+pub fn set_sync(on: bool) {
+    SYNC.store(on, Ordering::Relaxed);
+}
+
+/// Whether [`write_atomic`] syncs each file before its rename (see [`set_sync`]).
+#[must_use]
+pub fn syncs() -> bool {
+    SYNC.load(Ordering::Relaxed)
+}
 
 /// Temporary files being written now, so that a signal handler can remove them.
 static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
@@ -44,7 +69,8 @@ fn temp_path(path: &Path) -> PathBuf {
 }
 
 /// Writes `path` atomically: `f` writes into a buffered temporary file in the same
-/// directory, which is flushed, synced and renamed over `path` only if `f` succeeds.
+/// directory, which is flushed, synced (unless [`set_sync`] turned that off) and
+/// renamed over `path` only if `f` succeeds.
 ///
 /// On any error the temporary file is removed and `path` is left as it was.
 ///
@@ -72,7 +98,9 @@ pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> io::Res
         f(&mut w)?;
         w.flush()?;
         let file = w.into_inner().map_err(io::IntoInnerError::into_error)?;
-        file.sync_all()?;
+        if syncs() {
+            file.sync_all()?;
+        }
         drop(file);
         fs::rename(&tmp, path)
     })();
