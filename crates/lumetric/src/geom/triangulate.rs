@@ -536,12 +536,13 @@ pub(super) fn triangulate_with(
 /// Multiplied by a column uncertainty it gives σ along the ray; [`crate::geom::mesh`]
 /// uses it so that the staircase of an integer column code is not taken for depth jumps.
 ///
-/// Computed from the triangulated point itself (written by hand: no crate does this):
-/// the camera ray through it (no second undistortion of the pixel) and the rate at
-/// which the projector column changes along that ray, `1 / |d column / d t|`, by a
-/// central difference through the projector's distortion. That is the old definition
-/// (two column triangulations half a column either side, kept as the test's oracle) to
-/// second order: within 1e-4 of it on distorted pinhole and telecentric rigs.
+/// Computed at the triangulated point (written by hand: no crate does this): the rate
+/// at which the projector column changes along the pixel's camera ray there,
+/// `1 / |d column / d t|`, by a central difference through the projector's distortion.
+/// That is the first definition (two column triangulations half a column either side,
+/// kept as the test's oracle) to second order, without its two Newton solves: within
+/// 1e-4 of it on distorted pinhole and telecentric rigs. The pixel's own ray is used,
+/// at the decoded column (a midpoint-method point lies beside both).
 #[must_use]
 pub fn column_step_mm(points: &PointMap, corr: &Correspondence, rig: &Rig) -> Image<f32> {
     let (w, h) = points.points.size();
@@ -562,7 +563,8 @@ pub fn column_step_mm(points: &PointMap, corr: &Correspondence, rig: &Rig) -> Im
                 continue;
             }
             let p = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-            if let Some(step) = column_step_at(rig, &p) {
+            let ray = rig.camera.ray(x as f64, y as f64);
+            if let Some(step) = ray.and_then(|ray| column_step_at(rig, &ray, &p, f64::from(c))) {
                 *o = step as f32;
             }
         }
@@ -570,29 +572,28 @@ pub fn column_step_mm(points: &PointMap, corr: &Correspondence, rig: &Rig) -> Im
     out
 }
 
-/// The camera ray through camera-frame point `p`: from the centre (pinhole), or
-/// parallel to the axis through `p`'s x and y (telecentric).
+/// mm along camera ray `ray` per projector column at decoded column `c`, starting from
+/// the ray's point nearest `p` (see [`column_step_mm`]).
 #[inline]
-fn camera_ray_through(rig: &Rig, p: &Vector3<f64>) -> Option<Ray> {
-    match rig.camera.projection {
-        Projection::Pinhole => {
-            let n = p.norm();
-            (n > 0.0 && n.is_finite()).then(|| Ray { origin: Vector3::zeros(), dir: p / n })
-        }
-        Projection::Telecentric => Some(Ray { origin: Vector3::new(p.x, p.y, 0.0), dir: Vector3::z() }),
-    }
-}
-
-/// mm along the camera ray through `p` per projector column at `p` (see [`column_step_mm`]).
-#[inline]
-fn column_step_at(rig: &Rig, p: &Vector3<f64>) -> Option<f64> {
-    let ray = camera_ray_through(rig, p)?;
+fn column_step_at(rig: &Rig, ray: &Ray, p: &Vector3<f64>, c: f64) -> Option<f64> {
+    // The column and its rate along the ray at `t`, by a central difference: a step of
+    // 1e-4 of the range moves the column by a small fraction of a column on any real
+    // rig, so the difference's error is far below f32's precision.
+    let column_and_rate = |t: f64| -> Option<(f64, f64)> {
+        let dt = 1e-4 * t.abs().max(1.0);
+        let (lo, hi) = (projector_x(rig, &ray.at(t - dt))?, projector_x(rig, &ray.at(t + dt))?);
+        Some((0.5 * (lo + hi), (hi - lo) / (2.0 * dt)))
+    };
     let t = (p - ray.origin).dot(&ray.dir);
-    // A step of 1e-4 of the range moves the column by a small fraction of a column
-    // on any real rig: the central difference's error is far below f32's precision.
-    let dt = 1e-4 * t.abs().max(1.0);
-    let rate = (projector_x(rig, &ray.at(t + dt))? - projector_x(rig, &ray.at(t - dt))?) / (2.0 * dt);
-    let step = 1.0 / rate.abs();
+    // A midpoint-method point lies off the decoded column by up to a column or so: one
+    // Newton step takes it onto the column, where the first definition measured the
+    // step (it changes by ~2 % per column on kamino410's rig).
+    let (at_p, rate) = column_and_rate(t)?;
+    let t = t + (c - at_p) / rate;
+    if !(t > 0.0 && t.is_finite()) {
+        return None;
+    }
+    let step = 1.0 / column_and_rate(t)?.1.abs();
     step.is_finite().then_some(step)
 }
 
@@ -944,11 +945,16 @@ mod tests {
             let rig = Rig { projector, ..small_rig(distorted) };
             let (corr, _) = render(&rig, tilted_plane);
             assert!(corr.valid_count() > 1000, "{projection:?}");
-            for method in [Method::Column, Method::Midpoint] {
-                let opts = TriangulateOptions { method, ..TriangulateOptions::default() };
+            // Projector rows 4 px off: the rays miss each other, and the midpoints lie off
+            // the decoded columns (the column step must still be measured on the column).
+            let mut off_rows = corr.clone();
+            off_rows.proj_y.as_mut().unwrap().as_mut_slice().iter_mut().for_each(|v| *v += 4.0);
+            for (method, corr) in [(Method::Column, &corr), (Method::Midpoint, &corr), (Method::Midpoint, &off_rows)] {
+                let opts =
+                    TriangulateOptions { method, max_ray_gap_mm: f64::INFINITY, ..TriangulateOptions::default() };
                 let map = triangulate(&corr, &rig, &opts).unwrap();
                 let (got, want) =
-                    (column_step_mm(&map, &corr, &rig), column_step_by_two_triangulations(&map, &corr, &rig));
+                    (column_step_mm(&map, corr, &rig), column_step_by_two_triangulations(&map, corr, &rig));
                 let mut n = 0;
                 for (g, w) in got.as_slice().iter().zip(want.as_slice()) {
                     assert_eq!(g.is_nan(), w.is_nan(), "{projection:?} {distorted} {method:?}");
