@@ -61,7 +61,7 @@ fn parse_squares(s: &str) -> Result<(usize, usize), String> {
 }
 
 /// The flags that describe the board, shared by every calibration that finds one.
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct BoardFlags {
     /// The board: a chessboard's inner corners COLSxROWS (OpenCV's patternSize), e.g. 9x7, or
     /// `charuco` for a ChArUco board (then --squares, --marker and --dictionary describe it).
@@ -383,14 +383,14 @@ pub fn rig(args: &RigArgs) -> Result<()> {
         let reproj_cam: Vec<Option<[f64; 2]>> =
             object[i].iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
         let path = out.join(format!("view_{i:02}_{}.png", v.name));
-        draw_view(&path, &v.white, &procam.corners[i], origin_index(&procam.labels[i]), &reproj_cam)?;
+        draw_view(&path, &v.white, &procam.corners[i], origin_index(&procam.labels[i]), &reproj_cam, RIG_CAPTION)?;
     }
     for (k, (name, frame)) in camera_only.iter().enumerate() {
         let i = views.len() + k;
         let reproj_cam: Vec<Option<[f64; 2]>> =
             object[i].iter().map(|o| project(&cal.camera, &cal.camera_from_board[i], o)).collect();
         let path = out.join(format!("view_{i:02}_{name}.png"));
-        draw_view(&path, frame, &procam.corners[i], origin_index(&procam.labels[i]), &reproj_cam)?;
+        draw_view(&path, frame, &procam.corners[i], origin_index(&procam.labels[i]), &reproj_cam, RIG_CAPTION)?;
     }
     let mut corners_json = json!({
         "board": board_json(&board),
@@ -571,18 +571,19 @@ fn rig_paragraph(r: &serde_json::Value) -> String {
 /// squares) on the grey frame; corner 0, the board origin, is yellow.
 /// The index of the labelled origin among a view's corners: label `[0, 0]`,
 /// or for a part of a board the smallest label (row, then column).
-fn origin_index(labels: &[[usize; 2]]) -> usize {
+pub(crate) fn origin_index(labels: &[[usize; 2]]) -> usize {
     (0..labels.len()).min_by_key(|&i| (labels[i][1], labels[i][0])).unwrap_or(0)
 }
 
 /// Draws the detected corners (green, the labelled origin `origin` yellow)
 /// and the reprojected points (red boxes) over the frame.
-fn draw_view(
+pub(crate) fn draw_view(
     path: &Path,
     frame: &Frame,
     detected: &[[f64; 2]],
     origin: usize,
     reprojected: &[Option<[f64; 2]>],
+    caption: &str,
 ) -> Result<()> {
     let img = frame.to_f32();
     let (w, h) = img.size();
@@ -618,9 +619,13 @@ fn draw_view(
     }
     let legend =
         [([0, 255, 0], "detected corner +"), ([255, 255, 0], "origin corner +"), ([255, 0, 0], "reprojected, box")];
-    lumetric::io::preview::write_captioned_png(path, w, h, &rgb, "board corners: detected and reprojected", &legend)?;
+    let shown = if reprojected.is_empty() { &legend[..2] } else { &legend[..] };
+    lumetric::io::preview::write_captioned_png(path, w, h, &rgb, caption, shown)?;
     Ok(())
 }
+
+/// The caption of the per-view PNGs of `calibrate rig` and `calibrate camera`.
+const RIG_CAPTION: &str = "board corners: detected and reprojected";
 
 /// Runs `lumetric calibrate camera`.
 pub fn camera(args: &CameraArgs) -> Result<()> {
@@ -669,7 +674,14 @@ pub fn camera(args: &CameraArgs) -> Result<()> {
         let reproj: Vec<Option<[f64; 2]>> =
             views[i].object.iter().map(|o| project(&cal.camera, &cal.poses[i], o)).collect();
         let stem = f.file_stem().map_or_else(|| format!("{i}"), |s| s.to_string_lossy().into_owned());
-        draw_view(&out.join(format!("view_{i:02}_{stem}.png")), frame, &c.corners, origin_index(&c.labels), &reproj)?;
+        draw_view(
+            &out.join(format!("view_{i:02}_{stem}.png")),
+            frame,
+            &c.corners,
+            origin_index(&c.labels),
+            &reproj,
+            RIG_CAPTION,
+        )?;
     }
     let mut fs = FileStorage::new("camera");
     let k = cal.camera.k_matrix();

@@ -19,6 +19,7 @@ mod reconstruct;
 mod reconstruct_stereo;
 mod report;
 mod scan;
+mod scan_calibration;
 mod simulate;
 mod util;
 // Codes that survive global light (issue 11).
@@ -231,6 +232,8 @@ pub const USER_UNIT: &[(&str, &str)] = &[
     ("calibrate camera", "marker"),
     ("calibrate stereo", "square"),
     ("calibrate stereo", "marker"),
+    ("scan", "square"),
+    ("scan", "marker"),
 ];
 
 #[cfg(test)]

@@ -31,6 +31,9 @@ pub enum VirtualScene {
     Small,
     /// A concave corner with inter-reflections; 320x256 camera, 256x192 projector.
     Corner,
+    /// With --calibration (its default): the printed board of --board at one pose after
+    /// another before the calibration rig (1280x1024 camera, 1024x768 projector).
+    Board,
 }
 
 /// Options of `lumetric scan`.
@@ -42,9 +45,10 @@ pub struct ScanArgs {
     /// Scan the simulator's virtual rig instead of devices (no hardware).
     #[arg(long = "virtual")]
     pub virtual_rig: bool,
-    /// With --virtual: the scene.
-    #[arg(long, value_enum, default_value = "demo", requires = "virtual_rig")]
-    pub scene: VirtualScene,
+    /// With --virtual: the scene (default demo; with --calibration, board: the other
+    /// scenes show no board, so every pose is refused).
+    #[arg(long, value_enum, requires = "virtual_rig")]
+    pub scene: Option<VirtualScene>,
     /// With --virtual: the noise seed.
     #[arg(long, default_value_t = 1, requires = "virtual_rig")]
     pub seed: u64,
@@ -140,13 +144,41 @@ pub struct ScanArgs {
     /// The rig calibration for --reconstruct (from `lumetric calibrate rig`).
     #[arg(long)]
     pub rig: Option<PathBuf>,
+    /// Calibration walk: per pose a preview with the board's corners (DIR/preview.png),
+    /// accept (y), reject (n) or finish (q) on stdin; each accepted pose is scanned with the
+    /// Gray code into DIR/poses/pose_NN, then `calibrate rig` writes DIR/calibration.
+    #[arg(long, requires = "board", conflicts_with_all = ["patterns", "lut", "exposures", "decode", "reconstruct", "rig", "members", "steps", "ladder", "period_px", "inverse"])]
+    pub calibration: bool,
+    /// With --calibration: stop after this many accepted poses (default 10; q finishes earlier).
+    #[arg(long, requires = "calibration")]
+    pub poses: Option<usize>,
+    /// With --calibration: accept every pose whose board is found (for scripts).
+    #[arg(long, requires = "calibration")]
+    pub accept_all: bool,
+    /// With --calibration: refuse a pose whose board (the outline of its detected corners)
+    /// covers less than this fraction of the camera image.
+    #[arg(long, default_value_t = 0.02)]
+    pub min_cover_fraction: f64,
+    /// With --calibration: also refine the distortion term k3 (held at 0 by default).
+    #[arg(long, requires = "calibration")]
+    pub free_k3: bool,
+    /// With --calibration: the board (as `calibrate rig`'s flags).
+    #[command(flatten)]
+    pub board: Option<crate::calib_rig::BoardFlags>,
 }
 
 /// A folder the scan uses: given, or made beside `--out` (then removed when dropped:
 /// the patterns made by the `patterns` command's code, the command camera's scratch).
-struct ScanFolder {
-    path: PathBuf,
+pub(crate) struct ScanFolder {
+    pub(crate) path: PathBuf,
     made: bool,
+}
+
+impl ScanFolder {
+    /// A folder the scan makes (removed when dropped).
+    pub(crate) fn made(path: PathBuf) -> Self {
+        Self { path, made: true }
+    }
 }
 
 impl Drop for ScanFolder {
@@ -157,7 +189,7 @@ impl Drop for ScanFolder {
     }
 }
 
-fn pattern_folder(args: &ScanArgs, projector: (u32, u32), top: &Path) -> Result<ScanFolder> {
+pub(crate) fn pattern_folder(args: &ScanArgs, projector: (u32, u32), top: &Path) -> Result<ScanFolder> {
     if let Some(p) = &args.patterns {
         return Ok(ScanFolder { path: p.clone(), made: false });
     }
@@ -197,10 +229,11 @@ fn pattern_folder(args: &ScanArgs, projector: (u32, u32), top: &Path) -> Result<
     Ok(folder)
 }
 
-fn virtual_rig(args: &ScanArgs) -> Result<lumetric_sim::VirtualRig> {
+pub(crate) fn virtual_rig(args: &ScanArgs) -> Result<lumetric_sim::VirtualRig> {
     let opts = lumetric_sim::SimOptions { seed: args.seed, ..lumetric_sim::SimOptions::default() };
     opts.validate()?;
-    Ok(match args.scene {
+    Ok(match args.scene.unwrap_or(VirtualScene::Demo) {
+        VirtualScene::Board => bail!("--scene board: the board is for --calibration (add it, or pick another --scene)"),
         VirtualScene::Demo => lumetric_sim::scenes::demo_rig_with(opts)?,
         VirtualScene::Small => lumetric_sim::scenes::small_demo_rig_with(opts)?,
         VirtualScene::Corner => {
@@ -216,7 +249,7 @@ fn virtual_rig(args: &ScanArgs) -> Result<lumetric_sim::VirtualRig> {
 }
 
 /// Applies --exposure-us, --gain-db and --pixel-format to a camera that takes them.
-fn configure(camera: &mut dyn Camera, args: &ScanArgs) -> Result<()> {
+pub(crate) fn configure(camera: &mut dyn Camera, args: &ScanArgs) -> Result<()> {
     if let Some(us) = args.exposure_us {
         crate::util::positive("--exposure-us", us)?;
         camera.set_exposure_us(us).context("--exposure-us")?;
@@ -240,7 +273,7 @@ fn configure(camera: &mut dyn Camera, args: &ScanArgs) -> Result<()> {
     Ok(())
 }
 
-fn open_projector(args: &ScanArgs) -> Result<Box<dyn Projector>> {
+pub(crate) fn open_projector(args: &ScanArgs) -> Result<Box<dyn Projector>> {
     let settle = Duration::from_millis(args.settle_ms.unwrap_or(100));
     let Some(display) = &args.display else {
         bail!("scan needs a projector: --display N (a monitor from `lumetric devices`) or --virtual")
@@ -263,7 +296,7 @@ fn open_projector(args: &ScanArgs) -> Result<Box<dyn Projector>> {
     }
 }
 
-fn open_camera(args: &ScanArgs, scratch: &Path) -> Result<Box<dyn Camera>> {
+pub(crate) fn open_camera(args: &ScanArgs, scratch: &Path) -> Result<Box<dyn Camera>> {
     if let Some(cmd) = &args.camera_command {
         let timeout = Duration::from_millis(args.camera_timeout_ms.unwrap_or(30_000).max(1));
         let c = lumetric_live::command::CommandCamera::new(cmd, scratch, &args.camera_ext, timeout)?;
@@ -321,12 +354,18 @@ fn parse_sub<T: clap::Args + clap::FromArgMatches>(argv: &[&str]) -> Result<T> {
     Ok(Wrap::<T>::try_parse_from(argv).map_err(|e| anyhow::anyhow!("internal: {}", e.to_string().trim()))?.a)
 }
 
-fn read_json(path: &Path) -> serde_json::Value {
+pub(crate) fn read_json(path: &Path) -> serde_json::Value {
     std::fs::read_to_string(path).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or(serde_json::Value::Null)
 }
 
 /// Runs `lumetric scan`.
 pub fn run(args: &ScanArgs) -> Result<()> {
+    if args.calibration {
+        return crate::scan_calibration::run(args);
+    }
+    if args.board.is_some() {
+        bail!("--board describes the calibration board: add --calibration (or leave out --board and --square)");
+    }
     if let Some(e) = &args.exposures {
         lumetric::photometry::fusion::check_exposures("--exposures", e)?;
     }

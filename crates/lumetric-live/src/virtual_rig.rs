@@ -55,7 +55,36 @@ pub fn virtual_pair(rig: VirtualRig, settle: Duration) -> (VirtualProjector, Vir
     )
 }
 
+/// A handle on the scene the virtual pair looks at: swaps the simulated rig between
+/// captures (e.g. the board at its next pose for `lumetric scan --virtual --calibration`).
+pub struct VirtualStage {
+    shared: Rc<RefCell<Shared>>,
+}
+
+impl VirtualStage {
+    /// Puts `rig` in front of the pair: the next frame renders its scene. Its camera and
+    /// projector must be the sizes of the pair's.
+    pub fn set_rig(&self, rig: VirtualRig) -> Result<(), LiveError> {
+        let mut s = self.shared.borrow_mut();
+        let (old, new) = ((s.rig.camera_size(), s.rig.projector_size()), (rig.camera_size(), rig.projector_size()));
+        if old != new {
+            return Err(LiveError::Device(format!(
+                "virtual rig: camera {}x{} and projector {}x{}, the pair is camera {}x{} and projector {}x{}",
+                new.0 .0, new.0 .1, new.1 .0, new.1 .1, old.0 .0, old.0 .1, old.1 .0, old.1 .1
+            )));
+        }
+        s.rig = rig;
+        Ok(())
+    }
+}
+
 impl VirtualCamera {
+    /// The handle that swaps the scene in front of the pair.
+    #[must_use]
+    pub fn stage(&self) -> VirtualStage {
+        VirtualStage { shared: Rc::clone(&self.shared) }
+    }
+
     /// The simulator's ground truth of the scene (for tests and `--virtual` reports).
     #[must_use]
     pub fn ground_truth(&self) -> lumetric_sim::GroundTruth {

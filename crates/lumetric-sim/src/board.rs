@@ -608,6 +608,27 @@ fn board_albedo(spec: BoardSpec, camera: CameraModel, camera_from_board: Pose) -
     Albedo::Function(Arc::new(f))
 }
 
+/// The virtual rig `(camera, projector, projector_from_camera)` looking at the board
+/// of `spec` at `camera_from_board` (the scene [`render_board_view`] renders): show it
+/// any pattern, e.g. from `lumetric scan --virtual --calibration`.
+///
+/// Errors: an ill-formed spec or device model.
+pub fn board_rig(
+    spec: &BoardSpec,
+    camera: &CameraModel,
+    projector: &CameraModel,
+    projector_from_camera: &Pose,
+    camera_from_board: &Pose,
+    opts: &SimOptions,
+) -> Result<VirtualRig, SimError> {
+    spec.validate()?;
+    let plane =
+        Plane { point: camera_from_board.translation, normal: camera_from_board.transform_vector(&-Vector3::z()) };
+    let material = Material::with_albedo(board_albedo(*spec, *camera, *camera_from_board));
+    let scene = Scene::new().with(Shape::Plane(plane), material)?;
+    VirtualRig::new(scene, *camera, *projector, *projector_from_camera, opts.clone())
+}
+
 /// Renders a chessboard view: the board of `spec` at `camera_from_board` on
 /// the rig `(camera, projector, projector_from_camera)`, one frame per
 /// pattern of `codec` (in [`Codec::frames`] order: white, black, then the
@@ -635,11 +656,7 @@ pub fn render_board_view(
             ),
         });
     }
-    let plane =
-        Plane { point: camera_from_board.translation, normal: camera_from_board.transform_vector(&-Vector3::z()) };
-    let material = Material::with_albedo(board_albedo(*spec, *camera, *camera_from_board));
-    let scene = Scene::new().with(Shape::Plane(plane), material)?;
-    let mut rig = VirtualRig::new(scene, *camera, *projector, *projector_from_camera, opts.clone())?;
+    let mut rig = board_rig(spec, camera, projector, projector_from_camera, camera_from_board, opts)?;
     let kinds = codec.frames();
     let device = |e: lumetric::hw::HwError| SimError::Device { device: "camera", reason: e.to_string() };
     let mut frames = Vec::with_capacity(kinds.len());
