@@ -100,7 +100,7 @@ fn command_line() -> clap::Command {
         }
         c.mut_subcommands(allow_negative)
     }
-    allow_negative(Cli::command())
+    allow_negative(Cli::command()).mut_subcommand("scan", scan::optional_board)
 }
 
 fn run() -> anyhow::Result<()> {

@@ -167,6 +167,15 @@ pub struct ScanArgs {
     pub board: Option<crate::calib_rig::BoardFlags>,
 }
 
+/// `scan`'s board flags (`calibrate rig`'s, flattened as an `Option`) are needed only
+/// with `--calibration`: clap keeps a flattened group's required flags required even
+/// when the group is optional, so `--board` and `--square` become optional here and
+/// require each other (`--calibration` requires `--board`).
+pub fn optional_board(c: clap::Command) -> clap::Command {
+    c.mut_arg("board", |a| a.required(false).requires("square"))
+        .mut_arg("square", |a| a.required(false).requires("board"))
+}
+
 /// A folder the scan uses: given, or made beside `--out` (then removed when dropped:
 /// the patterns made by the `patterns` command's code, the command camera's scratch).
 pub(crate) struct ScanFolder {

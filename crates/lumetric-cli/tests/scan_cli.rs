@@ -232,3 +232,250 @@ fn scan_without_devices_says_what_is_missing() {
         assert!(notes.iter().any(|n| n.starts_with("v4l2: no V4L2 devices")), "{notes:?}");
     }
 }
+
+/// `lumetric ARGS` with `input` on its standard input.
+fn lumetric_with_stdin(args: &[&str], input: &str) -> std::process::Output {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lumetric"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    child.stdin.take().expect("stdin").write_all(input.as_bytes()).expect("stdin written");
+    child.wait_with_output().expect("the binary ends")
+}
+
+/// The virtual calibration walk's board poses, as `scan --calibration --poses K` offers them
+/// (`2K + 5` draws from `--seed`, the default 1), with the true rig.
+fn calibration_walk(
+    poses: usize,
+) -> (
+    lumetric_sim::board::BoardSpec,
+    lumetric::geom::camera::CameraModel,
+    lumetric::geom::camera::CameraModel,
+    lumetric::geom::camera::Pose,
+    Vec<lumetric::geom::camera::Pose>,
+) {
+    let spec = lumetric_sim::board::BoardSpec::default();
+    let (camera, projector, pfc) = lumetric_sim::board::calib_rig_models();
+    let walk = lumetric_sim::board::board_poses_for(&spec, &camera, &projector, &pfc, 2 * poses + 5, 1);
+    (spec, camera, projector, pfc, walk)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+#[test]
+fn virtual_calibration_walk_recovers_the_true_rig() {
+    let tmp = tempfile::tempdir().unwrap();
+    let top = tmp.path().join("cal");
+    let k = 6;
+    let kk = k.to_string();
+    let out = lumetric(&[
+        "--json",
+        "scan",
+        "--virtual",
+        "--calibration",
+        "--accept-all",
+        "--poses",
+        &kk,
+        "--board",
+        "9x7",
+        "--square",
+        "12",
+        "--out",
+        s(&top),
+    ]);
+    ok(&out);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("--json summary");
+    assert_eq!(summary, json(&top.join("calibration_scan.json")), "--json prints the summary the command writes");
+    assert_eq!(summary["poses_accepted"], k);
+    // Every pose folder is a capture `decode` and `calibrate rig` read: the Gray code with its manifest.
+    for i in 0..k {
+        let pose = top.join(format!("poses/pose_{i:02}"));
+        let m = std::fs::read_to_string(pose.join("capture.toml")).unwrap();
+        assert!(m.contains("name = \"gray\"") && m.contains("kind = \"white\""), "{m}");
+        assert!(pose.join("frame_41.png").is_file() && pose.join("scan.json").is_file());
+    }
+    let (spec, camera, projector, pfc, walk) = calibration_walk(k);
+    let truth = lumetric::geom::rig::Rig::load(&top.join("truth_rig.toml")).unwrap();
+    assert_eq!((truth.camera.fx, truth.projector.fx), (camera.fx, projector.fx));
+    let cal = top.join("calibration");
+    let rig = lumetric::geom::rig::Rig::load(&cal.join("rig.toml")).unwrap();
+    let report = json(&cal.join("report.json"));
+    assert_eq!(summary["report"], report);
+    // The detected corners against the simulator's truth: the noise the RMS must match.
+    let corners = json(&cal.join("corners.json"));
+    let (mut ss, mut n) = (0.0, 0usize);
+    for (i, v) in corners["views"].as_array().unwrap().iter().enumerate() {
+        let (tc, _) = lumetric_sim::board::truth_corners(&spec, &camera, &projector, &pfc, &walk[i]);
+        let got = v["camera_px"].as_array().unwrap();
+        assert_eq!(got.len(), 63, "view {i}");
+        for (g, t) in got.iter().zip(&tc) {
+            let (x, y) = (g[0].as_f64().unwrap(), g[1].as_f64().unwrap());
+            ss += (x - t[0]).powi(2) + (y - t[1]).powi(2);
+            n += 1;
+        }
+    }
+    let corner_err = (ss / n as f64).sqrt();
+    let (c, p) = (&rig.camera, &rig.projector);
+    let truth_baseline = pfc.inverse().translation.norm();
+    let baseline = rig.baseline_mm();
+    let rot_err = rig.projector_from_camera.compose(&pfc.inverse()).rotation_angle().to_degrees();
+    let cam_rms = report["camera_rms_px"].as_f64().unwrap();
+    let stereo_rms = report["stereo_rms_px"].as_f64().unwrap();
+    println!(
+        "scan --virtual --calibration, {k} poses: camera fx {:.2} fy {:.2} cx {:.2} cy {:.2} (true {:.2} {:.2} {:.2} {:.2}); \
+         projector fx {:.2} fy {:.2} cx {:.2} cy {:.2} (true {:.2} {:.2} {:.2} {:.2}); baseline {baseline:.3} mm (true \
+         {truth_baseline:.3}), rotation error {rot_err:.4}°; RMS camera {cam_rms:.4} px, projector {:.4} px, stereo \
+         {stereo_rms:.4} px; detected corners vs truth {corner_err:.4} px RMS",
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        p.fx,
+        p.fy,
+        p.cx,
+        p.cy,
+        projector.fx,
+        projector.fy,
+        projector.cx,
+        projector.cy,
+        report["projector_rms_px"].as_f64().unwrap()
+    );
+    // calibrate rig's tolerances on the virtual rig (lumetric-sim's calib_e2e).
+    assert!(rel(c.fx, camera.fx) < 0.002 && rel(c.fy, camera.fy) < 0.002, "camera focal lengths");
+    assert!((c.cx - camera.cx).abs() < 1.0 && (c.cy - camera.cy).abs() < 1.0, "camera principal point");
+    assert!(rel(p.fx, projector.fx) < 0.005 && rel(p.fy, projector.fy) < 0.005, "projector focal lengths");
+    assert!(rel(baseline, truth_baseline) < 0.005, "baseline {baseline} mm, true {truth_baseline} mm");
+    assert!(rot_err < 0.1, "rotation error {rot_err}°");
+    let ratio = cam_rms / corner_err;
+    assert!((1.0 / 1.5..=1.5).contains(&ratio), "camera RMS / corner noise = {ratio}");
+    assert!(stereo_rms < 0.2, "stereo RMS {stereo_rms} px");
+    assert!(cal.join("view_00_pose_00.png").is_file() && top.join("preview.png").is_file());
+}
+
+/// The pose folders a calibration walk saved.
+fn saved_poses(top: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(top.join("poses"))
+        .map(|d| d.filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn rejected_poses_are_not_saved_and_too_few_poses_say_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let top = tmp.path().join("cal");
+    let args =
+        ["scan", "--virtual", "--calibration", "--poses", "3", "--board", "9x7", "--square", "12", "--out", s(&top)];
+    // Accept the first pose, reject the second, accept the third, then finish.
+    let out = lumetric_with_stdin(&args, "y\nn\nmaybe\ny\nq\n");
+    assert!(!out.status.success(), "two poses cannot calibrate");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pose 2: rejected; not saved"), "{err}");
+    assert!(err.contains("\"maybe\": answer y, n or q"), "{err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("2 poses accepted (0 refused, 1 rejected, finished by the user), calibrate rig needs at least 3"),
+        "{err}"
+    );
+    assert_eq!(saved_poses(&top), ["pose_00", "pose_01"]);
+    assert!(!top.join("calibration").exists());
+    // The second saved pose is the board's third pose: its white frame shows that board.
+    let (spec, camera, projector, pfc, walk) = calibration_walk(3);
+    let white = lumetric::io::read_frame(&top.join("poses/pose_01/frame_00.png")).unwrap();
+    let found = lumetric::calib::chessboard::detect_chessboard(&white, spec.inner).unwrap();
+    let off = |pose: &lumetric::geom::camera::Pose| {
+        let (tc, _) = lumetric_sim::board::truth_corners(&spec, &camera, &projector, &pfc, pose);
+        found.iter().zip(&tc).map(|(g, t)| (g[0] - t[0]).hypot(g[1] - t[1])).fold(0.0f64, f64::max)
+    };
+    assert!(off(&walk[2]) < 0.5, "pose_01 is the third pose: {} px", off(&walk[2]));
+    assert!(off(&walk[1]) > 5.0, "the rejected pose was not saved");
+}
+
+#[test]
+fn poses_without_a_board_or_too_small_are_refused_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The small demo scene has no board: every pose is refused, none saved.
+    let top = tmp.path().join("none");
+    let out = lumetric(&[
+        "scan",
+        "--virtual",
+        "--scene",
+        "small",
+        "--calibration",
+        "--accept-all",
+        "--poses",
+        "3",
+        "--board",
+        "9x7",
+        "--square",
+        "12",
+        "--out",
+        s(&top),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let refusals: Vec<&str> = err.lines().filter(|l| l.contains(": refused, ")).collect();
+    assert_eq!(refusals.len(), 11, "2·3 + 5 poses offered: {err}");
+    for (i, l) in refusals.iter().enumerate() {
+        assert!(l.starts_with(&format!("pose {}: refused, no board found in the camera image", i + 1)), "{l}");
+        assert!(l.ends_with(&format!("not saved (preview in {})", top.join("preview.png").display())), "{l}");
+    }
+    assert!(err.lines().last().unwrap_or_default().contains("0 poses accepted (11 refused, 0 rejected)"), "{err}");
+    assert!(saved_poses(&top).is_empty());
+    assert!(top.join("preview.png").is_file(), "the preview shows what the camera sees");
+    // The board in view, but asked to cover half the image.
+    let top = tmp.path().join("small");
+    let args = [
+        "scan",
+        "--virtual",
+        "--calibration",
+        "--accept-all",
+        "--poses",
+        "3",
+        "--board",
+        "9x7",
+        "--square",
+        "12",
+        "--min-cover-fraction",
+        "0.5",
+        "--out",
+        s(&top),
+    ];
+    let out = lumetric(&args);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let first = err.lines().next().unwrap_or_default();
+    assert!(first.starts_with("pose 1: refused, the board covers "), "{err}");
+    assert!(first.contains("% of the image, less than --min-cover-fraction 0.5"), "{err}");
+    assert!(saved_poses(&top).is_empty());
+    // Flags checked before anything runs.
+    for (bad, needle) in [
+        (vec!["--board", "9x7", "--square", "12", "--poses", "2"], "--poses 2: calibrate rig needs at least 3"),
+        (
+            vec!["--board", "9x7", "--square", "12", "--codec", "phase"],
+            "--codec: --calibration scans each pose with the Gray code",
+        ),
+        (vec!["--board", "9x7", "--square", "-1"], "--square -1"),
+    ] {
+        let out_dir = tmp.path().join("bad");
+        let mut a = vec!["scan", "--virtual", "--calibration", "--out", s(&out_dir)];
+        a.extend(bad);
+        let o = lumetric(&a);
+        assert!(!o.status.success());
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+        assert!(e.contains(needle), "{e:?} should mention {needle:?}");
+    }
+}
