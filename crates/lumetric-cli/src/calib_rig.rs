@@ -585,6 +585,22 @@ pub(crate) fn draw_view(
     reprojected: &[Option<[f64; 2]>],
     caption: &str,
 ) -> Result<()> {
+    let (w, h, rgb) = mark_view(frame, detected, origin, reprojected);
+    let legend =
+        [([0, 255, 0], "detected corner +"), ([255, 255, 0], "origin corner +"), ([255, 0, 0], "reprojected, box")];
+    let shown = if reprojected.is_empty() { &legend[..2] } else { &legend[..] };
+    lumetric::io::preview::write_captioned_png(path, w, h, &rgb, caption, shown)?;
+    Ok(())
+}
+
+/// The frame as RGB (`(width, height, 3 bytes a pixel)`) with the detected corners
+/// (green, the labelled origin `origin` yellow) and the reprojected points (red boxes).
+pub(crate) fn mark_view(
+    frame: &Frame,
+    detected: &[[f64; 2]],
+    origin: usize,
+    reprojected: &[Option<[f64; 2]>],
+) -> (usize, usize, Vec<u8>) {
     let img = frame.to_f32();
     let (w, h) = img.size();
     let max = img.as_slice().iter().copied().fold(1.0f32, f32::max);
@@ -617,11 +633,7 @@ pub(crate) fn draw_view(
             put(x + box_, y + d, [255, 0, 0]);
         }
     }
-    let legend =
-        [([0, 255, 0], "detected corner +"), ([255, 255, 0], "origin corner +"), ([255, 0, 0], "reprojected, box")];
-    let shown = if reprojected.is_empty() { &legend[..2] } else { &legend[..] };
-    lumetric::io::preview::write_captioned_png(path, w, h, &rgb, caption, shown)?;
-    Ok(())
+    (w, h, rgb)
 }
 
 /// The caption of the per-view PNGs of `calibrate rig` and `calibrate camera`.

@@ -77,7 +77,7 @@ enum Command {
     #[command(subcommand)]
     Hdr(hdr::HdrCommand),
     /// Project every pattern on a projector, capture each frame, write a capture folder (--virtual: the simulator).
-    Scan(scan::ScanArgs),
+    Scan(Box<scan::ScanArgs>),
     /// List the displays and cameras found (and the backends not compiled in).
     Devices(devices::DevicesArgs),
 }

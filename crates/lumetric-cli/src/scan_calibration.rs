@@ -26,11 +26,14 @@ use lumetric::geom::camera::{CameraModel, Pose};
 use lumetric::hw::ProCam;
 use lumetric::image::Image;
 use lumetric_live::virtual_rig::VirtualStage;
-use lumetric_live::{Camera, LiveRig, Projector};
+use lumetric_live::{Camera, LiveRig, PreviewKey, Projector};
+
+/// How long the live preview waits for a key before it grabs the board again.
+const LIVE_PREVIEW_WAIT: Duration = Duration::from_millis(50);
 use lumetric_sim::board::BoardSpec;
 use serde_json::json;
 
-use crate::calib_rig::{draw_view, origin_index, BoardArgs, ProjectorCaptureArgs, RigArgs};
+use crate::calib_rig::{draw_view, mark_view, origin_index, BoardArgs, ProjectorCaptureArgs, RigArgs};
 use crate::outdir::OutDir;
 use crate::scan::{ScanArgs, VirtualScene};
 
@@ -94,16 +97,19 @@ pub fn hull_fraction(points: &[[f64; 2]], w: usize, h: usize) -> f64 {
 enum Stage {
     /// Real devices: the user moves the board.
     Live,
-    /// The calibration rig with the board at these poses.
-    Board {
-        stage: VirtualStage,
-        spec: BoardSpec,
-        models: (CameraModel, CameraModel, Pose),
-        poses: Vec<Pose>,
-        opts: lumetric_sim::SimOptions,
-    },
+    /// The calibration rig with the board at one pose after another.
+    Board(Box<BoardWalk>),
     /// A built-in scene without a board, shown this many more times.
     Scene { left: usize },
+}
+
+/// The virtual calibration rig's board poses.
+struct BoardWalk {
+    stage: VirtualStage,
+    spec: BoardSpec,
+    models: (CameraModel, CameraModel, Pose),
+    poses: Vec<Pose>,
+    opts: lumetric_sim::SimOptions,
 }
 
 impl Stage {
@@ -111,7 +117,8 @@ impl Stage {
     fn next_pose(&mut self, k: usize) -> Result<bool> {
         match self {
             Stage::Live => Ok(true),
-            Stage::Board { stage, spec, models, poses, opts } => {
+            Stage::Board(walk) => {
+                let BoardWalk { stage, spec, models, poses, opts } = walk.as_ref();
                 let Some(pose) = poses.get(k) else { return Ok(false) };
                 let opts = lumetric_sim::SimOptions { seed: opts.seed.wrapping_add(k as u64), ..opts.clone() };
                 let rig = lumetric_sim::board::board_rig(spec, &models.0, &models.1, &models.2, pose, &opts)?;
@@ -159,7 +166,8 @@ fn virtual_devices(args: &ScanArgs, board: &Board, attempts: usize) -> Result<De
     let rig = lumetric_sim::board::board_rig(&spec, &camera, &projector, &pfc, first, &opts)?;
     let truth = lumetric_sim::eval::true_rig(&rig);
     let (p, c) = lumetric_live::virtual_rig::virtual_pair(rig, settle);
-    let stage = Stage::Board { stage: c.stage(), spec, models: (camera, projector, pfc), poses, opts };
+    let stage =
+        Stage::Board(Box::new(BoardWalk { stage: c.stage(), spec, models: (camera, projector, pfc), poses, opts }));
     Ok((Box::new(p), Box::new(c), stage, Some(truth)))
 }
 
@@ -252,7 +260,32 @@ pub fn run(args: &ScanArgs) -> Result<()> {
     while accepted.len() < wanted && stage.next_pose(k)? {
         let n = k + 1;
         k += 1;
-        let shot = preview(&mut rig, &board, args.min_cover_fraction, &preview_path)?;
+        // A live preview in the projector's preview window until a key (with a window),
+        // else one preview per pose.
+        let (shot, key) = loop {
+            let shot = preview(&mut rig, &board, args.min_cover_fraction, &preview_path)?;
+            let (corners, origin) =
+                shot.found.as_ref().map_or((&[][..], 0), |c| (&c.corners[..], origin_index(&c.labels)));
+            let (w, h, rgb) = mark_view(&shot.frame, corners, origin, &[]);
+            if !rig.projector.show_preview(&rgb, w, h)? || args.accept_all {
+                break (shot, None);
+            }
+            if let Some(k) = rig.projector.take_key(LIVE_PREVIEW_WAIT)? {
+                break (shot, Some(k));
+            }
+        };
+        match key {
+            Some(PreviewKey::Finish) => {
+                finished_by_user = true;
+                break;
+            }
+            Some(PreviewKey::Reject) => {
+                eprintln!("pose {n}: rejected; not saved");
+                rejected += 1;
+                continue;
+            }
+            _ => {}
+        }
         let corners = match shot.found {
             Err(why) => {
                 eprintln!("pose {n}: refused, {why}; not saved (preview in {})", preview_path.display());
@@ -268,7 +301,11 @@ pub fn run(args: &ScanArgs) -> Result<()> {
             100.0 * hull_fraction(&corners.corners, w, h),
             preview_path.display()
         );
-        let answer = if args.accept_all { Answer::Accept } else { ask(&mut input, n)? };
+        let answer = match key {
+            Some(_) => Answer::Accept,
+            None if args.accept_all => Answer::Accept,
+            None => ask(&mut input, n)?,
+        };
         match answer {
             Answer::Reject => {
                 eprintln!("pose {n}: rejected; not saved");

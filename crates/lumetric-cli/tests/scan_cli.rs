@@ -1,5 +1,7 @@
 //! `lumetric scan --virtual`: the live scan loop against the simulator, end to end.
 
+#[path = "../../lumetric-live/tests/common/mod.rs"]
+mod live;
 mod support;
 
 use std::path::Path;
@@ -478,4 +480,74 @@ fn poses_without_a_board_or_too_small_are_refused_in_one_line() {
         assert_eq!(e.trim_end().lines().count(), 1, "{e}");
         assert!(e.contains(needle), "{e:?} should mention {needle:?}");
     }
+}
+
+#[test]
+fn keys_in_the_preview_window_accept_reject_and_finish() {
+    let missing: Vec<&str> = ["Xvfb", "xwd", "xdotool"].into_iter().filter(|t| !live::have(t)).collect();
+    if !missing.is_empty() {
+        println!("skipped: {} not installed (run scripts/setup_live.sh)", missing.join(", "));
+        return;
+    }
+    // A debug projector window of 320x240 at the screen's corner, the preview window beside it.
+    let x = live::start_xvfb(1024, 768);
+    let tmp = tempfile::tempdir().unwrap();
+    // The camera: a command that copies a photograph of the board (the calibration rig's camera).
+    let spec = lumetric_sim::board::BoardSpec::default();
+    let (camera, _, _) = lumetric_sim::board::calib_rig_models();
+    let pose = lumetric_sim::board::board_poses(1, 3)[0];
+    let lit = lumetric_sim::SimOptions { ambient: 1.0, ..lumetric_sim::SimOptions::default() };
+    let photo = lumetric_sim::board::render_camera_view(&spec, &camera, &pose, &lit).unwrap();
+    let board_png = tmp.path().join("board.png");
+    lumetric::io::write_frame_png(&board_png, &photo).unwrap();
+    let cmd = format!("cp {} {{path}}", s(&board_png));
+    let top = tmp.path().join("cal");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_lumetric"))
+        .env("DISPLAY", &x.display)
+        .args(["scan", "--display", "0", "--windowed", "--projector-px", "320x240", "--settle-ms", "0"])
+        .args(["--camera-command", &cmd])
+        .args(["--calibration", "--poses", "3", "--board", "9x7", "--square", "12", "--out", s(&top)])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    // Once the preview window is up: Space (accept pose 1), R (reject pose 2), Escape (finish at pose 3).
+    let xdotool = |args: &[&str]| {
+        std::process::Command::new("xdotool").env("DISPLAY", &x.display).args(args).output().expect("xdotool runs")
+    };
+    let t0 = std::time::Instant::now();
+    let mut found = String::new();
+    while t0.elapsed() < std::time::Duration::from_secs(20) && found.is_empty() {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        let o = xdotool(&["search", "--name", "lumetric calibration preview"]);
+        found = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    }
+    assert!(!found.is_empty(), "no preview window appeared");
+    let id = found.lines().next().unwrap_or_default().to_string();
+    let o = xdotool(&["windowfocus", "--sync", &id]);
+    assert!(o.status.success(), "xdotool windowfocus: {}", String::from_utf8_lossy(&o.stderr));
+    for key in ["space", "r", "Escape"] {
+        let o = xdotool(&["key", key]);
+        assert!(o.status.success(), "xdotool key {key}: {}", String::from_utf8_lossy(&o.stderr));
+        std::thread::sleep(std::time::Duration::from_millis(300));
+    }
+    let out = child.wait_with_output().expect("the scan ends");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "one pose cannot calibrate: {err}");
+    assert!(err.contains("pose 2: rejected; not saved"), "{err}");
+    assert!(
+        err.lines()
+            .last()
+            .unwrap_or_default()
+            .contains("1 poses accepted (0 refused, 1 rejected, finished by the user)"),
+        "{err}"
+    );
+    assert_eq!(saved_poses(&top), ["pose_00"]);
+    let pose0 = top.join("poses/pose_00");
+    // The Gray code of a 320x240 projector: white, black, 9 column and 8 row bits with inverses.
+    let m = std::fs::read_to_string(pose0.join("capture.toml")).unwrap();
+    assert_eq!(m.matches("[[frame]]").count(), 36, "{m}");
+    assert!(pose0.join("frame_35.png").is_file() && !pose0.join("frame_36.png").exists());
+    assert_eq!(lumetric::io::read_frame(&pose0.join("frame_00.png")).unwrap().size(), (1280, 1024));
 }

@@ -197,6 +197,17 @@ pub struct Grabbed {
     pub timestamp_ns: u64,
 }
 
+/// A key the operator pressed in a window of the projector during a calibration walk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PreviewKey {
+    /// Space or Enter: keep this pose.
+    Accept,
+    /// Backspace or R: drop it and try again.
+    Reject,
+    /// Escape or Q (or closing the preview window): stop and calibrate.
+    Finish,
+}
+
 /// A projector: shows one pattern at a time, pixel for pixel.
 pub trait Projector {
     /// `(width, height)` in pixels.
@@ -209,6 +220,19 @@ pub trait Projector {
     fn settle(&self) -> Duration;
     /// A one-line description (backend, display, mode).
     fn describe(&self) -> String;
+    /// Shows `rgb` (`width`×`height` pixels, 3 bytes each, row-major) in a preview window
+    /// for the operator, beside the projector's; `false` when this projector has none
+    /// (the default).
+    fn show_preview(&mut self, rgb: &[u8], width: usize, height: usize) -> Result<bool, LiveError> {
+        let _ = (rgb, width, height);
+        Ok(false)
+    }
+    /// The next key pressed in the projector's windows, waiting up to `wait`; `None`
+    /// when none was (always, by default).
+    fn take_key(&mut self, wait: Duration) -> Result<Option<PreviewKey>, LiveError> {
+        let _ = wait;
+        Ok(None)
+    }
 }
 
 /// A camera: takes one frame at a time.
@@ -275,6 +299,12 @@ impl<P: Projector + ?Sized> Projector for Box<P> {
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+    fn show_preview(&mut self, rgb: &[u8], width: usize, height: usize) -> Result<bool, LiveError> {
+        (**self).show_preview(rgb, width, height)
+    }
+    fn take_key(&mut self, wait: Duration) -> Result<Option<PreviewKey>, LiveError> {
+        (**self).take_key(wait)
     }
 }
 

@@ -13,6 +13,7 @@
 //! (a pattern scaled by the window system is no longer pixel-exact), unless
 //! [`WindowSpec::windowed`] asks for a plain window of the projector's size (debug).
 
+use std::collections::VecDeque;
 use std::num::NonZeroU32;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
@@ -20,17 +21,68 @@ use std::time::{Duration, Instant};
 use lumetric::image::Image;
 use winit::application::ApplicationHandler;
 use winit::dpi::{PhysicalPosition, PhysicalSize};
-use winit::event::WindowEvent;
+use winit::event::{ElementState, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::keyboard::{Key, NamedKey};
 use winit::monitor::MonitorHandle;
 use winit::platform::pump_events::{EventLoopExtPumpEvents, PumpStatus};
 use winit::window::{Fullscreen, Window, WindowId};
 
 use crate::devices::DisplayInfo;
-use crate::{LiveError, Projector};
+use crate::{LiveError, PreviewKey, Projector};
 
 /// How long `open` and `show` wait for the window system before giving up.
 const WAIT: Duration = Duration::from_secs(5);
+
+/// The preview window's largest side, px: a larger preview is shown shrunk by a whole factor.
+pub const PREVIEW_MAX_PX: usize = 960;
+
+/// The preview window's title (the keys it takes).
+pub const PREVIEW_TITLE: &str = "lumetric calibration preview: Space/Enter accept, Backspace/R reject, Esc finish";
+
+/// The operator's key for a key pressed in a window: Space/Enter accept, Backspace/R
+/// reject, Escape/Q finish; `None` for any other.
+#[must_use]
+pub fn preview_key(key: &Key) -> Option<PreviewKey> {
+    match key {
+        Key::Named(NamedKey::Space | NamedKey::Enter) => Some(PreviewKey::Accept),
+        Key::Named(NamedKey::Backspace) => Some(PreviewKey::Reject),
+        Key::Named(NamedKey::Escape) => Some(PreviewKey::Finish),
+        Key::Character(c) => match c.to_lowercase().as_str() {
+            " " => Some(PreviewKey::Accept),
+            "r" => Some(PreviewKey::Reject),
+            "q" => Some(PreviewKey::Finish),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+/// `rgb` (`w`×`h`, 3 bytes a pixel) as softbuffer's `0RGB` pixels, shrunk by the whole
+/// factor that brings its larger side to at most [`PREVIEW_MAX_PX`] (every factor-th
+/// pixel); returns the shown size.
+#[must_use]
+pub fn rgb_to_xrgb_fitted(rgb: &[u8], w: usize, h: usize, out: &mut Vec<u32>) -> (usize, usize) {
+    let f = w.max(h).div_ceil(PREVIEW_MAX_PX).max(1);
+    let (sw, sh) = (w.div_ceil(f), h.div_ceil(f));
+    out.clear();
+    for y in 0..sh {
+        for x in 0..sw {
+            let i = 3 * ((y * f) * w + x * f);
+            let px =
+                rgb.get(i..i + 3).map_or(0, |p| (u32::from(p[0]) << 16) | (u32::from(p[1]) << 8) | u32::from(p[2]));
+            out.push(px);
+        }
+    }
+    (sw, sh)
+}
+
+/// The operator's preview window (calibration walk).
+struct PreviewWindow {
+    window: Rc<Window>,
+    surface: softbuffer::Surface<Rc<Window>, Rc<Window>>,
+    size: (u32, u32),
+}
 
 /// Which monitor, at which size, how.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -73,6 +125,12 @@ struct App {
     presented: u64,
     error: Option<String>,
     list_only: bool,
+    preview: Option<PreviewWindow>,
+    preview_frame: Vec<u32>,
+    preview_size: (u32, u32),
+    preview_requested: u64,
+    preview_presented: u64,
+    keys: VecDeque<PreviewKey>,
 }
 
 fn info(index: usize, m: &MonitorHandle) -> DisplayInfo {
@@ -171,7 +229,67 @@ impl App {
     }
 }
 
+impl App {
+    /// Opens (or, at another size, reopens) the preview window.
+    fn create_preview(&mut self, el: &ActiveEventLoop) -> Result<(), String> {
+        let (w, h) = self.preview_size;
+        if self.preview.as_ref().is_some_and(|p| p.size == (w, h)) {
+            return Ok(());
+        }
+        // Away from the projector's image (its read-back must see only the pattern): on
+        // another monitor where there is one, else beside the projector window.
+        let projector_monitor = self.window.as_ref().and_then(|w| w.current_monitor());
+        let other = el.available_monitors().find(|m| Some(m) != projector_monitor.as_ref());
+        let at = match (other, &self.window) {
+            (Some(m), _) => m.position(),
+            (None, Some(win)) => {
+                let p = win.outer_position().unwrap_or_default();
+                PhysicalPosition::new(p.x.saturating_add(i32::try_from(self.spec.size.0).unwrap_or(i32::MAX)), p.y)
+            }
+            (None, None) => PhysicalPosition::new(0, 0),
+        };
+        let attrs = Window::default_attributes()
+            .with_title(PREVIEW_TITLE)
+            .with_inner_size(PhysicalSize::new(w, h))
+            .with_position(at)
+            .with_resizable(false);
+        let window = Rc::new(el.create_window(attrs).map_err(|e| format!("cannot open the preview window: {e}"))?);
+        let context = softbuffer::Context::new(Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
+        let mut surface =
+            softbuffer::Surface::new(&context, Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
+        let (nw, nh) = (NonZeroU32::new(w).ok_or("zero width")?, NonZeroU32::new(h).ok_or("zero height")?);
+        surface.resize(nw, nh).map_err(|e| format!("softbuffer: {e}"))?;
+        window.request_redraw();
+        self.preview = Some(PreviewWindow { window, surface, size: (w, h) });
+        Ok(())
+    }
+
+    fn draw_preview(&mut self) -> Result<(), String> {
+        let Some(p) = self.preview.as_mut() else { return Ok(()) };
+        let mut buffer = p.surface.buffer_mut().map_err(|e| format!("softbuffer: {e}"))?;
+        if buffer.len() == self.preview_frame.len() {
+            buffer.copy_from_slice(&self.preview_frame);
+        }
+        buffer.present().map_err(|e| format!("softbuffer: {e}"))?;
+        self.preview_presented = self.preview_requested;
+        Ok(())
+    }
+}
+
 impl ApplicationHandler for App {
+    fn about_to_wait(&mut self, el: &ActiveEventLoop) {
+        if self.preview_requested > self.preview_presented && self.error.is_none() {
+            match self.create_preview(el) {
+                Ok(()) => {
+                    if let Some(p) = &self.preview {
+                        p.window.request_redraw();
+                    }
+                }
+                Err(e) => self.error = Some(e),
+            }
+        }
+    }
+
     fn resumed(&mut self, el: &ActiveEventLoop) {
         if self.list_only {
             self.monitors = el.available_monitors().enumerate().map(|(i, m)| info(i, &m)).collect();
@@ -184,8 +302,23 @@ impl ApplicationHandler for App {
         }
     }
 
-    fn window_event(&mut self, _el: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+    fn window_event(&mut self, _el: &ActiveEventLoop, id: WindowId, event: WindowEvent) {
+        let is_preview = self.preview.as_ref().is_some_and(|p| p.window.id() == id);
         match event {
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed && !event.repeat => {
+                if let Some(k) = preview_key(&event.logical_key) {
+                    self.keys.push_back(k);
+                }
+            }
+            WindowEvent::RedrawRequested if is_preview => {
+                if let Err(e) = self.draw_preview() {
+                    self.error = Some(e);
+                }
+            }
+            WindowEvent::CloseRequested if is_preview => {
+                self.preview = None;
+                self.keys.push_back(PreviewKey::Finish);
+            }
             WindowEvent::RedrawRequested => match self.draw() {
                 Ok(()) => self.presented = self.requested,
                 Err(e) => self.error = Some(e),
@@ -250,6 +383,12 @@ fn empty_app(spec: WindowSpec) -> App {
         presented: 0,
         error: None,
         list_only: false,
+        preview: None,
+        preview_frame: Vec::new(),
+        preview_size: (0, 0),
+        preview_requested: 0,
+        preview_presented: 0,
+        keys: VecDeque::new(),
     }
 }
 
@@ -338,9 +477,80 @@ impl Projector for WindowProjector {
         self.app.spec.settle
     }
 
+    fn show_preview(&mut self, rgb: &[u8], width: usize, height: usize) -> Result<bool, LiveError> {
+        let mut frame = std::mem::take(&mut self.app.preview_frame);
+        let (w, h) = rgb_to_xrgb_fitted(rgb, width, height, &mut frame);
+        self.app.preview_frame = frame;
+        self.app.preview_size = (u32::try_from(w).unwrap_or(1).max(1), u32::try_from(h).unwrap_or(1).max(1));
+        self.app.preview_requested += 1;
+        if let Some(p) = &self.app.preview {
+            p.window.request_redraw();
+        }
+        let want = self.app.preview_requested;
+        self.pump_until(move |a| a.preview_presented >= want, "the preview window")?;
+        Ok(true)
+    }
+
+    fn take_key(&mut self, wait: Duration) -> Result<Option<PreviewKey>, LiveError> {
+        let start = Instant::now();
+        loop {
+            if let Some(e) = self.app.error.take() {
+                return Err(LiveError::Device(e));
+            }
+            if let Some(k) = self.app.keys.pop_front() {
+                return Ok(Some(k));
+            }
+            if start.elapsed() >= wait {
+                return Ok(None);
+            }
+            if let PumpStatus::Exit(code) =
+                self.event_loop.pump_app_events(Some(Duration::from_millis(5)), &mut self.app)
+            {
+                return Err(LiveError::Device(format!("the projector window's event loop ended ({code})")));
+            }
+        }
+    }
+
     fn describe(&self) -> String {
         let (w, h) = self.app.spec.size;
         let how = if self.app.spec.windowed { "debug window" } else { "full screen" };
         format!("projector window {w}x{h} ({how}) on monitor {}", self.app.monitor_name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{preview_key, rgb_to_xrgb_fitted, PREVIEW_MAX_PX};
+    use crate::PreviewKey;
+    use winit::keyboard::{Key, NamedKey};
+
+    #[test]
+    fn keys_map_to_the_operators_answers() {
+        assert_eq!(preview_key(&Key::Named(NamedKey::Space)), Some(PreviewKey::Accept));
+        assert_eq!(preview_key(&Key::Named(NamedKey::Enter)), Some(PreviewKey::Accept));
+        assert_eq!(preview_key(&Key::Named(NamedKey::Backspace)), Some(PreviewKey::Reject));
+        assert_eq!(preview_key(&Key::Character("R".into())), Some(PreviewKey::Reject));
+        assert_eq!(preview_key(&Key::Named(NamedKey::Escape)), Some(PreviewKey::Finish));
+        assert_eq!(preview_key(&Key::Character("q".into())), Some(PreviewKey::Finish));
+        assert_eq!(preview_key(&Key::Character("x".into())), None);
+        assert_eq!(preview_key(&Key::Named(NamedKey::Tab)), None);
+    }
+
+    #[test]
+    fn previews_shrink_by_a_whole_factor_to_fit() {
+        // 2000x10: factor 3 (2000/960 rounded up); pixel (x, y) of the shown image is (3x, 3y).
+        let (w, h) = (2000usize, 10usize);
+        let rgb: Vec<u8> = (0..w * h).flat_map(|i| [(i % 256) as u8, (i / 256 % 256) as u8, 7]).collect();
+        let mut out = Vec::new();
+        let (sw, sh) = rgb_to_xrgb_fitted(&rgb, w, h, &mut out);
+        assert_eq!((sw, sh), (667, 4));
+        assert!(sw <= PREVIEW_MAX_PX && out.len() == sw * sh);
+        for (y, x) in [(0, 0), (1, 5), (3, 666)] {
+            let i = (3 * y) * w + 3 * x;
+            assert_eq!(out[y * sw + x], ((i % 256) as u32) << 16 | ((i / 256 % 256) as u32) << 8 | 7);
+        }
+        // Small previews are shown as they are.
+        let (sw, sh) = rgb_to_xrgb_fitted(&[1, 2, 3, 4, 5, 6], 2, 1, &mut out);
+        assert_eq!((sw, sh, out.clone()), (2, 1, vec![0x010203, 0x040506]));
     }
 }
