@@ -267,6 +267,13 @@ fn calibration_walk(
     (spec, camera, projector, pfc, walk)
 }
 
+/// `scan --virtual --calibration` of the 9x7 board of 12 mm squares into `top`, then `extra`.
+fn walk_args<'a>(top: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["scan", "--virtual", "--calibration", "--board", "9x7", "--square", "12", "--out", s(top)];
+    a.extend_from_slice(extra);
+    a
+}
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
@@ -277,21 +284,9 @@ fn virtual_calibration_walk_recovers_the_true_rig() {
     let top = tmp.path().join("cal");
     let k = 6;
     let kk = k.to_string();
-    let out = lumetric(&[
-        "--json",
-        "scan",
-        "--virtual",
-        "--calibration",
-        "--accept-all",
-        "--poses",
-        &kk,
-        "--board",
-        "9x7",
-        "--square",
-        "12",
-        "--out",
-        s(&top),
-    ]);
+    let mut args = vec!["--json"];
+    args.extend(walk_args(&top, &["--accept-all", "--poses", &kk]));
+    let out = lumetric(&args);
     ok(&out);
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("--json summary");
     assert_eq!(summary, json(&top.join("calibration_scan.json")), "--json prints the summary the command writes");
@@ -378,8 +373,7 @@ fn saved_poses(top: &Path) -> Vec<String> {
 fn rejected_poses_are_not_saved_and_too_few_poses_say_so() {
     let tmp = tempfile::tempdir().unwrap();
     let top = tmp.path().join("cal");
-    let args =
-        ["scan", "--virtual", "--calibration", "--poses", "3", "--board", "9x7", "--square", "12", "--out", s(&top)];
+    let args = walk_args(&top, &["--poses", "3"]);
     // Accept the first pose, reject the second, accept the third, then finish.
     let out = lumetric_with_stdin(&args, "y\nn\nmaybe\ny\nq\n");
     assert!(!out.status.success(), "two poses cannot calibrate");
@@ -410,22 +404,7 @@ fn poses_without_a_board_or_too_small_are_refused_in_one_line() {
     let tmp = tempfile::tempdir().unwrap();
     // The small demo scene has no board: every pose is refused, none saved.
     let top = tmp.path().join("none");
-    let out = lumetric(&[
-        "scan",
-        "--virtual",
-        "--scene",
-        "small",
-        "--calibration",
-        "--accept-all",
-        "--poses",
-        "3",
-        "--board",
-        "9x7",
-        "--square",
-        "12",
-        "--out",
-        s(&top),
-    ]);
+    let out = lumetric(&walk_args(&top, &["--scene", "small", "--accept-all", "--poses", "3"]));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     let refusals: Vec<&str> = err.lines().filter(|l| l.contains(": refused, ")).collect();
@@ -439,23 +418,7 @@ fn poses_without_a_board_or_too_small_are_refused_in_one_line() {
     assert!(top.join("preview.png").is_file(), "the preview shows what the camera sees");
     // The board in view, but asked to cover half the image.
     let top = tmp.path().join("small");
-    let args = [
-        "scan",
-        "--virtual",
-        "--calibration",
-        "--accept-all",
-        "--poses",
-        "3",
-        "--board",
-        "9x7",
-        "--square",
-        "12",
-        "--min-cover-fraction",
-        "0.5",
-        "--out",
-        s(&top),
-    ];
-    let out = lumetric(&args);
+    let out = lumetric(&walk_args(&top, &["--accept-all", "--poses", "3", "--min-cover-fraction", "0.5"]));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     let first = err.lines().next().unwrap_or_default();

@@ -52,7 +52,8 @@ fn monotonic_ns() -> u64 {
 /// A V4L2 capture device streaming through mmap buffers.
 pub struct V4l2Camera {
     device: v4l::Device,
-    stream: v4l::io::mmap::Stream<'static>,
+    /// Always `Some` until dropped (see the `Drop` impl).
+    stream: Option<v4l::io::mmap::Stream<'static>>,
     name: String,
     format: V4l2Format,
     size: (u32, u32),
@@ -103,6 +104,7 @@ impl V4l2Camera {
         stream.set_timeout(timeout);
         let name = format!("V4L2 {} ({}, {})", caps.card, path.display(), String::from_utf8_lossy(&format.fourcc()));
         let stride = if got.stride > 0 { got.stride as usize } else { got.width as usize };
+        let stream = Some(stream);
         Ok(Self { device, stream, name, format, size: (got.width, got.height), stride, exposure, timeout })
     }
 
@@ -110,6 +112,33 @@ impl V4l2Camera {
     #[must_use]
     pub fn format(&self) -> V4l2Format {
         self.format
+    }
+}
+
+/// Stops `stream` with `stop`, then drops it; if stopping fails the stream is leaked
+/// instead (its buffers stay mapped until the process ends) and the error returned.
+/// `v4l`'s `Stream` panics in its own drop when stopping fails (other than ENODEV):
+/// stopping it here first keeps a failing driver from aborting the scan's cleanup.
+pub fn release_stream<S>(mut stream: S, stop: impl FnOnce(&mut S) -> std::io::Result<()>) -> std::io::Result<()> {
+    match stop(&mut stream) {
+        Ok(()) => {
+            drop(stream);
+            Ok(())
+        }
+        Err(e) => {
+            std::mem::forget(stream);
+            Err(e)
+        }
+    }
+}
+
+impl Drop for V4l2Camera {
+    fn drop(&mut self) {
+        if let Some(stream) = self.stream.take() {
+            if let Err(e) = release_stream(stream, v4l::io::traits::Stream::stop) {
+                eprintln!("warning: {}: stopping the stream failed ({e}); its buffers are left mapped", self.name);
+            }
+        }
     }
 }
 
@@ -153,7 +182,9 @@ impl Camera for V4l2Camera {
         let timeout_ms = u64::try_from(self.timeout.as_millis()).unwrap_or(u64::MAX);
         // At most the queued buffers plus one can predate the call.
         for _ in 0..=BUFFERS + 1 {
-            let (buf, meta) = self.stream.next().map_err(|e| match e.kind() {
+            let stream =
+                self.stream.as_mut().ok_or_else(|| LiveError::Device(format!("{}: stream closed", self.name)))?;
+            let (buf, meta) = stream.next().map_err(|e| match e.kind() {
                 std::io::ErrorKind::TimedOut => LiveError::Timeout { device: self.name.clone(), timeout_ms },
                 _ => LiveError::Device(format!("{}: VIDIOC_DQBUF: {e}", self.name)),
             })?;
@@ -174,5 +205,41 @@ impl Camera for V4l2Camera {
 
     fn describe(&self) -> String {
         self.name.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::release_stream;
+    use std::cell::Cell;
+    use std::rc::Rc;
+
+    /// A stream that, like v4l's, panics in its drop if it was not stopped.
+    struct Strict {
+        stopped: bool,
+        drops: Rc<Cell<u32>>,
+    }
+
+    impl Drop for Strict {
+        fn drop(&mut self) {
+            self.drops.set(self.drops.get() + 1);
+            assert!(self.stopped, "dropped while streaming");
+        }
+    }
+
+    #[test]
+    fn a_stream_that_fails_to_stop_is_leaked_not_dropped() {
+        let drops = Rc::new(Cell::new(0));
+        let ok = Strict { stopped: false, drops: Rc::clone(&drops) };
+        release_stream(ok, |s| {
+            s.stopped = true;
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(drops.get(), 1, "a stopped stream is dropped");
+        let failing = Strict { stopped: false, drops: Rc::clone(&drops) };
+        let e = release_stream(failing, |_| Err(std::io::Error::other("VIDIOC_STREAMOFF: EIO"))).unwrap_err();
+        assert!(e.to_string().contains("EIO"), "{e}");
+        assert_eq!(drops.get(), 1, "the failing stream was not dropped (its drop would panic)");
     }
 }

@@ -77,10 +77,28 @@ pub fn rgb_to_xrgb_fitted(rgb: &[u8], w: usize, h: usize, out: &mut Vec<u32>) ->
     (sw, sh)
 }
 
+/// A window's softbuffer surface.
+type WindowSurface = softbuffer::Surface<Rc<Window>, Rc<Window>>;
+
+/// Opens the `what` window (`projector`, `preview`) of `attrs` with a `w`×`h` surface.
+fn open_window(
+    el: &ActiveEventLoop,
+    attrs: winit::window::WindowAttributes,
+    what: &str,
+    (w, h): (u32, u32),
+) -> Result<(Rc<Window>, WindowSurface), String> {
+    let window = Rc::new(el.create_window(attrs).map_err(|e| format!("cannot open the {what} window: {e}"))?);
+    let context = softbuffer::Context::new(Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
+    let mut surface = softbuffer::Surface::new(&context, Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
+    let (nw, nh) = (NonZeroU32::new(w).ok_or("zero width")?, NonZeroU32::new(h).ok_or("zero height")?);
+    surface.resize(nw, nh).map_err(|e| format!("softbuffer: {e}"))?;
+    Ok((window, surface))
+}
+
 /// The operator's preview window (calibration walk).
 struct PreviewWindow {
     window: Rc<Window>,
-    surface: softbuffer::Surface<Rc<Window>, Rc<Window>>,
+    surface: WindowSurface,
     size: (u32, u32),
 }
 
@@ -117,7 +135,7 @@ pub struct WindowSpec {
 struct App {
     spec: WindowSpec,
     window: Option<Rc<Window>>,
-    surface: Option<softbuffer::Surface<Rc<Window>, Rc<Window>>>,
+    surface: Option<WindowSurface>,
     monitor_name: String,
     monitors: Vec<DisplayInfo>,
     frame: Vec<u32>,
@@ -185,12 +203,7 @@ impl App {
                 .with_position(PhysicalPosition::new(d.position_px[0], d.position_px[1]))
                 .with_fullscreen(Some(Fullscreen::Borderless(Some(monitor))));
         }
-        let window = Rc::new(el.create_window(attrs).map_err(|e| format!("cannot open the projector window: {e}"))?);
-        let context = softbuffer::Context::new(Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
-        let mut surface =
-            softbuffer::Surface::new(&context, Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
-        let (nw, nh) = (NonZeroU32::new(w).ok_or("zero width")?, NonZeroU32::new(h).ok_or("zero height")?);
-        surface.resize(nw, nh).map_err(|e| format!("softbuffer: {e}"))?;
+        let (window, surface) = open_window(el, attrs, "projector", (w, h))?;
         self.monitor_name = format!("{} ({})", d.index, d.name);
         self.window = Some(window);
         self.surface = Some(surface);
@@ -253,12 +266,7 @@ impl App {
             .with_inner_size(PhysicalSize::new(w, h))
             .with_position(at)
             .with_resizable(false);
-        let window = Rc::new(el.create_window(attrs).map_err(|e| format!("cannot open the preview window: {e}"))?);
-        let context = softbuffer::Context::new(Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
-        let mut surface =
-            softbuffer::Surface::new(&context, Rc::clone(&window)).map_err(|e| format!("softbuffer: {e}"))?;
-        let (nw, nh) = (NonZeroU32::new(w).ok_or("zero width")?, NonZeroU32::new(h).ok_or("zero height")?);
-        surface.resize(nw, nh).map_err(|e| format!("softbuffer: {e}"))?;
+        let (window, surface) = open_window(el, attrs, "preview", (w, h))?;
         window.request_redraw();
         self.preview = Some(PreviewWindow { window, surface, size: (w, h) });
         Ok(())

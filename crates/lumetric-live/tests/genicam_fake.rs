@@ -2,7 +2,9 @@
 //! (`arv-fake-gv-camera-0.8` on the loopback interface): frames, sizes, pixel
 //! format, timestamps, triggers, and a 42-frame Gray scan through the scan loop.
 //!
-//! One fake camera at a time (they share GigE Vision's port): `common::start_fake` serialises.
+//! One fake camera at a time (they share GigE Vision's port): `common::start_fake` serialises
+//! the threads of a test process and, through an `flock` on a file in the temp folder, the
+//! test processes (this crate's and the CLI's may run at once).
 //! Needs aravis-tools (scripts/setup_live.sh); skips with a one-line reason without it.
 #![cfg(feature = "aravis")]
 
@@ -173,4 +175,27 @@ fn free_running_frames_start_after_the_grab_and_a_hardware_line_without_pulses_t
         }
         other => panic!("a hardware trigger with no pulse must time out, got {:?}", other.map(|g| g.timestamp_ns)),
     }
+}
+
+#[test]
+fn the_fake_cameras_port_is_locked_across_processes() {
+    if !common::have("flock") {
+        println!("skipped: flock (util-linux) is not installed");
+        return;
+    }
+    // Another process (util-linux's flock on the same file) cannot take the port while
+    // this one holds it, and can once it is released.
+    let try_other = || {
+        std::process::Command::new("flock")
+            .args(["--nonblock", "--exclusive"])
+            .arg(common::fake_lock_path())
+            .arg("true")
+            .status()
+            .expect("flock runs")
+            .success()
+    };
+    let held = common::lock_port();
+    assert!(!try_other(), "a second process took the fake camera's port while it was held");
+    drop(held);
+    assert!(try_other(), "the port stayed locked after it was released");
 }

@@ -78,10 +78,50 @@ pub fn start_xvfb(w: u32, h: u32) -> Xvfb {
 /// One fake camera at a time in a test process (they share GigE Vision's port 3956).
 static SERIAL: Mutex<()> = Mutex::new(());
 
+/// The file whose exclusive lock (`flock`) one fake camera at a time holds across test
+/// processes (`lumetric-live`'s and the CLI's tests may run at once).
+pub fn fake_lock_path() -> std::path::PathBuf {
+    std::env::temp_dir().join("lumetric-fake-gv-camera.lock")
+}
+
+/// The lock on GigE Vision's port: this process's turn (threads) and then the machine's
+/// (processes), held until dropped.
+pub struct PortLock {
+    _file: std::fs::File,
+    _one_at_a_time: MutexGuard<'static, ()>,
+}
+
+/// Waits for the port: first among this process's threads, then among processes.
+pub fn lock_port() -> PortLock {
+    let guard = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(fake_lock_path())
+        .expect("the fake camera's lock file opens");
+    flock_exclusive(&file).expect("the fake camera's lock");
+    PortLock { _file: file, _one_at_a_time: guard }
+}
+
+/// `flock(fd, LOCK_EX)`, waiting; released when the file is closed.
+#[allow(unsafe_code)]
+fn flock_exclusive(file: &std::fs::File) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: flock(2) takes any descriptor; this one stays open (borrowed from `file`)
+    // for the call, and the call reads or writes no memory of this process.
+    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
 /// A running `arv-fake-gv-camera-0.8`, killed when dropped.
 pub struct Fake {
     child: Child,
-    _one_at_a_time: MutexGuard<'static, ()>,
+    _port: PortLock,
 }
 
 impl Drop for Fake {
@@ -98,12 +138,12 @@ pub fn start_fake() -> Option<Fake> {
         println!("skipped: arv-fake-gv-camera-0.8 is not installed (run scripts/setup_live.sh)");
         return None;
     }
-    let guard = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let port = lock_port();
     let child = Command::new("arv-fake-gv-camera-0.8")
         .args(["-i", "127.0.0.1"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("the fake camera starts");
-    Some(Fake { child, _one_at_a_time: guard })
+    Some(Fake { child, _port: port })
 }
