@@ -29,12 +29,13 @@ fn have_tools() -> bool {
 }
 
 /// Runs `scan` until the fake camera has come up (it answers discovery within a second
-/// or two), returning the last run.
+/// or two; later when it just took the port over from another test process's), returning
+/// the last run.
 fn scan_when_up(display: &str, args: &[&str]) -> Output {
     let mut out = lumetric_on(display, args);
     for _ in 0..30 {
         let err = String::from_utf8_lossy(&out.stderr);
-        if out.status.success() || !err.contains("cannot open camera") {
+        if out.status.success() || !(err.contains("cannot open camera") || err.contains("no GenICam camera found")) {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(200));

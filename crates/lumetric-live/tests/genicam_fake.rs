@@ -184,10 +184,11 @@ fn the_fake_cameras_port_is_locked_across_processes() {
         return;
     }
     // Another process (util-linux's flock on the same file) cannot take the port while
-    // this one holds it, and can once it is released.
-    let try_other = || {
+    // this one holds it, and can once it is released (waiting: another test process may
+    // take its turn first).
+    let other = |wait: &str| {
         std::process::Command::new("flock")
-            .args(["--nonblock", "--exclusive"])
+            .args(["--exclusive", "--timeout", wait])
             .arg(common::fake_lock_path())
             .arg("true")
             .status()
@@ -195,7 +196,7 @@ fn the_fake_cameras_port_is_locked_across_processes() {
             .success()
     };
     let held = common::lock_port();
-    assert!(!try_other(), "a second process took the fake camera's port while it was held");
+    assert!(!other("0"), "a second process took the fake camera's port while it was held");
     drop(held);
-    assert!(try_other(), "the port stayed locked after it was released");
+    assert!(other("300"), "the port stayed locked after it was released");
 }
