@@ -19,6 +19,7 @@ mod reconstruct;
 mod reconstruct_stereo;
 mod report;
 mod scan;
+mod scan_calibration;
 mod simulate;
 mod util;
 // Codes that survive global light (issue 11).
@@ -76,7 +77,7 @@ enum Command {
     #[command(subcommand)]
     Hdr(hdr::HdrCommand),
     /// Project every pattern on a projector, capture each frame, write a capture folder (--virtual: the simulator).
-    Scan(scan::ScanArgs),
+    Scan(Box<scan::ScanArgs>),
     /// List the displays and cameras found (and the backends not compiled in).
     Devices(devices::DevicesArgs),
 }
@@ -99,7 +100,7 @@ fn command_line() -> clap::Command {
         }
         c.mut_subcommands(allow_negative)
     }
-    allow_negative(Cli::command())
+    allow_negative(Cli::command()).mut_subcommand("scan", scan::optional_board)
 }
 
 fn run() -> anyhow::Result<()> {
@@ -232,6 +233,8 @@ pub const USER_UNIT: &[(&str, &str)] = &[
     ("calibrate camera", "marker"),
     ("calibrate stereo", "square"),
     ("calibrate stereo", "marker"),
+    ("scan", "square"),
+    ("scan", "marker"),
 ];
 
 #[cfg(test)]

@@ -1,5 +1,7 @@
 //! `lumetric scan --virtual`: the live scan loop against the simulator, end to end.
 
+#[path = "../../lumetric-live/tests/common/mod.rs"]
+mod live;
 mod support;
 
 use std::path::Path;
@@ -231,4 +233,284 @@ fn scan_without_devices_says_what_is_missing() {
     if nodes.is_empty() {
         assert!(notes.iter().any(|n| n.starts_with("v4l2: no V4L2 devices")), "{notes:?}");
     }
+}
+
+/// `lumetric ARGS` with `input` on its standard input.
+fn lumetric_with_stdin(args: &[&str], input: &str) -> std::process::Output {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lumetric"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    child.stdin.take().expect("stdin").write_all(input.as_bytes()).expect("stdin written");
+    child.wait_with_output().expect("the binary ends")
+}
+
+/// The virtual calibration walk's board poses, as `scan --calibration --poses K` offers them
+/// (`2K + 5` draws from `--seed`, the default 1), with the true rig.
+fn calibration_walk(
+    poses: usize,
+) -> (
+    lumetric_sim::board::BoardSpec,
+    lumetric::geom::camera::CameraModel,
+    lumetric::geom::camera::CameraModel,
+    lumetric::geom::camera::Pose,
+    Vec<lumetric::geom::camera::Pose>,
+) {
+    let spec = lumetric_sim::board::BoardSpec::default();
+    let (camera, projector, pfc) = lumetric_sim::board::calib_rig_models();
+    let walk = lumetric_sim::board::board_poses_for(&spec, &camera, &projector, &pfc, 2 * poses + 5, 1);
+    (spec, camera, projector, pfc, walk)
+}
+
+/// `scan --virtual --calibration` of the 9x7 board of 12 mm squares into `top`, then `extra`.
+fn walk_args<'a>(top: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["scan", "--virtual", "--calibration", "--board", "9x7", "--square", "12", "--out", s(top)];
+    a.extend_from_slice(extra);
+    a
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+#[test]
+fn virtual_calibration_walk_recovers_the_true_rig() {
+    let tmp = tempfile::tempdir().unwrap();
+    let top = tmp.path().join("cal");
+    let k = 6;
+    let kk = k.to_string();
+    let mut args = vec!["--json"];
+    args.extend(walk_args(&top, &["--accept-all", "--poses", &kk]));
+    let out = lumetric(&args);
+    ok(&out);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("--json summary");
+    assert_eq!(summary, json(&top.join("calibration_scan.json")), "--json prints the summary the command writes");
+    assert_eq!(summary["poses_accepted"], k);
+    // Every pose folder is a capture `decode` and `calibrate rig` read: the Gray code with its manifest.
+    for i in 0..k {
+        let pose = top.join(format!("poses/pose_{i:02}"));
+        let m = std::fs::read_to_string(pose.join("capture.toml")).unwrap();
+        assert!(m.contains("name = \"gray\"") && m.contains("kind = \"white\""), "{m}");
+        assert!(pose.join("frame_41.png").is_file() && pose.join("scan.json").is_file());
+    }
+    let (spec, camera, projector, pfc, walk) = calibration_walk(k);
+    let truth = lumetric::geom::rig::Rig::load(&top.join("truth_rig.toml")).unwrap();
+    assert_eq!((truth.camera.fx, truth.projector.fx), (camera.fx, projector.fx));
+    let cal = top.join("calibration");
+    let rig = lumetric::geom::rig::Rig::load(&cal.join("rig.toml")).unwrap();
+    let report = json(&cal.join("report.json"));
+    assert_eq!(summary["report"], report);
+    // The detected corners against the simulator's truth: the noise the RMS must match.
+    let corners = json(&cal.join("corners.json"));
+    let (mut ss, mut n) = (0.0, 0usize);
+    for (i, v) in corners["views"].as_array().unwrap().iter().enumerate() {
+        let (tc, _) = lumetric_sim::board::truth_corners(&spec, &camera, &projector, &pfc, &walk[i]);
+        let got = v["camera_px"].as_array().unwrap();
+        assert_eq!(got.len(), 63, "view {i}");
+        for (g, t) in got.iter().zip(&tc) {
+            let (x, y) = (g[0].as_f64().unwrap(), g[1].as_f64().unwrap());
+            ss += (x - t[0]).powi(2) + (y - t[1]).powi(2);
+            n += 1;
+        }
+    }
+    let corner_err = (ss / n as f64).sqrt();
+    let (c, p) = (&rig.camera, &rig.projector);
+    let truth_baseline = pfc.inverse().translation.norm();
+    let baseline = rig.baseline_mm();
+    let rot_err = rig.projector_from_camera.compose(&pfc.inverse()).rotation_angle().to_degrees();
+    let cam_rms = report["camera_rms_px"].as_f64().unwrap();
+    let stereo_rms = report["stereo_rms_px"].as_f64().unwrap();
+    println!(
+        "scan --virtual --calibration, {k} poses: camera fx {:.2} fy {:.2} cx {:.2} cy {:.2} (true {:.2} {:.2} {:.2} {:.2}); \
+         projector fx {:.2} fy {:.2} cx {:.2} cy {:.2} (true {:.2} {:.2} {:.2} {:.2}); baseline {baseline:.3} mm (true \
+         {truth_baseline:.3}), rotation error {rot_err:.4}°; RMS camera {cam_rms:.4} px, projector {:.4} px, stereo \
+         {stereo_rms:.4} px; detected corners vs truth {corner_err:.4} px RMS",
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        p.fx,
+        p.fy,
+        p.cx,
+        p.cy,
+        projector.fx,
+        projector.fy,
+        projector.cx,
+        projector.cy,
+        report["projector_rms_px"].as_f64().unwrap()
+    );
+    // calibrate rig's tolerances on the virtual rig (lumetric-sim's calib_e2e).
+    assert!(rel(c.fx, camera.fx) < 0.002 && rel(c.fy, camera.fy) < 0.002, "camera focal lengths");
+    assert!((c.cx - camera.cx).abs() < 1.0 && (c.cy - camera.cy).abs() < 1.0, "camera principal point");
+    assert!(rel(p.fx, projector.fx) < 0.005 && rel(p.fy, projector.fy) < 0.005, "projector focal lengths");
+    assert!(rel(baseline, truth_baseline) < 0.005, "baseline {baseline} mm, true {truth_baseline} mm");
+    assert!(rot_err < 0.1, "rotation error {rot_err}°");
+    let ratio = cam_rms / corner_err;
+    assert!((1.0 / 1.5..=1.5).contains(&ratio), "camera RMS / corner noise = {ratio}");
+    assert!(stereo_rms < 0.2, "stereo RMS {stereo_rms} px");
+    assert!(cal.join("view_00_pose_00.png").is_file() && top.join("preview.png").is_file());
+}
+
+/// The pose folders a calibration walk saved.
+fn saved_poses(top: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(top.join("poses"))
+        .map(|d| d.filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn rejected_poses_are_not_saved_and_too_few_poses_say_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let top = tmp.path().join("cal");
+    let args = walk_args(&top, &["--poses", "3"]);
+    // Accept the first pose, reject the second, accept the third, then finish.
+    let out = lumetric_with_stdin(&args, "y\nn\nmaybe\ny\nq\n");
+    assert!(!out.status.success(), "two poses cannot calibrate");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pose 2: rejected; not saved"), "{err}");
+    assert!(err.contains("\"maybe\": answer y, n or q"), "{err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("2 poses accepted (0 refused, 1 rejected, finished by the user), calibrate rig needs at least 3"),
+        "{err}"
+    );
+    assert_eq!(saved_poses(&top), ["pose_00", "pose_01"]);
+    assert!(!top.join("calibration").exists());
+    // The second saved pose is the board's third pose: its white frame shows that board.
+    let (spec, camera, projector, pfc, walk) = calibration_walk(3);
+    let white = lumetric::io::read_frame(&top.join("poses/pose_01/frame_00.png")).unwrap();
+    let found = lumetric::calib::chessboard::detect_chessboard(&white, spec.inner).unwrap();
+    let off = |pose: &lumetric::geom::camera::Pose| {
+        let (tc, _) = lumetric_sim::board::truth_corners(&spec, &camera, &projector, &pfc, pose);
+        found.iter().zip(&tc).map(|(g, t)| (g[0] - t[0]).hypot(g[1] - t[1])).fold(0.0f64, f64::max)
+    };
+    assert!(off(&walk[2]) < 0.5, "pose_01 is the third pose: {} px", off(&walk[2]));
+    assert!(off(&walk[1]) > 5.0, "the rejected pose was not saved");
+}
+
+#[test]
+fn poses_without_a_board_or_too_small_are_refused_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The small demo scene has no board: every pose is refused, none saved.
+    let top = tmp.path().join("none");
+    let out = lumetric(&walk_args(&top, &["--scene", "small", "--accept-all", "--poses", "3"]));
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let refusals: Vec<&str> = err.lines().filter(|l| l.contains(": refused, ")).collect();
+    assert_eq!(refusals.len(), 11, "2·3 + 5 poses offered: {err}");
+    for (i, l) in refusals.iter().enumerate() {
+        assert!(l.starts_with(&format!("pose {}: refused, no board found in the camera image", i + 1)), "{l}");
+        assert!(l.ends_with(&format!("not saved (preview in {})", top.join("preview.png").display())), "{l}");
+    }
+    assert!(err.lines().last().unwrap_or_default().contains("0 poses accepted (11 refused, 0 rejected)"), "{err}");
+    assert!(saved_poses(&top).is_empty());
+    assert!(top.join("preview.png").is_file(), "the preview shows what the camera sees");
+    // The board in view, but asked to cover half the image.
+    let top = tmp.path().join("small");
+    let out = lumetric(&walk_args(&top, &["--accept-all", "--poses", "3", "--min-cover-fraction", "0.5"]));
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let first = err.lines().next().unwrap_or_default();
+    assert!(first.starts_with("pose 1: refused, the board covers "), "{err}");
+    assert!(first.contains("% of the image, less than --min-cover-fraction 0.5"), "{err}");
+    assert!(saved_poses(&top).is_empty());
+    // Flags checked before anything runs.
+    for (bad, needle) in [
+        (vec!["--board", "9x7", "--square", "12", "--poses", "2"], "--poses 2: calibrate rig needs at least 3"),
+        (
+            vec!["--board", "9x7", "--square", "12", "--codec", "phase"],
+            "--codec: --calibration scans each pose with the Gray code",
+        ),
+        (vec!["--board", "9x7", "--square", "-1"], "--square -1"),
+    ] {
+        let out_dir = tmp.path().join("bad");
+        let mut a = vec!["scan", "--virtual", "--calibration", "--out", s(&out_dir)];
+        a.extend(bad);
+        let o = lumetric(&a);
+        assert!(!o.status.success());
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+        assert!(e.contains(needle), "{e:?} should mention {needle:?}");
+    }
+}
+
+#[test]
+fn keys_in_the_preview_window_accept_reject_and_finish() {
+    let missing: Vec<&str> = ["Xvfb", "xwd", "xdotool"].into_iter().filter(|t| !live::have(t)).collect();
+    if !missing.is_empty() {
+        println!("skipped: {} not installed (run scripts/setup_live.sh)", missing.join(", "));
+        return;
+    }
+    // A debug projector window of 320x240 at the screen's corner, the preview window beside it.
+    let x = live::start_xvfb(1024, 768);
+    let tmp = tempfile::tempdir().unwrap();
+    // The camera: a command that copies a photograph of the board (the calibration rig's camera).
+    let spec = lumetric_sim::board::BoardSpec::default();
+    let (camera, _, _) = lumetric_sim::board::calib_rig_models();
+    let pose = lumetric_sim::board::board_poses(1, 3)[0];
+    let lit = lumetric_sim::SimOptions { ambient: 1.0, ..lumetric_sim::SimOptions::default() };
+    let photo = lumetric_sim::board::render_camera_view(&spec, &camera, &pose, &lit).unwrap();
+    let board_png = tmp.path().join("board.png");
+    lumetric::io::write_frame_png(&board_png, &photo).unwrap();
+    let cmd = format!("cp {} {{path}}", s(&board_png));
+    let top = tmp.path().join("cal");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_lumetric"))
+        .env("DISPLAY", &x.display)
+        .args(["scan", "--display", "0", "--windowed", "--projector-px", "320x240", "--settle-ms", "0"])
+        .args(["--camera-command", &cmd])
+        .args(["--calibration", "--poses", "3", "--board", "9x7", "--square", "12", "--out", s(&top)])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    // Once the preview window is up: Space (accept pose 1), R (reject pose 2), Escape (finish at pose 3).
+    let xdotool = |args: &[&str]| {
+        std::process::Command::new("xdotool").env("DISPLAY", &x.display).args(args).output().expect("xdotool runs")
+    };
+    let t0 = std::time::Instant::now();
+    let mut found = String::new();
+    while t0.elapsed() < std::time::Duration::from_secs(20) && found.is_empty() {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        let o = xdotool(&["search", "--name", "lumetric calibration preview"]);
+        found = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    }
+    assert!(!found.is_empty(), "no preview window appeared");
+    let id = found.lines().next().unwrap_or_default().to_string();
+    let o = xdotool(&["windowfocus", "--sync", &id]);
+    assert!(o.status.success(), "xdotool windowfocus: {}", String::from_utf8_lossy(&o.stderr));
+    for key in ["space", "r", "Escape"] {
+        let o = xdotool(&["key", key]);
+        assert!(o.status.success(), "xdotool key {key}: {}", String::from_utf8_lossy(&o.stderr));
+        std::thread::sleep(std::time::Duration::from_millis(300));
+    }
+    let out = child.wait_with_output().expect("the scan ends");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "one pose cannot calibrate: {err}");
+    assert!(err.contains("pose 2: rejected; not saved"), "{err}");
+    assert!(
+        err.lines()
+            .last()
+            .unwrap_or_default()
+            .contains("1 poses accepted (0 refused, 1 rejected, finished by the user)"),
+        "{err}"
+    );
+    assert_eq!(saved_poses(&top), ["pose_00"]);
+    let pose0 = top.join("poses/pose_00");
+    // The Gray code of a 320x240 projector: white, black, 9 column and 8 row bits with inverses.
+    let m = std::fs::read_to_string(pose0.join("capture.toml")).unwrap();
+    assert_eq!(m.matches("[[frame]]").count(), 36, "{m}");
+    assert!(pose0.join("frame_35.png").is_file() && !pose0.join("frame_36.png").exists());
+    assert_eq!(lumetric::io::read_frame(&pose0.join("frame_00.png")).unwrap().size(), (1280, 1024));
 }
