@@ -377,6 +377,19 @@ def reconstruct_stereo(
     camera-2 px, `ray_gap` (H, W) float32 rig units; counts `matched_pixels`, `points`,
     `filled_points`; `ray_gap_rms` rig units."""
 
+def calibrate_stereo(
+    images1: Union[_Path, Sequence[npt.NDArray[Any]]],
+    images2: Union[_Path, Sequence[Optional[npt.NDArray[Any]]]],
+    board: "Board", *, fix_k3: bool = True,
+) -> Tuple[StereoRig, Dict[str, Any]]:
+    """Two cameras from board images (`calibrate stereo --camera1 A --camera2 B`): two
+    folders paired by file stem, or two lists of grey (H, W) uint8/uint16 arrays
+    (`images2[i]` None: camera 1 only); at least 3 poses seen by both. Returns the rig (mm)
+    and report.json's figures: `camera1_rms_px`, `camera2_rms_px`, `stereo_rms_px` (px),
+    per-view and separate RMS (px), `views`, `paired`, `corners_per_view_camera1/2`,
+    `outlier_views`, `camera1`/`camera2` intrinsics (px), `camera2_from_camera1`
+    (translation and baseline mm, rotation_deg), `fix_k3`."""
+
 class VirtualStereoRig:
     """The demo scene seen by two cameras and one projector (mm, camera 1's frame)."""
     def __init__(self, scale: float = 0.25, *, options: Optional[Dict[str, Any]] = None,
@@ -392,6 +405,10 @@ class VirtualStereoRig:
         """Camera 1's truth: depth mm, points mm, proj_x/proj_y projector px, lit, ..."""
     @property
     def ground_truth2(self) -> Dict[str, npt.NDArray[Any]]: ...
+    def render_board_pairs(self, board: "Board", n: int, *, seed: int = 11,
+                           options: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+        """`n` board poses seen by both cameras under uniform light: "images1", "images2"
+        (n, H, W) uint8, "R" (n, 3, 3) and "t" (n, 3) mm camera1_from_board."""
 
 class CoaxialMap:
     """The coaxial camera -> projector map of the HDR weight map."""

@@ -60,6 +60,7 @@ fn _lumetric(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calib::calibrate_camera_images, m)?)?;
     m.add_function(wrap_pyfunction!(sim::render_board_views, m)?)?;
     m.add_function(wrap_pyfunction!(stereo::reconstruct_stereo, m)?)?;
+    m.add_function(wrap_pyfunction!(stereo::calibrate_stereo, m)?)?;
     photometry::register(m)?;
     weightmap::register(m)?;
     Ok(())

@@ -196,6 +196,24 @@ pub fn phase_manifest(projector_size: (u32, u32), steps: u32, ladder: Vec<u32>, 
     Ok(Manifest::for_phase(&c, false).to_toml_string())
 }
 
+/// The simulator's print of a calibration board.
+pub fn board_spec(b: &lumetric::calib::procam::Board) -> lumetric_sim::board::BoardSpec {
+    use lumetric_sim::board::BoardSpec;
+    match &b.charuco {
+        Some(c) => BoardSpec::charuco(c.squares, c.square_mm, c.marker_mm, c.dictionary),
+        None => BoardSpec { inner: b.inner, square_mm: b.square_mm, ..BoardSpec::default() },
+    }
+}
+
+/// Simulation options for board images: `options` as for `VirtualRig`, ambient light 1 unless given.
+pub fn board_light(py: Python<'_>, options: Option<&Bound<'_, PyDict>>) -> PyResult<SimOptions> {
+    let mut base = sim_options(py, options, false)?;
+    if options.is_none_or(|o| !o.contains("ambient").unwrap_or(false)) {
+        base.ambient = 1.0;
+    }
+    Ok(base)
+}
+
 /// Renders `n` camera-only views of `board` (a `Board`) for a camera of matrix `K` (3×3 px),
 /// distortion `dist` (k1, k2, p1, p2[, k3]) and `camera_size` (W, H) px: the board under
 /// uniform light at poses reaching the image's corners and edges, most running off the
@@ -217,18 +235,11 @@ pub fn render_board_views<'py>(
     seed: u64,
     options: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use lumetric_sim::board::{camera_truth_corners, coverage_poses, render_camera_view, BoardSpec};
+    use lumetric_sim::board::{camera_truth_corners, coverage_poses, render_camera_view};
     lumetric::limits::check_count("n", n, lumetric::limits::Limit::Views).map_err(bad)?;
     let camera = crate::geom::device("camera", &K, dist, camera_size)?;
-    let b = board.board;
-    let spec = match &b.charuco {
-        Some(c) => BoardSpec::charuco(c.squares, c.square_mm, c.marker_mm, c.dictionary),
-        None => BoardSpec { inner: b.inner, square_mm: b.square_mm, ..BoardSpec::default() },
-    };
-    let mut base = sim_options(py, options, false)?;
-    if options.is_none_or(|o| !o.contains("ambient").unwrap_or(false)) {
-        base.ambient = 1.0;
-    }
+    let spec = board_spec(&board.board);
+    let base = board_light(py, options)?;
     let (poses, frames) = py
         .detach(|| -> Result<_, String> {
             // A wide notional projector at the camera only steers the pose choice (lit boards).

@@ -4,6 +4,12 @@
 
 use std::path::PathBuf;
 
+use lumetric::calib::camera::{BoardView, CalibrationError, CameraCalibOptions};
+use lumetric::calib::chessboard::BoardCorners;
+use lumetric::calib::procam::MIN_VIEWS;
+use lumetric::calib::stereo::StereoOptions;
+use lumetric::calib::stereo_pair::{calibrate_camera_pair, pair_images, pair_report, StereoPairError};
+use lumetric::frames::{Frame, FrameStack};
 use lumetric::geom::camera::Pose;
 use lumetric::geom::mesh::surface_from_camera;
 use lumetric::geom::rig::RigMetadata;
@@ -12,7 +18,7 @@ use lumetric::geom::stereo_rig::StereoRig;
 use lumetric::geom::triangulate::depth_image;
 use lumetric::geom::units::LengthUnit;
 use lumetric::hw::ProCam;
-use lumetric_sim::stereo::{demo_stereo_rig, StereoVirtualRig};
+use lumetric_sim::stereo::{demo_stereo_rig, stereo_board_poses, StereoVirtualRig};
 use nalgebra::{Matrix3, Vector3};
 use numpy::{PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
@@ -273,6 +279,48 @@ impl PyVirtualStereoRig {
         let (f1, f2) = py.detach(|| rig.scan(&patterns)).map_err(bad)?;
         Ok((crate::frames::to_array(py, &f1)?, crate::frames::to_array(py, &f2)?))
     }
+    /// Renders `n` views of `board` (a `Board`) seen by both cameras under uniform light
+    /// (camera-only images, as `calibrate stereo`'s test renders them; reproducible for
+    /// `seed`; `options` as for `VirtualRig`, ambient light 1 unless given). Returns a dict:
+    /// "images1", "images2" (n, H, W) uint8 of cameras 1 and 2 (pair i is one board pose),
+    /// "R" (n, 3, 3) and "t" (n, 3) mm camera1_from_board.
+    #[pyo3(signature = (board, n, *, seed=11, options=None))]
+    fn render_board_pairs<'py>(
+        &self,
+        py: Python<'py>,
+        board: PyRef<'py, crate::calib::PyBoard>,
+        n: usize,
+        seed: u64,
+        options: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        use lumetric_sim::board::render_camera_view;
+        lumetric::limits::check_count("n", n, lumetric::limits::Limit::Views).map_err(bad)?;
+        let spec = crate::sim::board_spec(&board.board);
+        let light = crate::sim::board_light(py, options)?;
+        let (cam1, cam2, c21) =
+            (*self.rig.camera1.camera(), *self.rig.camera2.camera(), self.rig.camera2_from_camera1());
+        let poses = stereo_board_poses(&spec, &cam1, &cam2, &c21, n, seed);
+        if poses.len() < n {
+            return Err(bad_msg(format!("n: {n} views asked, {} fit both cameras' images", poses.len())));
+        }
+        let (f1, f2) = py
+            .detach(|| -> Result<_, String> {
+                let render = |cam, pose: &Pose| render_camera_view(&spec, cam, pose, &light).map_err(|e| e.to_string());
+                let f1: Vec<Frame> = poses.iter().map(|p| render(&cam1, p)).collect::<Result<_, _>>()?;
+                let f2: Vec<Frame> = poses.iter().map(|p| render(&cam2, &c21.compose(p))).collect::<Result<_, _>>()?;
+                Ok((f1, f2))
+            })
+            .map_err(bad_msg)?;
+        let d = PyDict::new(py);
+        for (key, f) in [("images1", f1), ("images2", f2)] {
+            d.set_item(key, crate::frames::to_array(py, &FrameStack::from_frames(f, &[]).map_err(bad)?)?)?;
+        }
+        let rs: Vec<Vec<Vec<f64>>> =
+            poses.iter().map(|p| (0..3).map(|r| (0..3).map(|k| p.rotation[(r, k)]).collect()).collect()).collect();
+        d.set_item("R", rs)?;
+        d.set_item("t", poses.iter().map(|p| [p.translation.x, p.translation.y, p.translation.z]).collect::<Vec<_>>())?;
+        Ok(d)
+    }
     /// Camera 1's exact answers per pixel (the dict of `VirtualRig.ground_truth`).
     #[getter]
     fn ground_truth<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -283,4 +331,148 @@ impl PyVirtualStereoRig {
     fn ground_truth2<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         crate::sim::truth_dict(py, self.rig.camera2.ground_truth())
     }
+}
+
+/// One camera's board views: frames and their names (file paths, or `imagesN[i]`).
+type Views = Vec<(String, Frame)>;
+
+/// The two cameras' images: two folders paired by file stem (`calibrate stereo`'s rule),
+/// or two lists of arrays (`images2[i]` None where camera 2 did not see view i).
+fn stereo_inputs(
+    images1: &Bound<'_, PyAny>,
+    images2: &Bound<'_, PyAny>,
+) -> PyResult<(Vec<String>, Views, Vec<Option<(String, Frame)>>)> {
+    let read = |p: &std::path::Path| -> Result<(String, Frame), String> {
+        let f = lumetric::io::read_frame_with(p, lumetric::io::ColorPolicy::ToGrey).map_err(|e| e.to_string())?;
+        Ok((p.display().to_string(), f))
+    };
+    if let (Ok(d1), Ok(d2)) = (images1.extract::<PathBuf>(), images2.extract::<PathBuf>()) {
+        let py = images1.py();
+        return py
+            .detach(|| -> Result<_, String> {
+                let pairs = pair_images(&d1, "images1", &d2, "images2").map_err(|e| e.to_string())?;
+                let stems = pairs.camera1.iter().map(|(s, _)| s.clone()).collect();
+                let v1 = pairs.camera1.iter().map(|(_, p)| read(p)).collect::<Result<_, _>>()?;
+                let v2 = pairs.camera2.iter().map(|p| p.as_deref().map(read).transpose()).collect::<Result<_, _>>()?;
+                Ok((stems, v1, v2))
+            })
+            .map_err(bad_msg);
+    }
+    let l1: Vec<Bound<'_, PyAny>> = images1
+        .extract()
+        .map_err(|_| bad_msg("images1: expected a folder of board images or a list of (H, W) arrays"))?;
+    let l2: Vec<Option<Bound<'_, PyAny>>> = images2.extract().map_err(|_| {
+        bad_msg("images2: expected a folder of board images or a list of (H, W) arrays (None: not seen)")
+    })?;
+    if l1.len() != l2.len() {
+        return Err(bad_msg(format!(
+            "images1, images2: {} and {} images, expected one camera-2 image (or None) per camera-1 image",
+            l1.len(),
+            l2.len()
+        )));
+    }
+    lumetric::limits::check_count("images1", l1.len(), lumetric::limits::Limit::Views).map_err(bad)?;
+    let name = |k: usize, i: usize| format!("images{k}[{i}]");
+    let v1: Views = l1
+        .iter()
+        .enumerate()
+        .map(|(i, a)| Ok((name(1, i), crate::calib::grey_frame(&name(1, i), a)?)))
+        .collect::<PyResult<_>>()?;
+    let v2 = l2
+        .iter()
+        .enumerate()
+        .map(|(i, a)| a.as_ref().map(|a| Ok((name(2, i), crate::calib::grey_frame(&name(2, i), a)?))).transpose())
+        .collect::<PyResult<Vec<_>>>()?;
+    let pairs = v2.iter().filter(|v| v.is_some()).count();
+    if pairs < MIN_VIEWS {
+        return Err(bad_msg(format!(
+            "images2: {pairs} images, expected at least {MIN_VIEWS} board poses seen by both cameras"
+        )));
+    }
+    Ok(((0..v1.len()).map(|i| name(1, i)).collect(), v1, v2))
+}
+
+/// The common size of a camera's frames, or an error naming the odd one out.
+fn one_size<'a>(frames: impl Iterator<Item = &'a (String, Frame)>) -> PyResult<(u32, u32)> {
+    let mut first: Option<(&str, (usize, usize))> = None;
+    for (n, f) in frames {
+        match first {
+            None => first = Some((n, f.size())),
+            Some((n0, s0)) if s0 != f.size() => {
+                let s = f.size();
+                return Err(bad_msg(format!("{n}: {}x{}, {n0} is {}x{}; expected one camera", s.0, s.1, s0.0, s0.1)));
+            }
+            Some(_) => {}
+        }
+    }
+    let (w, h) = first.map(|f| f.1).unwrap_or_default();
+    Ok((u32::try_from(w).unwrap_or(u32::MAX), u32::try_from(h).unwrap_or(u32::MAX)))
+}
+
+/// Calibrates two cameras from board images, as `lumetric calibrate stereo --camera1 A
+/// --camera2 B` does: `images1` / `images2` two folders of board images paired by file
+/// stem (the same name is the same pose; a camera-1 image without a partner calibrates
+/// camera 1 only; colour read as grey), or two lists of grey (H, W) uint8/uint16 arrays,
+/// `images2[i]` None where camera 2 did not see view i; at least 3 poses seen by both.
+/// `board` a `Board` (chessboard or ChArUco, squares in mm); `fix_k3` holds the r⁶
+/// distortion term at 0 (the CLI's default; False is `--free-k3`). Returns (StereoRig in
+/// mm, report): the report holds report.json's figures: "views", "paired",
+/// "corners_per_view_camera1/2", "camera1_rms_px", "camera2_rms_px", "stereo_rms_px" (px,
+/// as cv2.stereoCalibrate's RMS), "per_view_camera1/2_rms_px", "separate_camera1/2_rms_px"
+/// (each camera alone), "outlier_views", "camera1", "camera2" (fx, fy, cx, cy px and
+/// distortion), "camera2_from_camera1" (rotation, translation and baseline mm,
+/// rotation_deg) and "fix_k3".
+#[pyfunction]
+#[pyo3(signature = (images1, images2, board, *, fix_k3=true))]
+pub fn calibrate_stereo<'py>(
+    py: Python<'py>,
+    images1: &Bound<'py, PyAny>,
+    images2: &Bound<'py, PyAny>,
+    board: PyRef<'py, crate::calib::PyBoard>,
+    fix_k3: bool,
+) -> PyResult<(PyStereoRig, Bound<'py, PyDict>)> {
+    let (names, v1, v2) = stereo_inputs(images1, images2)?;
+    let size1 = one_size(v1.iter())?;
+    let size2 = one_size(v2.iter().flatten())?;
+    let b = board.board;
+    let (found1, found2) = py
+        .detach(|| -> Result<_, String> {
+            use rayon::prelude::*;
+            let detect = |(n, f): &(String, Frame)| b.detect(f).map_err(|e| format!("{n}: {e}"));
+            let found1: Vec<BoardCorners> = v1.par_iter().map(detect).collect::<Result<_, _>>()?;
+            let found2: Vec<Option<BoardCorners>> =
+                v2.par_iter().map(|v| v.as_ref().map(detect).transpose()).collect::<Result<_, _>>()?;
+            Ok((found1, found2))
+        })
+        .map_err(bad_msg)?;
+    let view = |c: &BoardCorners| BoardView { object: c.object_points(b.square_mm), image: c.corners.clone() };
+    let views1: Vec<BoardView> = found1.iter().map(view).collect();
+    let views2: Vec<BoardView> =
+        found2.iter().map(|c| c.as_ref().map_or(BoardView { object: vec![], image: vec![] }, view)).collect();
+    let cam = CameraCalibOptions { fix_k3, ..CameraCalibOptions::default() };
+    let opts = StereoOptions { camera: cam, projector: cam, ..StereoOptions::default() };
+    let cal = py.detach(|| calibrate_camera_pair(&views1, &views2, size1, size2, &opts)).map_err(|e| match &e {
+        StereoPairError::Camera1(c) | StereoPairError::Camera2(c)
+            if matches!(c, CalibrationError::Degenerate | CalibrationError::Refinement { .. }) =>
+        {
+            crate::errors::numerical(e)
+        }
+        _ => bad(e),
+    })?;
+    let rig = StereoRig {
+        camera1: cal.camera,
+        camera2: cal.projector,
+        camera2_from_camera1: cal.projector_from_camera,
+        projector: None,
+        units: "mm".into(),
+    };
+    rig.validate().map_err(bad)?;
+    let stems: Vec<&str> = names.iter().map(String::as_str).collect();
+    let corners1: Vec<usize> = found1.iter().map(|c| c.corners.len()).collect();
+    let corners2: Vec<Option<usize>> = found2.iter().map(|c| c.as_ref().map(|c| c.corners.len())).collect();
+    let mut report = pair_report(&cal, &stems, &corners1, &corners2, &rig.units);
+    report["fix_k3"] = serde_json::json!(fix_k3);
+    let d = py.import("json")?.call_method1("loads", (report.to_string(),))?.cast_into::<PyDict>()?;
+    let meta = RigMetadata { rms_px: Some(cal.stereo_rms_px), ..RigMetadata::default() };
+    Ok((PyStereoRig { rig, meta }, d))
 }

@@ -15,13 +15,12 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use lumetric::calib::camera::{BoardView, CameraCalibOptions};
 use lumetric::calib::chessboard::{BoardCorners, ChessboardError};
-use lumetric::calib::procam::{calibrate_procam_with, Board, ProCamView, MIN_VIEWS};
+use lumetric::calib::procam::{calibrate_procam_with, Board, ProCamView};
 use lumetric::calib::stereo::{StereoCalibration, StereoOptions};
-use lumetric::calib::stereo_pair::calibrate_camera_pair;
+use lumetric::calib::stereo_pair::{calibrate_camera_pair, intrinsics_json, pair_images, pair_report, pose_json};
 use lumetric::capture::load::load_capture;
 use lumetric::codec::{Codec, FrameKind};
 use lumetric::frames::Frame;
-use lumetric::geom::camera::{CameraModel, Pose};
 use lumetric::geom::rig::RigMetadata;
 use lumetric::geom::stereo_rig::{StereoProjector, StereoRig};
 use lumetric::io::ColorPolicy;
@@ -59,37 +58,6 @@ pub fn detect_board(board: &Board, frame: &Frame) -> Result<BoardCorners, Chessb
     board.detect(frame)
 }
 
-/// The images of a folder keyed by file stem, in name order.
-fn images_by_stem(dir: &Path, flag: &str) -> Result<Vec<(String, PathBuf)>> {
-    if !dir.is_dir() {
-        bail!("{flag} {}: not a folder, expected a folder of board images", dir.display());
-    }
-    let names = lumetric::capture::load::list_images(dir)?;
-    limits::check_count(&format!("{flag} {}", dir.display()), names.len(), Limit::Views)?;
-    let mut out: Vec<(String, PathBuf)> = Vec::with_capacity(names.len());
-    for n in names {
-        let stem = Path::new(&n).file_stem().map_or_else(|| n.clone(), |s| s.to_string_lossy().into_owned());
-        if let Some((_, other)) = out.iter().find(|(s, _)| *s == stem) {
-            bail!(
-                "{flag} {}: {n} and {} have one name, expected one image per board pose",
-                dir.display(),
-                other.display()
-            );
-        }
-        out.push((stem, dir.join(n)));
-    }
-    Ok(out)
-}
-
-/// Up to 5 names, then "and N more".
-fn cut_list(names: &[&str]) -> String {
-    let mut s = names.iter().take(5).copied().collect::<Vec<_>>().join(", ");
-    if names.len() > 5 {
-        s.push_str(&format!(" and {} more", names.len() - 5));
-    }
-    s
-}
-
 fn load_projector_view(dir: &Path, args: &StereoArgs, policy: ColorPolicy) -> Result<ProCamView> {
     let layout = args.capture.layout()?;
     let capture = load_capture(dir, layout, policy)?;
@@ -105,23 +73,6 @@ fn load_projector_view(dir: &Path, args: &StereoArgs, policy: ColorPolicy) -> Re
     Ok(ProCamView { name, white, corr })
 }
 
-fn intrinsics_json(c: &CameraModel) -> serde_json::Value {
-    json!({
-        "width": c.width, "height": c.height, "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy,
-        "distortion_k1_k2_p1_p2_k3": c.distortion.to_array(),
-    })
-}
-
-fn pose_json(p: &Pose, units: &str) -> serde_json::Value {
-    json!({
-        "rotation_row_major": p.rotation.transpose().as_slice(),
-        "translation": p.translation.as_slice(),
-        "units": units,
-        "rotation_deg": p.rotation_angle().to_degrees(),
-        "baseline": p.translation.norm(),
-    })
-}
-
 /// Runs `lumetric calibrate stereo`.
 pub fn run(args: &StereoArgs) -> Result<()> {
     let t0 = Instant::now();
@@ -130,30 +81,14 @@ pub fn run(args: &StereoArgs) -> Result<()> {
     let square = board.square_mm;
     args.capture.check()?;
     limits::check_count("--projector-captures", args.projector_captures.len(), Limit::Views)?;
-    let firsts = images_by_stem(&args.camera1, "--camera1")?;
-    let seconds = images_by_stem(&args.camera2, "--camera2")?;
-    let orphans: Vec<&str> =
-        seconds.iter().filter(|(s, _)| !firsts.iter().any(|(f, _)| f == s)).map(|(s, _)| s.as_str()).collect();
-    if !orphans.is_empty() {
-        bail!(
-            "--camera2 {}: {} has no image of the same name in --camera1 {}, expected pairs named alike",
-            args.camera2.display(),
-            cut_list(&orphans),
-            args.camera1.display()
-        );
-    }
-    let pairs = firsts.iter().filter(|(s, _)| seconds.iter().any(|(t, _)| t == s)).count();
-    if pairs < MIN_VIEWS {
-        bail!(
-            "--camera1 {} and --camera2 {}: {pairs} image pairs named alike, expected at least {MIN_VIEWS} board poses seen by both cameras",
-            args.camera1.display(),
-            args.camera2.display()
-        );
-    }
+    let paired = pair_images(&args.camera1, "--camera1", &args.camera2, "--camera2")?;
+    let pairs = paired.pairs();
+    let firsts = &paired.camera1;
+    let seconds: Vec<&PathBuf> = paired.camera2.iter().flatten().collect();
     let mut inputs: Vec<&Path> = vec![&args.camera1, &args.camera2];
     inputs.extend(args.projector_captures.iter().map(PathBuf::as_path));
     let mut out = OutDir::new(&args.common.out, &inputs)?;
-    out.add_inputs(firsts.iter().chain(&seconds).map(|(_, p)| p.clone()).collect::<Vec<_>>())?;
+    out.add_inputs(firsts.iter().map(|(_, p)| p).chain(seconds.iter().copied()).cloned().collect::<Vec<_>>())?;
 
     let policy = if args.common.grey { ColorPolicy::ToGrey } else { ColorPolicy::Strict };
     let pb = crate::util::progress("finding the board in the images", (firsts.len() + seconds.len()) as u64);
@@ -165,10 +100,8 @@ pub fn run(args: &StereoArgs) -> Result<()> {
     };
     // Camera 1's images, then camera 2's partners (None: camera 1 only).
     let found1: Vec<(Frame, BoardCorners)> = firsts.par_iter().map(|(_, p)| detect(p)).collect::<Result<_>>()?;
-    let found2: Vec<Option<(Frame, BoardCorners)>> = firsts
-        .par_iter()
-        .map(|(s, _)| seconds.iter().find(|(t, _)| t == s).map(|(_, p)| detect(p)).transpose())
-        .collect::<Result<_>>()?;
+    let found2: Vec<Option<(Frame, BoardCorners)>> =
+        paired.camera2.par_iter().map(|p| p.as_deref().map(detect).transpose()).collect::<Result<_>>()?;
     pb.finish_and_clear();
     let size_of = |f: &Frame| (f.size().0, f.size().1);
     let check_sizes = |flag: &str, items: Vec<(&PathBuf, (usize, usize))>| -> Result<(u32, u32)> {
@@ -183,14 +116,7 @@ pub fn run(args: &StereoArgs) -> Result<()> {
     let size1 = check_sizes("--camera1", firsts.iter().zip(&found1).map(|((_, p), (f, _))| (p, size_of(f))).collect())?;
     let size2 = check_sizes(
         "--camera2",
-        firsts
-            .iter()
-            .zip(&found2)
-            .filter_map(|((s, _), f)| {
-                let (_, p) = seconds.iter().find(|(t, _)| t == s)?;
-                f.as_ref().map(|(f, _)| (p, size_of(f)))
-            })
-            .collect(),
+        paired.camera2.iter().zip(&found2).filter_map(|(p, f)| Some((p.as_ref()?, size_of(&f.as_ref()?.0)))).collect(),
     )?;
     let view = |c: &BoardCorners| BoardView { object: c.object_points(square), image: c.corners.clone() };
     let views1: Vec<BoardView> = found1.iter().map(|(_, c)| view(c)).collect();
@@ -245,28 +171,13 @@ pub fn run(args: &StereoArgs) -> Result<()> {
     lumetric::io::write_atomic(&out.join("rig2.toml"), |f| std::io::Write::write_all(f, toml.as_bytes()))?;
 
     let names: Vec<&str> = firsts.iter().map(|(s, _)| s.as_str()).collect();
-    let paired: Vec<bool> = found2.iter().map(Option::is_some).collect();
     let mut board_report = crate::calib_rig::board_json(&board);
     board_report["units"] = json!(units);
-    let mut report = json!({
-        "views": names,
-        "paired": paired,
-        "corners_per_view_camera1": found1.iter().map(|(_, c)| c.corners.len()).collect::<Vec<_>>(),
-        "corners_per_view_camera2": found2.iter().map(|f| f.as_ref().map_or(0, |(_, c)| c.corners.len())).collect::<Vec<_>>(),
-        "camera1_rms_px": cal.camera_rms_px,
-        "camera2_rms_px": cal.projector_rms_px,
-        "stereo_rms_px": cal.stereo_rms_px,
-        "per_view_camera1_rms_px": cal.per_view_camera_rms_px,
-        "per_view_camera2_rms_px": cal.per_view_projector_rms_px,
-        "separate_camera1_rms_px": cal.initial_camera.rms_px,
-        "separate_camera2_rms_px": cal.initial_projector.rms_px,
-        "outlier_views": cal.outlier_views.iter().filter_map(|&i| names.get(i)).collect::<Vec<_>>(),
-        "camera1": intrinsics_json(&rig.camera1),
-        "camera2": intrinsics_json(&rig.camera2),
-        "camera2_from_camera1": pose_json(&rig.camera2_from_camera1, &units),
-        "board": board_report,
-        "fix_k3": !args.common.free_k3,
-    });
+    let corners1: Vec<usize> = found1.iter().map(|(_, c)| c.corners.len()).collect();
+    let corners2: Vec<Option<usize>> = found2.iter().map(|f| f.as_ref().map(|(_, c)| c.corners.len())).collect();
+    let mut report = pair_report(&cal, &names, &corners1, &corners2, &units);
+    report["board"] = board_report;
+    report["fix_k3"] = json!(!args.common.free_k3);
     if let Some(p) = &projector_cal {
         report["projector"] = intrinsics_json(&p.projector);
         report["projector_from_camera1"] = pose_json(&p.projector_from_camera, &units);
