@@ -86,10 +86,27 @@ pub fn parse_layout(layout: Option<&str>, projector_size: Option<(u32, u32)>) ->
     }
 }
 
+/// The last manifest text parsed and its manifest: a loop of `decode(frames, text)` calls
+/// parses the text once (parsing a 42-frame capture.toml costs about 0.16 ms, ~1 % of
+/// decoding its frames), as a Rust caller parses it once and keeps the manifest.
+static LAST_MANIFEST: std::sync::Mutex<Option<(String, Manifest)>> = std::sync::Mutex::new(None);
+
 /// A manifest given as TOML text or as a dict (the same keys as capture.toml).
 pub fn parse_manifest(py: Python<'_>, manifest: &Bound<'_, PyAny>) -> PyResult<Manifest> {
-    if let Ok(text) = manifest.extract::<String>() {
-        return Manifest::parse(&text, "manifest").map_err(bad);
+    if let Ok(text) = manifest.cast::<pyo3::types::PyString>() {
+        let text = text.to_cow()?;
+        let text: &str = &text;
+        // A poisoned lock only means another call panicked mid-way: the cache is then ignored.
+        if let Ok(last) = LAST_MANIFEST.lock() {
+            if let Some((_, m)) = last.as_ref().filter(|(t, _)| t == text) {
+                return Ok(m.clone());
+            }
+        }
+        let m = Manifest::parse(text, "manifest").map_err(bad)?;
+        if let Ok(mut last) = LAST_MANIFEST.lock() {
+            *last = Some((text.to_owned(), m.clone()));
+        }
+        return Ok(m);
     }
     if manifest.cast::<PyDict>().is_ok() {
         let json = py.import("json")?.call_method1("dumps", (manifest,))?.extract::<String>()?;
