@@ -336,12 +336,12 @@ impl PyVirtualStereoRig {
 /// One camera's board views: frames and their names (file paths, or `imagesN[i]`).
 type Views = Vec<(String, Frame)>;
 
+/// The views' names (file stems, or `images1[i]`), camera 1's views, camera 2's (None: not seen).
+type StereoInputs = (Vec<String>, Views, Vec<Option<(String, Frame)>>);
+
 /// The two cameras' images: two folders paired by file stem (`calibrate stereo`'s rule),
 /// or two lists of arrays (`images2[i]` None where camera 2 did not see view i).
-fn stereo_inputs(
-    images1: &Bound<'_, PyAny>,
-    images2: &Bound<'_, PyAny>,
-) -> PyResult<(Vec<String>, Views, Vec<Option<(String, Frame)>>)> {
+fn stereo_inputs(images1: &Bound<'_, PyAny>, images2: &Bound<'_, PyAny>) -> PyResult<StereoInputs> {
     let read = |p: &std::path::Path| -> Result<(String, Frame), String> {
         let f = lumetric::io::read_frame_with(p, lumetric::io::ColorPolicy::ToGrey).map_err(|e| e.to_string())?;
         Ok((p.display().to_string(), f))

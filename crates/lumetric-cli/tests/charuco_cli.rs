@@ -89,11 +89,17 @@ fn calibrate_camera_reads_charuco_views_in_part() {
     assert!(counts.iter().all(|&n| n >= 6), "{counts:?}");
     let fx = r["camera"]["fx"].as_f64().unwrap();
     let rms = r["camera_rms_px"].as_f64().unwrap();
-    println!("fx {fx:.2} (truth {}), RMS {rms:.4} px", camera.fx);
-    // This small camera calibrates to 0.35 px RMS and fx 0.4 % off, far from the
-    // 1280x1024 virtual rig's 0.02 px (charuco_e2e): not understood yet, see the report.
-    assert!((fx / camera.fx - 1.0).abs() < 0.01, "fx {fx}");
-    assert!(rms < 0.5, "RMS {rms}");
+    let (cx, cy) = (r["camera"]["cx"].as_f64().unwrap(), r["camera"]["cy"].as_f64().unwrap());
+    println!(
+        "fx {fx:.2} (truth {}), cx {cx:.2} (truth {}), cy {cy:.2} (truth {}), RMS {rms:.4} px",
+        camera.fx, camera.cx, camera.cy
+    );
+    // 0.018 px RMS and fx 0.06 % off since the detector drops a corner that strays from
+    // its labelled neighbours (view 3's corner (6, 2) was 6.1 px off: 0.35 px RMS, fx
+    // 0.4 % and cx 29 px off before).
+    assert!((fx / camera.fx - 1.0).abs() < 0.002, "fx {fx}");
+    assert!((cx - camera.cx).abs() < 2.0 && (cy - camera.cy).abs() < 2.0, "cx {cx}, cy {cy}");
+    assert!(rms < 0.05, "RMS {rms}");
     let c: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("corners.json")).unwrap()).unwrap();
     let v0 = &c["views"][0];
     assert_eq!(v0["labels"].as_array().unwrap().len(), counts[0] as usize);

@@ -268,3 +268,44 @@ fn a_charuco_board_calibrates_camera_and_projector() {
     assert!(rel(cal.camera.fx, camera.fx) < 0.005 && rel(cal.projector.fx, projector.fx) < 0.01);
     assert!(cal.stereo_rms_px < 0.2, "stereo RMS {}", cal.stereo_rms_px);
 }
+
+/// The views of `lumetric calibrate camera --board charuco`'s test (charuco_cli.rs): a
+/// 640×512 camera (fx 1300) with barrel distortion, 10×8 squares of 24 mm, 18 mm markers.
+/// Every labelled corner the detector keeps lies within a pixel of the truth: a corner
+/// that disagrees with its labelled neighbours is dropped (view 3's corner (6, 2), near
+/// the top edge, came out 6.1 px off before the guard).
+#[test]
+fn no_labelled_corner_strays_from_its_neighbours() {
+    use lumetric::geom::camera::{CameraModel, Distortion};
+    let mut camera = CameraModel::pinhole(640, 512, 1300.0);
+    camera.fy = 1301.0;
+    camera.cx = 322.4;
+    camera.cy = 254.1;
+    camera.distortion = Distortion { k1: -0.15, k2: 0.1, p1: 0.0, p2: 0.0, k3: 0.0 };
+    let spec = BoardSpec::charuco((10, 8), 24.0, 18.0, ArucoDictionary::from_name("DICT_5X5_100").unwrap());
+    let board = Board::charuco(spec.charuco_spec().unwrap(), None);
+    let projector = lumetric::geom::camera::CameraModel::pinhole(1600, 1280, 900.0);
+    let poses = coverage_poses(&spec, &camera, &projector, &Pose::identity(), 6, 11);
+    assert_eq!(poses.len(), 6);
+    let (cols, _) = spec.inner;
+    let mut worst = Vec::new();
+    for (i, pose) in poses.iter().enumerate() {
+        let opts = SimOptions { ambient: 1.0, seed: 40 + i as u64, ..SimOptions::default() };
+        let frame = render_camera_view(&spec, &camera, pose, &opts).unwrap();
+        let truth = camera_truth_corners(&spec, &camera, pose);
+        let found = board.detect(&frame).unwrap();
+        let errs: Vec<([usize; 2], f64)> = found
+            .labels
+            .iter()
+            .zip(&found.corners)
+            .map(|(l, c)| {
+                let t = truth[l[1] * cols + l[0]];
+                (*l, (c[0] - t[0]).hypot(c[1] - t[1]))
+            })
+            .collect();
+        let (label, e) = errs.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+        println!("view {i}: {} corners, worst {e:.3} px at {label:?}", errs.len());
+        worst.push(e);
+    }
+    assert!(worst.iter().all(|&e| e < 1.0), "worst corner per view, px: {worst:?}");
+}

@@ -450,7 +450,75 @@ pub fn detect_charuco_u8(
         return Err(not_found());
     }
     let corners = refine_labelled(img, &corners, &labels, &edge_fit_config(spec));
+    let (corners, labels) = drop_strays(corners, labels, STRAY_PX);
+    if corners.len() < min {
+        let distinct = |k: usize| labels.iter().map(|l| l[k]).collect::<BTreeSet<_>>().len();
+        return Err(CharucoError::TooFewCorners {
+            width,
+            height,
+            board: spec.describe(),
+            found: corners.len(),
+            rows_seen: distinct(1),
+            cols_seen: distinct(0),
+            min,
+        });
+    }
     Ok(BoardCorners { corners, labels })
+}
+
+/// How far a labelled corner may lie from where its labelled neighbours put it, px.
+pub const STRAY_PX: f64 = 1.0;
+
+/// A corner's neighbours: labels within this many squares in both directions.
+const NEIGHBOUR_REACH: usize = 2;
+
+/// The fewest neighbours a corner is checked against (fewer: kept unchecked).
+const MIN_NEIGHBOURS: usize = 6;
+
+/// Where the homography `h` (label → image) puts `label`, px.
+fn predict(h: &nalgebra::Matrix3<f64>, label: [usize; 2]) -> [f64; 2] {
+    let p = h * nalgebra::Vector3::new(label[0] as f64, label[1] as f64, 1.0);
+    [p.x / p.z, p.y / p.z]
+}
+
+/// How far corner `i` lies from the homography fitted (label → image) to its labelled
+/// neighbours among `keep`, px; `None` with fewer than [`MIN_NEIGHBOURS`] of them.
+fn stray_px(corners: &[[f64; 2]], labels: &[[usize; 2]], keep: &[bool], i: usize) -> Option<f64> {
+    let near = |a: usize, b: usize| a.abs_diff(b) <= NEIGHBOUR_REACH;
+    let (src, dst): (Vec<[f64; 2]>, Vec<[f64; 2]>) = (0..labels.len())
+        .filter(|&j| j != i && keep[j] && near(labels[j][0], labels[i][0]) && near(labels[j][1], labels[i][1]))
+        .map(|j| ([labels[j][0] as f64, labels[j][1] as f64], corners[j]))
+        .unzip();
+    if src.len() < MIN_NEIGHBOURS {
+        return None;
+    }
+    let h = super::projector::homography_dlt(&src, &dst)?;
+    let [x, y] = predict(&h, labels[i]);
+    let d = (x - corners[i][0]).hypot(y - corners[i][1]);
+    d.is_finite().then_some(d)
+}
+
+/// The labelled corners that agree with their neighbours: the corner farthest from
+/// the homography fitted to its labelled neighbours (within [`NEIGHBOUR_REACH`]
+/// squares) is dropped while that distance is over `tol_px`, one at a time, so that
+/// one wrong corner does not condemn the neighbours it pulls. A board's image is
+/// locally a homography of its labels (lens distortion bends it only over many
+/// squares), so a corner off by more than about a pixel was found on the wrong
+/// edge (e.g. a marker's border), not merely blurred. Corners with fewer than
+/// [`MIN_NEIGHBOURS`] neighbours are kept unchecked.
+fn drop_strays(corners: Vec<[f64; 2]>, labels: Vec<[usize; 2]>, tol_px: f64) -> (Vec<[f64; 2]>, Vec<[usize; 2]>) {
+    let mut keep = vec![true; corners.len()];
+    loop {
+        let worst = (0..corners.len())
+            .filter(|&i| keep[i])
+            .filter_map(|i| stray_px(&corners, &labels, &keep, i).map(|d| (i, d)))
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        match worst {
+            Some((i, d)) if d > tol_px => keep[i] = false,
+            _ => break,
+        }
+    }
+    corners.into_iter().zip(labels).zip(keep).filter(|(_, k)| *k).map(|(cl, _)| cl).unzip()
 }
 
 /// Finds `board` (a chessboard or a ChArUco board, complete or in part as
@@ -473,6 +541,48 @@ pub fn detect_board(frame: &Frame, board: &Board) -> Result<Option<BoardCorners>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 9 × 7 grid of labels seen through `h` (label → px) and a radial bend of `k1`
+    /// about (320, 256) px (barrel for k1 < 0).
+    fn seen_grid(h: &nalgebra::Matrix3<f64>, k1: f64) -> (Vec<[f64; 2]>, Vec<[usize; 2]>) {
+        let labels: Vec<[usize; 2]> = (0..7).flat_map(|r| (0..9).map(move |c| [c, r])).collect();
+        let corners = labels
+            .iter()
+            .map(|&l| {
+                let [x, y] = predict(h, l);
+                let (dx, dy) = ((x - 320.0) / 1300.0, (y - 256.0) / 1300.0);
+                let s = 1.0 + k1 * (dx * dx + dy * dy);
+                [320.0 + dx * s * 1300.0, 256.0 + dy * s * 1300.0]
+            })
+            .collect();
+        (corners, labels)
+    }
+
+    #[test]
+    fn a_corner_off_its_neighbours_grid_is_dropped_and_only_it() {
+        // A tilted board: 60 px squares in perspective, with the test camera's barrel bend.
+        let h = nalgebra::Matrix3::new(58.0, 9.0, 40.0, -6.0, 61.0, 30.0, 0.0004, 0.0006, 1.0);
+        let (mut corners, labels) = seen_grid(&h, -0.15);
+        // Distortion alone: every corner agrees with its neighbours (nothing dropped).
+        let (kept, kept_labels) = drop_strays(corners.clone(), labels.clone(), STRAY_PX);
+        assert_eq!((kept.len(), kept_labels), (63, labels.clone()));
+        // One corner 6 px off (on the top row, where it has few neighbours), one 1.5 px off
+        // in the middle: both dropped, every other corner kept.
+        let top = labels.iter().position(|&l| l == [6, 0]).unwrap();
+        let mid = labels.iter().position(|&l| l == [4, 3]).unwrap();
+        corners[top][1] += 6.0;
+        corners[mid][0] -= 1.5;
+        let (kept, kept_labels) = drop_strays(corners.clone(), labels.clone(), STRAY_PX);
+        assert_eq!(kept.len(), 61);
+        assert!(!kept_labels.contains(&[6, 0]) && !kept_labels.contains(&[4, 3]));
+        let others: Vec<[f64; 2]> =
+            corners.iter().enumerate().filter(|&(i, _)| i != top && i != mid).map(|(_, c)| *c).collect();
+        assert_eq!(kept, others);
+        // 0.5 px of noise-sized error is kept.
+        corners[top][1] -= 5.5;
+        corners[mid][0] += 1.0;
+        assert_eq!(drop_strays(corners, labels, STRAY_PX).0.len(), 63);
+    }
 
     fn spec(cols: usize, rows: usize, dict: &str) -> Result<CharucoSpec, CharucoError> {
         CharucoSpec::new((cols, rows), 30.0, 22.0, ArucoDictionary::from_name(dict)?)
