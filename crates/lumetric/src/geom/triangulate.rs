@@ -952,7 +952,7 @@ mod tests {
             for (method, corr) in [(Method::Column, &corr), (Method::Midpoint, &corr), (Method::Midpoint, &off_rows)] {
                 let opts =
                     TriangulateOptions { method, max_ray_gap_mm: f64::INFINITY, ..TriangulateOptions::default() };
-                let map = triangulate(&corr, &rig, &opts).unwrap();
+                let map = triangulate(corr, &rig, &opts).unwrap();
                 let (got, want) =
                     (column_step_mm(&map, corr, &rig), column_step_by_two_triangulations(&map, corr, &rig));
                 let mut n = 0;
