@@ -5,6 +5,12 @@
 //! GIL released, and errors become `lumetric.LumetricError` subclasses carrying the
 //! library's one-line messages.
 
+/// Every Rust allocation of the extension (each output map lent to numpy) comes from mimalloc,
+/// which keeps freed pages for the next call: glibc unmapped a decode's outputs after each call
+/// and the kernel zeroed them again on the next (about half of a kamino410 decode's CPU).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 mod calib;
 mod decode;
 mod errors;
