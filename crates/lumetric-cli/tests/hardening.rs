@@ -276,7 +276,14 @@ fn ctrl_c_leaves_no_temporary_file_and_no_half_output() {
             assert!(out.join("lumetric-files.json").is_file(), "a complete run without its record");
         } else {
             interrupted += 1;
-            assert_eq!(status.code(), Some(130), "interrupted run exit {status:?}");
+            // 130 from the handler; or, when the signal comes before `main` installs it (a
+            // binary linked with the GenICam libraries takes a few ms to start), the default
+            // action: killed by SIGINT. Either way nothing may be left behind (checked below).
+            use std::os::unix::process::ExitStatusExt;
+            assert!(
+                status.code() == Some(130) || status.signal() == Some(2),
+                "interrupted run exit {status:?}: expected status 130 or death by SIGINT"
+            );
             assert!(!out.exists(), "an interrupted run left {:?}", names(&out));
         }
         let hidden: Vec<String> = names(tmp.path()).into_iter().filter(|n| n.starts_with('.')).collect();
