@@ -274,7 +274,8 @@ fn normalizing_transform(pts: &[[f64; 2]]) -> Option<Matrix3<f64>> {
     Some(Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0))
 }
 
-fn apply_h(h: &Matrix3<f64>, p: [f64; 2]) -> [f64; 2] {
+/// Where homography `h` maps point `p` (after the division by the third coordinate).
+pub(crate) fn apply_h(h: &Matrix3<f64>, p: [f64; 2]) -> [f64; 2] {
     let q = h * Vector3::new(p[0], p[1], 1.0);
     [q.x / q.z, q.y / q.z]
 }

@@ -477,8 +477,7 @@ const MIN_NEIGHBOURS: usize = 6;
 
 /// Where the homography `h` (label → image) puts `label`, px.
 fn predict(h: &nalgebra::Matrix3<f64>, label: [usize; 2]) -> [f64; 2] {
-    let p = h * nalgebra::Vector3::new(label[0] as f64, label[1] as f64, 1.0);
-    [p.x / p.z, p.y / p.z]
+    super::camera::apply_h(h, [label[0] as f64, label[1] as f64])
 }
 
 /// How far corner `i` lies from the homography fitted (label → image) to its labelled

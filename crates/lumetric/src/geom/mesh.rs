@@ -568,12 +568,17 @@ fn window_fit(
             }
         }
     }
-    let sum = nalgebra::Vector3::new(sx, sy, sz);
-    let mut cov = nalgebra::Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+    plane_of_moments(n, nalgebra::Vector3::new(sx, sy, sz), nalgebra::Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz))
+}
+
+/// The plane of `n` points from their sums about the window's centre: `sum` of the
+/// offsets and `moments` of their outer products (`Σ d·dᵀ`). `None` below 3 points or
+/// for points on a line.
+fn plane_of_moments(n: usize, sum: nalgebra::Vector3<f64>, moments: nalgebra::Matrix3<f64>) -> Option<WindowFit> {
     if n < 3 {
         return None;
     }
-    cov -= sum * sum.transpose() / n as f64;
+    let cov = moments - sum * sum.transpose() / n as f64;
     let normal = least_spread_direction(&cov)?;
     let residual = (normal.transpose() * cov * normal)[(0, 0)].max(0.0) / n as f64;
     Some(WindowFit { normal, residual, count: n })
@@ -931,7 +936,7 @@ mod tests {
     use crate::geom::Pose;
     use nalgebra::{Matrix3, Vector3};
 
-    /// [`window_fit`] as first written: `d·dᵀ` matrices accumulated point by point.
+    /// [`window_fit`]'s sums as first written: `d·dᵀ` matrices accumulated point by point.
     fn window_fit_by_matrices(
         pts: &Image<[f32; 3]>,
         (cx, cy): (usize, usize),
@@ -956,13 +961,7 @@ mod tests {
                 }
             }
         }
-        if n < 3 {
-            return None;
-        }
-        cov -= sum * sum.transpose() / n as f64;
-        let normal = least_spread_direction(&cov)?;
-        let residual = (normal.transpose() * cov * normal)[(0, 0)].max(0.0) / n as f64;
-        Some(WindowFit { normal, residual, count: n })
+        plane_of_moments(n, sum, cov)
     }
 
     #[test]
