@@ -39,6 +39,9 @@ fn staging_list() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
     STAGING.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+/// Whether this process has moved an output folder into place (for the signal handler's message).
+static COMMITTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// Removes the staging folders and temporary files of this process and exits with 130.
 fn cleanup_and_exit() -> ! {
     // Holding the lock also waits for a commit in progress to finish its renames.
@@ -51,7 +54,11 @@ fn cleanup_and_exit() -> ! {
         }
     }
     lumetric::io::atomic::remove_pending_temps();
-    eprintln!("error: interrupted; no output was written");
+    if list.is_empty() && COMMITTED.load(std::sync::atomic::Ordering::SeqCst) {
+        eprintln!("error: interrupted after the outputs were moved into place (they are whole)");
+    } else {
+        eprintln!("error: interrupted; no output was written");
+    }
     std::process::exit(130);
 }
 
@@ -302,6 +309,7 @@ impl OutDir {
             }
         }
         list.retain(|p| p != &self.staging);
+        COMMITTED.store(true, std::sync::atomic::Ordering::SeqCst);
         self.committed = true;
         Ok(self.target.clone())
     }

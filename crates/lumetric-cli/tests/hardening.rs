@@ -284,7 +284,15 @@ fn ctrl_c_leaves_no_temporary_file_and_no_half_output() {
                 status.code() == Some(130) || status.signal() == Some(2),
                 "interrupted run exit {status:?}: expected status 130 or death by SIGINT"
             );
-            assert!(!out.exists(), "an interrupted run left {:?}", names(&out));
+            // A signal after the commit (the run was printing its summary) finds the outputs
+            // already whole: the folder then holds its record and every file it lists.
+            if out.exists() {
+                let record: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(out.join("lumetric-files.json")).unwrap_or_default())
+                        .unwrap_or_else(|_| panic!("an interrupted run left {:?} without its record", names(&out)));
+                let listed = record["files"].as_array().expect("the record lists its files");
+                assert!(!listed.is_empty() && listed.iter().all(|f| out.join(f.as_str().unwrap_or("?")).is_file()));
+            }
         }
         let hidden: Vec<String> = names(tmp.path()).into_iter().filter(|n| n.starts_with('.')).collect();
         assert!(hidden.is_empty(), "leftovers after SIGINT at {delay_ms} ms: {hidden:?}");
